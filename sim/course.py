@@ -1,0 +1,149 @@
+"""Courses: terrain segments laid end to end along +x, and the height map they make.
+
+A course is data (a JSON file validated by :class:`Course`); a segment names a terrain class,
+its length and optionally its instance values (missing ones are drawn from the class with
+the course seed). A single-class training world is a one-segment course
+(:func:`single_env_course`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from scipy.ndimage import map_coordinates
+
+from sim.terrain import EnvParams, get_env_class, height_map
+
+GRID_RESOLUTION_M = 0.04
+
+
+class Segment(BaseModel):
+    """One stretch of a course."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    env_class: str
+    length_m: float = Field(gt=0.5, le=200.0)
+    friction: float | None = None
+    flatness: float | None = None
+    slope: float | None = None
+
+    @field_validator("env_class")
+    @classmethod
+    def _known_class(cls, name: str) -> str:
+        return get_env_class(name).name
+
+    def instance(self, rng: np.random.Generator) -> EnvParams:
+        """The segment's EnvParams: given values kept, missing ones drawn from the class."""
+        drawn = get_env_class(self.env_class).sample(rng)
+        return EnvParams(
+            env_class=self.env_class,
+            friction=drawn.friction if self.friction is None else self.friction,
+            flatness=drawn.flatness if self.flatness is None else self.flatness,
+            slope=drawn.slope if self.slope is None else self.slope,
+        )
+
+
+class Course(BaseModel):
+    """A list of segments along +x, ``width_m`` wide, the robot spawning at ``spawn_x_m``."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = "course"
+    width_m: float = Field(default=4.0, gt=0.5, le=50.0)
+    spawn_x_m: float = Field(default=1.0, ge=0.0)
+    segments: list[Segment] = Field(min_length=1)
+
+    @property
+    def length_m(self) -> float:
+        return sum(s.length_m for s in self.segments)
+
+    def instances(self, seed: int) -> list[EnvParams]:
+        """One EnvParams per segment, deterministic in ``seed``."""
+        rng = np.random.default_rng(seed)
+        return [s.instance(rng) for s in self.segments]
+
+
+def single_env_course(params: EnvParams, back_m: float = 8.0, ahead_m: float = 24.0,
+                      width_m: float = 16.0) -> Course:
+    """A one-segment world for training or evaluating a skill on one instance."""
+    seg = Segment(env_class=params.resolved_class.name, length_m=back_m + ahead_m,
+                  friction=params.friction, flatness=params.flatness, slope=params.slope)
+    return Course(name=seg.env_class, width_m=width_m, spawn_x_m=back_m, segments=[seg])
+
+
+def load_course(name_or_path: str | Path) -> Course:
+    """A shipped course by name (``default``) or a course JSON file; errors name the problem."""
+    shipped = resources.files("sim") / "courses" / f"{name_or_path}.json"
+    path = Path(str(shipped)) if shipped.is_file() else Path(name_or_path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no course named {name_or_path!r} and no such file")
+    try:
+        return Course.model_validate(json.loads(path.read_text()))
+    except (json.JSONDecodeError, ValidationError) as err:
+        raise ValueError(f"invalid course file {path}: {err}") from err
+
+
+@dataclass(frozen=True)
+class TerrainMap:
+    """The course's heights on a regular grid and where each segment starts.
+
+    ``heights[iy, ix]`` is the ground at ``(x0 + ix * res, y0 + iy * res)``.
+    """
+
+    heights: np.ndarray  # [ny, nx] (m)
+    x0_m: float
+    y0_m: float
+    res_m: float
+    segment_x_m: np.ndarray  # [n_segments + 1] segment edges along x
+    segment_cols: tuple[tuple[int, int], ...]  # inclusive column range of each segment
+
+    def height_at(self, xy: np.ndarray) -> np.ndarray:
+        """Bilinear ground height at world points ``xy`` [2, ...] (x then y), shaped ``xy[0]``;
+        points off the map get the height of the nearest edge."""
+        xy = np.asarray(xy, dtype=np.float64)
+        rows_cols = (xy.reshape(2, -1)[::-1] - self._origin_yx) / self.res_m
+        return map_coordinates(self.heights, rows_cols, order=1, mode="nearest").reshape(
+            xy.shape[1:])
+
+    @property
+    def _origin_yx(self) -> np.ndarray:
+        return np.array([[self.y0_m], [self.x0_m]])
+
+    def segment_index(self, x: np.ndarray | float) -> np.ndarray:
+        """Index of the segment under world x (before the first: 0; past the last: the last)."""
+        return np.searchsorted(self.segment_x_m[1:-1], x, side="right")
+
+    def contains(self, x: np.ndarray, y: np.ndarray, margin_m: float = 0.3) -> np.ndarray:
+        """Whether world points lie on the map, ``margin_m`` away from its edges."""
+        ny, nx = self.heights.shape
+        half_x, half_y = (nx - 1) * self.res_m / 2, (ny - 1) * self.res_m / 2
+        return ((np.abs(x - (self.x0_m + half_x)) < half_x - margin_m)
+                & (np.abs(y - (self.y0_m + half_y)) < half_y - margin_m))
+
+
+def build_terrain_map(course: Course, instances: list[EnvParams], seed: int,
+                      res_m: float = GRID_RESOLUTION_M) -> TerrainMap:
+    """Heights of every segment on one grid; each segment starts at the height where the
+    previous one ended (its median height on the shared column)."""
+    edges = np.concatenate([[0.0], np.cumsum([s.length_m for s in course.segments])])
+    nx = int(round(edges[-1] / res_m)) + 1
+    ny = int(round(course.width_m / res_m)) + 1
+    xs = np.arange(nx) * res_m
+    ys = -course.width_m / 2 + np.arange(ny) * res_m
+    heights = np.zeros((ny, nx))
+    cols: list[tuple[int, int]] = []
+    z0 = 0.0
+    for k, params in enumerate(instances):
+        i0 = int(round(edges[k] / res_m))
+        i1 = int(round(edges[k + 1] / res_m))
+        seg = height_map(params, xs[i0 : i1 + 1], ys, seed=seed * 1000 + k) + z0
+        heights[:, i0 : i1 + 1] = seg
+        z0 = float(np.median(seg[:, -1]))
+        cols.append((i0, i1))
+    return TerrainMap(heights, 0.0, float(ys[0]), res_m, edges, tuple(cols))

@@ -1,0 +1,120 @@
+"""Compile a course and the A1 into one MuJoCo model.
+
+Each segment is one ground geom carrying its instance's friction (with priority over the
+robot's, so the terrain's value is the one used), the class's contact softness and its
+texture: a box for flat ground, a height field otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.constants import PHYSICS_DT_S, SPAWN_HEIGHT_M
+from sim.course import Course, TerrainMap, build_terrain_map
+from sim.robot import add_a1, look_quat
+from sim.terrain import EnvParams, texture_rgb
+
+TERRAIN_GROUP = 0  # geom group of the ground, for rays that must ignore the robot
+ROBOT_GROUP = 1
+CHASE_CAMERA = "chase"
+CHASE_OFFSET_M = np.array([-1.0, -1.9, 0.9])
+TEXTURE_METRES = 2.0  # one texture tile covers this many metres
+
+
+@dataclass
+class World:
+    """A compiled course: the model, its height map and the instance of every segment."""
+
+    model: mujoco.MjModel
+    course: Course
+    instances: list[EnvParams]
+    terrain: TerrainMap
+    seed: int
+
+    @property
+    def spawn_xy(self) -> np.ndarray:
+        return np.array([self.course.spawn_x_m, 0.0])
+
+    def spawn_pos(self) -> np.ndarray:
+        """Trunk position at reset."""
+        return spawn_position(self.course, self.terrain)
+
+    def segment_params(self, x: float) -> EnvParams:
+        """The instance of the segment under world x."""
+        return self.instances[int(self.terrain.segment_index(x))]
+
+
+def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None = None) -> World:
+    """Build and compile ``course``; instance values missing from it are drawn with ``seed``."""
+    instances = course.instances(seed) if instances is None else instances
+    terrain = build_terrain_map(course, instances, seed)
+    spec = mujoco.MjSpec()
+    spec.modelname = f"a1_{course.name}".replace(" ", "_")
+    spec.compiler.degree = False  # joint ranges are given in rad
+    spec.option.timestep = PHYSICS_DT_S
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.map.znear = 0.001  # relative to the model extent: keeps the ground under the
+    # first-person camera from being clipped
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                           builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.7, 0.9], rgb2=[0.95, 0.95, 1.0], width=256, height=256)
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 10], dir=[0.3, 0.2, -1.0],
+                             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             diffuse=[0.7, 0.7, 0.7], castshadow=True)
+    for k, params in enumerate(instances):
+        _add_segment(spec, terrain, k, params)
+    trunk = add_a1(spec, tuple(spawn_position(course, terrain)))
+    trunk.add_camera(
+        name=CHASE_CAMERA, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+        pos=list(CHASE_OFFSET_M), quat=list(look_quat(-CHASE_OFFSET_M)), fovy=50.0)
+    for geom in spec.geoms:
+        if geom.contype == 1:
+            geom.group = ROBOT_GROUP
+    return World(spec.compile(), course, instances, terrain, seed)
+
+
+def spawn_position(course: Course, terrain: TerrainMap) -> np.ndarray:
+    """The spawn point, ``SPAWN_HEIGHT_M`` above the ground there."""
+    x = course.spawn_x_m
+    return np.array([x, 0.0, float(terrain.height_at(np.array([x, 0.0]))) + SPAWN_HEIGHT_M])
+
+
+def _add_segment(spec: mujoco.MjSpec, terrain: TerrainMap, k: int, params: EnvParams) -> None:
+    cls = params.resolved_class
+    name = f"seg{k}"
+    tex_name = f"tex_{cls.name.replace(' ', '_')}"
+    if spec.texture(tex_name) is None:
+        rgb = texture_rgb(cls.name)
+        tex = spec.add_texture(name=tex_name, type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               width=rgb.shape[1], height=rgb.shape[0], nchannel=3)
+        tex.data = rgb.tobytes()
+    mat = spec.add_material(name=f"mat_{name}", texuniform=True,
+                            texrepeat=[1.0 / TEXTURE_METRES] * 2,
+                            reflectance=0.15 if cls.pattern in ("ice", "marble") else 0.0)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex_name
+
+    i0, i1 = terrain.segment_cols[k]
+    h = terrain.heights[:, i0 : i1 + 1]
+    res = terrain.res_m
+    x_center = terrain.x0_m + res * (i0 + i1) / 2
+    half_x, half_y = res * (i1 - i0) / 2, res * (h.shape[0] - 1) / 2
+    y_center = terrain.y0_m + half_y
+    lo, hi = float(h.min()), float(h.max())
+    common = dict(name=name, material=f"mat_{name}", friction=[params.friction, 0.005, 1e-4],
+                  solref=[cls.solref_timeconst_s, 1.0], priority=1, contype=0, conaffinity=1,
+                  group=TERRAIN_GROUP)
+    if hi - lo < 1e-6:
+        thickness = 0.05
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_x, half_y, thickness],
+                                pos=[x_center, y_center, lo - thickness], **common)
+        return
+    spec.add_hfield(name=f"hf_{name}", size=[half_x, half_y, hi - lo, 0.1],
+                    nrow=h.shape[0], ncol=h.shape[1],
+                    userdata=((h - lo) / (hi - lo)).astype(np.float32).ravel().tolist())
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=f"hf_{name}",
+                            pos=[x_center, y_center, lo], **common)
