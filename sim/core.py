@@ -8,7 +8,8 @@ after the physics step is numpy over the batch.
 Actor observation (44, DESIGN.md "Observations"), in SI units:
 ``[projected gravity (3), q - q_default (12), qd (12), previous action (12),
 base angular velocity (3), base linear velocity xy (2)]``.
-Privileged observation: the noise-free actor observation, then the height of the trunk above
+Privileged observation (computed on demand, :meth:`QuadrupedSim.privileged_obs`): the
+noise-free actor observation, then the height of the trunk above
 each point of a body-yaw-aligned scan grid (``SCAN_X_M`` x ``SCAN_Y_M``), foot contact forces
 (4, N) and states (4), ground friction, payload (kg), Kp and Kd factors (12 each).
 """
@@ -31,8 +32,8 @@ from sim.randomization import (
 )
 from sim.rewards import REWARD_TERMS
 from sim.state import SimState
-from sim.tasks import Task
 from sim.robot import sensor_slices
+from sim.tasks import Task
 from sim.world import World
 
 SCAN_X_M = np.linspace(-0.4, 0.8, 13)
@@ -47,6 +48,7 @@ _ACTOR_NOISE = np.concatenate([
     np.full(12, OBS_NOISE["joint_vel"]), np.zeros(12), np.full(3, OBS_NOISE["base_ang_vel"]),
     np.full(2, OBS_NOISE["base_lin_vel_xy"]),
 ])
+_PROPRIO_OFFSET = np.concatenate([c.DEFAULT_JOINT_POS, np.zeros(c.NUM_JOINTS)])  # q0, 0
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,6 @@ class SimConfig:
     domain_randomization: bool = True
     observation_noise: bool = True
     terminate_on_fall: bool = True
-    privileged_obs: bool = True
 
     @property
     def max_steps(self) -> int:
@@ -67,7 +68,11 @@ class SimConfig:
 
 
 class QuadrupedSim:
-    """N robots doing one task on one world. Arrays are [N, ...]."""
+    """N robots doing one task on one world. Arrays are [N, ...].
+
+    ``state`` (a :class:`SimState`) and ``obs``/``privileged`` are buffers that every step
+    overwrites in place: copy what must outlive a step.
+    """
 
     def __init__(self, world: World, task: Task, n: int = 1, config: SimConfig = SimConfig()):
         self.world, self.task, self.n, self.config = world, task, n, config
@@ -75,34 +80,53 @@ class QuadrupedSim:
         self.datas = [mujoco.MjData(m) for m in self.models]
         self._trunk_body = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
         self._nominal_mass = float(world.model.body_mass[self._trunk_body])
-        self._slices = sensor_slices()
         self.friction = np.array([p.friction for p in world.instances])
         self.randomization = [Randomization.nominal() for _ in range(n)]
         self._static = np.zeros((n, 1 + 2 * c.NUM_JOINTS))  # payload, Kp and Kd factors
 
         self.sensors = np.zeros((n, world.model.nsensordata))
-        self.prev_joint_vel = np.zeros((n, c.NUM_JOINTS))
-        self.prev_contact = np.zeros((n, c.NUM_LEGS), dtype=bool)
-        self.air_time = np.zeros((n, c.NUM_LEGS))
         self.actions = np.zeros((n, 3, c.NUM_JOINTS))  # a_t, a_{t-1}, a_{t-2}
         self.steps = np.zeros(n, dtype=np.int64)
-        self.start_pos = np.zeros((n, 3))
-        self.command = np.tile(np.asarray(task.command, dtype=np.float64), (n, 1))
-        self.state: SimState = SimState.zeros(n)
-        st = self.state  # buffers the state shares with the sim for good
-        st.action, st.last_action, st.last_last_action = (self.actions[:, k] for k in range(3))
-        st.prev_joint_vel, st.command, st.start_pos = self.prev_joint_vel, self.command, self.start_pos
-        st.step_count = self.steps
+        self.air_time = np.zeros((n, c.NUM_LEGS))
+        self.prev_contact = np.zeros((n, c.NUM_LEGS), dtype=bool)
         self.obs = np.zeros((n, ACTOR_OBS_DIM))
         self.privileged = np.zeros((n, PRIVILEGED_OBS_DIM))
+        self.state = self._bind_state()
+
+        sl = sensor_slices()
+        self._axes = self.sensors[:, sl["base_rot"]]  # trunk x, y, z axes in the world frame
+        self._touch = self.sensors[:, sl["touch"]]
+        self._foot_pos = self.sensors[:, sl["foot_pos"]].reshape(n, c.NUM_LEGS, 3)
+        self._proprio = self.sensors[:, sl["joint_pos"].start : sl["joint_vel"].stop]
+        self._imu = self.sensors[:, sl["base_ang_vel"].start : sl["base_lin_vel"].stop - 1]
+        foot = sl["foot_pos"].start
+        self._xy_cols = np.array([[sl["base_pos"].start, *range(foot, foot + 12, 3)],
+                                  [sl["base_pos"].start + 1, *range(foot + 1, foot + 12, 3)]])
         self._scan = np.stack(np.meshgrid(SCAN_X_M, SCAN_Y_M, indexing="ij"), -1).reshape(-1, 2)
-        self._lookup = np.zeros((2, n, 1 + c.NUM_LEGS + self._scan.shape[0]))  # x, y of points
         self._yaw_rot = np.zeros((n, 2, 2))
-        self._noise = np.zeros((n, ACTOR_OBS_DIM + self._scan.shape[0]))
+        self._noise = np.zeros((n, ACTOR_OBS_DIM))
+        self._privileged_tick = -1  # self._tick when ``privileged`` was last filled
+        self._tick = 0  # counts steps and resets, to know when ``privileged`` is stale
+        self._scan_rng = np.random.default_rng()
+        self._map_center, self._map_half = world.terrain.bounds(margin_m=0.3)
         self._obs_noise_width = 2.0 * _ACTOR_NOISE * task.noise_scale
+        self._scales_dt = {k: v * c.POLICY_DT_S for k, v in task.reward_scales.items()}
         self._fall_ends = config.terminate_on_fall and not task.lying_allowed
         self._max_steps = config.max_steps
         self._push_every = max(int(round(config.push_interval_s / c.POLICY_DT_S)), 1)
+
+    def _bind_state(self) -> SimState:
+        """A SimState whose arrays are views of the sim's buffers, bound once."""
+        n, sl, data = self.n, sensor_slices(), self.sensors
+        st = SimState.zeros(n)
+        for name in ("base_pos", "base_lin_vel", "base_ang_vel", "joint_pos", "joint_vel",
+                     "torque"):
+            setattr(st, name, data[:, sl[name]])
+        st.foot_pos_body = data[:, sl["foot_pos_body"]].reshape(n, c.NUM_LEGS, 3)
+        st.foot_vel = data[:, sl["foot_vel"]].reshape(n, c.NUM_LEGS, 3)
+        st.action, st.last_action, st.last_last_action = (self.actions[:, k] for k in range(3))
+        st.step_count = self.steps
+        return st
 
     # ------------------------------------------------------------------ reset
     def reset(self, ids: np.ndarray, rng: np.random.Generator, init_pose: str | None = None) -> None:
@@ -133,12 +157,15 @@ class QuadrupedSim:
             d.ctrl[:] = d.qpos[7:]
             mujoco.mj_forward(mdl, d)
             self.sensors[i] = d.sensordata
-            self.start_pos[i] = d.qpos[:3]
         self.actions[ids] = 0.0
         self.steps[ids] = 0
         self.air_time[ids] = 0.0
-        self.prev_contact[ids] = self.sensors[ids, self._slices["touch"]][:, :4] > CONTACT_FORCE_N
-        self._update(rng, reset_ids=ids)
+        self.state.start_pos[ids] = self.state.base_pos[ids]
+        self.state.prev_joint_vel[ids] = self.state.joint_vel[ids]
+        self.prev_contact[ids] = self._touch[ids, :4] > CONTACT_FORCE_N
+        self._scan_rng = np.random.default_rng(rng.integers(2**63))
+        self._update(rng)
+        self.state.foot_first_contact[ids] = False
 
     def _apply_randomization(self, i: int, rand: Randomization) -> None:
         mdl = self.models[i]
@@ -157,100 +184,84 @@ class QuadrupedSim:
         Returns (actor obs [N, 44], reward [N], terminated [N], truncated [N], reward terms
         ``{name: [N]}`` already scaled by weight and dt).
         """
+        st = self.state
         a = np.asarray(actions, dtype=np.float64).reshape(self.n, c.NUM_JOINTS)
-        a = np.minimum(np.maximum(a, -ACTION_CLIP), ACTION_CLIP)
         self.actions[:, 1:] = self.actions[:, :-1]
-        self.actions[:, 0] = a
-        targets = c.DEFAULT_JOINT_POS + c.ACTION_SCALE * a
-        self.prev_joint_vel[:] = self.state.joint_vel
-        self.prev_contact[:] = self.state.foot_contact
+        np.clip(a, -ACTION_CLIP, ACTION_CLIP, out=self.actions[:, 0])
+        targets = c.DEFAULT_JOINT_POS + c.ACTION_SCALE * st.action
+        st.prev_joint_vel[:] = st.joint_vel
+        self.prev_contact[:] = st.foot_contact
         for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True)):
             d.ctrl[:] = targets[i]
             mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
             self.sensors[i] = d.sensordata
         self.steps += 1
         self._update(rng)
-        terms = {name: REWARD_TERMS[name](self.state, self.task) * (scale * c.POLICY_DT_S)
-                 for name, scale in self.task.reward_scales.items()}
+        terms = {name: REWARD_TERMS[name](st, self.task) * scale
+                 for name, scale in self._scales_dt.items()}
         reward = sum(terms.values())
         terminated, truncated = self._done()
         if self.config.pushes:
             self._push(rng)
         return self.obs, reward, terminated, truncated, terms
 
-    def _update(self, rng: np.random.Generator, reset_ids: np.ndarray | None = None) -> None:
-        """Derive the SimState and the observations from the sensor buffer.
+    def _update(self, rng: np.random.Generator) -> None:
+        """Derive the rest of the state and the actor observation from the sensor buffer; it
+        runs every step, so it is a few vectorised operations on preallocated buffers."""
+        st = self.state
+        self._tick += 1
+        np.negative(self._axes[:, 2::3], out=st.projected_gravity)  # -R[2, :]
+        ground = self.world.terrain.height_at(self.sensors[:, self._xy_cols].transpose(1, 0, 2))
+        np.subtract(st.base_pos[:, 2], ground[:, 0], out=st.base_height)
+        np.subtract(self._foot_pos[:, :, 2], ground[:, 1:], out=st.foot_height)
 
-        The state's arrays are views of buffers that the next step overwrites: copy what must
-        outlive a step. This runs every step, so it is kept to a few vectorised operations.
-        """
-        s, sl, n = self.state, self._slices, self.n
-        data = self.sensors
-        axes = data[:, sl["base_rot"]]  # trunk x, y, z axes in the world frame
-        s.base_pos = data[:, sl["base_pos"]]
-        s.projected_gravity = -axes[:, 2::3]  # -R[2, :], world down in the body frame
-        s.base_lin_vel = data[:, sl["base_lin_vel"]]
-        s.base_ang_vel = data[:, sl["base_ang_vel"]]
-        s.joint_pos = data[:, sl["joint_pos"]]
-        s.joint_vel = data[:, sl["joint_vel"]]
-        s.torque = data[:, sl["torque"]]
-        foot_pos = data[:, sl["foot_pos"]].reshape(n, c.NUM_LEGS, 3)
-        s.foot_pos_body = data[:, sl["foot_pos_body"]].reshape(n, c.NUM_LEGS, 3)
-        s.foot_vel = data[:, sl["foot_vel"]].reshape(n, c.NUM_LEGS, 3)
-
-        # One terrain lookup for the trunk, the feet and (privileged) the scan points, which
-        # turn with the trunk's heading; off-map points read the edge height.
-        pts = self._lookup
-        pts[:, :, 0] = s.base_pos[:, :2].T
-        pts[:, :, 1:5] = foot_pos[:, :, :2].transpose(2, 0, 1)
-        if self.config.privileged_obs:
-            heading = axes[:, 0:2] / np.hypot(axes[:, 0:1], axes[:, 1:2])
-            yaw_rot = self._yaw_rot
-            yaw_rot[:, 0], yaw_rot[:, 1, 0], yaw_rot[:, 1, 1] = heading, -heading[:, 1], heading[:, 0]
-            pts[:, :, 5:] = (self._scan @ yaw_rot).transpose(2, 0, 1) + pts[:, :, :1]
-        ground = self.world.terrain.height_at(pts)
-        s.base_height = s.base_pos[:, 2] - ground[:, 0]
-        s.foot_height = foot_pos[:, :, 2] - ground[:, 1:5]
-
-        touch = data[:, sl["touch"]]
-        contact = touch[:, :4] > CONTACT_FORCE_N
-        s.foot_first_contact = contact & ~self.prev_contact
+        contact = st.foot_contact
+        np.greater(self._touch[:, :4], CONTACT_FORCE_N, out=contact)
+        np.greater(contact, self.prev_contact, out=st.foot_first_contact)
         self.air_time += c.POLICY_DT_S
-        s.foot_air_time = self.air_time.copy()
-        self.air_time *= ~contact
-        s.foot_contact = contact
-        if reset_ids is not None:  # a fresh episode has no touchdown and no joint acceleration
-            s.foot_first_contact[reset_ids] = False
-            self.prev_joint_vel[reset_ids] = s.joint_vel[reset_ids]
+        st.foot_air_time[:] = self.air_time
+        self.air_time[contact] = 0.0
 
         obs = self.obs
-        obs[:, 0:3] = s.projected_gravity
-        np.subtract(s.joint_pos, c.DEFAULT_JOINT_POS, out=obs[:, 3:15])
-        obs[:, 15:27] = s.joint_vel
-        obs[:, 27:39] = s.action  # the previous action, from the next decision's view
-        obs[:, 39:42] = s.base_ang_vel
-        obs[:, 42:44] = s.base_lin_vel[:, :2]
-        noise = self.config.observation_noise
-        if noise:
-            self._noise[:] = rng.random((n, self._noise.shape[1]))
-        if self.config.privileged_obs:
-            p, k, k2 = self.privileged, ACTOR_OBS_DIM, ACTOR_OBS_DIM + self._scan.shape[0]
-            p[:, :k] = obs
-            np.subtract(s.base_pos[:, 2:3], ground[:, 5:], out=p[:, k:k2])
-            if noise:
-                p[:, k:k2] += (self._noise[:, ACTOR_OBS_DIM:] - 0.5) * (2 * HEIGHT_SCAN_NOISE_M)
-            p[:, k2 : k2 + 4] = touch[:, :4]
-            p[:, k2 + 4 : k2 + 8] = contact
-            p[:, k2 + 8] = self.friction[self.world.terrain.segment_index(s.base_pos[:, 0])]
-            p[:, k2 + 9 :] = self._static
-        if noise:
-            obs += (self._noise[:, :ACTOR_OBS_DIM] - 0.5) * self._obs_noise_width
+        obs[:, 0:3] = st.projected_gravity
+        np.subtract(self._proprio, _PROPRIO_OFFSET, out=obs[:, 3:27])
+        obs[:, 27:39] = st.action  # the previous action, from the next decision's view
+        obs[:, 39:44] = self._imu
+        if self.config.observation_noise:
+            rng.random(out=self._noise)
+            obs += (self._noise - 0.5) * self._obs_noise_width
+
+    def privileged_obs(self) -> np.ndarray:
+        """[N, PRIVILEGED_OBS_DIM] critic observation of the current step, computed on first
+        use after each step (the scan noise has its own generator, seeded at reset, so
+        whether and when this is called does not change the rest of the episode)."""
+        if self._privileged_tick == self._tick:
+            return self.privileged
+        st, p, n = self.state, self.privileged, self.n
+        k, k2 = ACTOR_OBS_DIM, ACTOR_OBS_DIM + self._scan.shape[0]
+        np.subtract(self._proprio, _PROPRIO_OFFSET, out=p[:, 3:27])
+        p[:, 0:3] = st.projected_gravity
+        p[:, 27:39] = st.action
+        p[:, 39:44] = self._imu
+        heading = self._axes[:, 0:2] / np.hypot(self._axes[:, 0:1], self._axes[:, 1:2])
+        rot = self._yaw_rot  # rows (cos, sin), (-sin, cos): body to world for row vectors
+        rot[:, 0], rot[:, 1, 0], rot[:, 1, 1] = heading, -heading[:, 1], heading[:, 0]
+        pts = (self._scan @ rot).transpose(2, 0, 1) + st.base_pos[:, :2].T[:, :, None]
+        np.subtract(st.base_pos[:, 2:3], self.world.terrain.height_at(pts), out=p[:, k:k2])
+        if self.config.observation_noise:
+            p[:, k:k2] += self._scan_rng.uniform(-HEIGHT_SCAN_NOISE_M, HEIGHT_SCAN_NOISE_M,
+                                                 size=(n, k2 - k))
+        p[:, k2 : k2 + 4] = self._touch[:, :4]
+        p[:, k2 + 4 : k2 + 8] = st.foot_contact
+        p[:, k2 + 8] = self.friction[self.world.terrain.segment_index(st.base_pos[:, 0])]
+        p[:, k2 + 9 :] = self._static
+        self._privileged_tick = self._tick
+        return p
 
     def _done(self) -> tuple[np.ndarray, np.ndarray]:
         """(terminated, truncated): a fall ends the episode, time or leaving the map cuts it."""
         terminated = self.fallen() if self._fall_ends else np.zeros(self.n, dtype=bool)
-        pos = self.state.base_pos
-        off_map = ~self.world.terrain.contains(pos[:, 0], pos[:, 1])
+        off_map = (np.abs(self.state.base_pos[:, :2] - self._map_center) > self._map_half).any(1)
         truncated = (self.steps >= self._max_steps) | off_map
         return terminated, truncated & ~terminated
 
@@ -263,5 +274,4 @@ class QuadrupedSim:
 
     def fallen(self) -> np.ndarray:
         """Whether each robot is down now (trunk touching or flipped), whatever the task."""
-        touch = self.sensors[:, self._slices["touch"]]
-        return (touch[:, 4] > CONTACT_FORCE_N) | (self.state.projected_gravity[:, 2] > 0.0)
+        return (self._touch[:, 4] > CONTACT_FORCE_N) | (self.state.projected_gravity[:, 2] > 0.0)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -89,7 +90,7 @@ def load_course(name_or_path: str | Path) -> Course:
         raise ValueError(f"invalid course file {path}: {err}") from err
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TerrainMap:
     """The course's heights on a regular grid and where each segment starts.
 
@@ -107,11 +108,11 @@ class TerrainMap:
         """Bilinear ground height at world points ``xy`` [2, ...] (x then y), shaped ``xy[0]``;
         points off the map get the height of the nearest edge."""
         xy = np.asarray(xy, dtype=np.float64)
-        rows_cols = (xy.reshape(2, -1)[::-1] - self._origin_yx) / self.res_m
+        rows_cols = (xy.reshape(2, -1)[::-1] - self._origin_yx) * (1.0 / self.res_m)
         return map_coordinates(self.heights, rows_cols, order=1, mode="nearest").reshape(
             xy.shape[1:])
 
-    @property
+    @cached_property
     def _origin_yx(self) -> np.ndarray:
         return np.array([[self.y0_m], [self.x0_m]])
 
@@ -119,12 +120,11 @@ class TerrainMap:
         """Index of the segment under world x (before the first: 0; past the last: the last)."""
         return np.searchsorted(self.segment_x_m[1:-1], x, side="right")
 
-    def contains(self, x: np.ndarray, y: np.ndarray, margin_m: float = 0.3) -> np.ndarray:
-        """Whether world points lie on the map, ``margin_m`` away from its edges."""
+    def bounds(self, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Centre (x, y) of the map and its half extents less ``margin_m`` (m)."""
         ny, nx = self.heights.shape
-        half_x, half_y = (nx - 1) * self.res_m / 2, (ny - 1) * self.res_m / 2
-        return ((np.abs(x - (self.x0_m + half_x)) < half_x - margin_m)
-                & (np.abs(y - (self.y0_m + half_y)) < half_y - margin_m))
+        half = np.array([nx - 1, ny - 1]) * self.res_m / 2
+        return np.array([self.x0_m, self.y0_m]) + half, half - margin_m
 
 
 def build_terrain_map(course: Course, instances: list[EnvParams], seed: int,

@@ -108,8 +108,8 @@ def _add_joint(body: mujoco.MjsBody, name: str, axis: tuple, limb: str) -> None:
 # Everything the env reads after a step is a sensor, so one copy of ``sensordata`` per robot
 # gathers it. Names and sizes, in ``sensordata`` order (see ``_add_sensors``).
 SENSOR_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("joint_pos", c.NUM_JOINTS), ("joint_vel", c.NUM_JOINTS), ("torque", c.NUM_JOINTS),
-    ("base_pos", 3), ("base_rot", 9), ("base_lin_vel", 3), ("base_ang_vel", 3),
+    ("joint_pos", c.NUM_JOINTS), ("joint_vel", c.NUM_JOINTS), ("base_ang_vel", 3),
+    ("base_lin_vel", 3), ("torque", c.NUM_JOINTS), ("base_pos", 3), ("base_rot", 9),
     ("foot_pos", 3 * c.NUM_LEGS), ("foot_pos_body", 3 * c.NUM_LEGS),
     ("foot_vel", 3 * c.NUM_LEGS), ("touch", c.NUM_LEGS + 1),
 )
@@ -136,13 +136,13 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
     for kind in (s.mjSENS_JOINTPOS, s.mjSENS_JOINTVEL):
         for name in c.JOINT_NAMES:
             add(kind, obj.mjOBJ_JOINT, name)
+    add(s.mjSENS_GYRO, obj.mjOBJ_SITE, "imu")
+    add(s.mjSENS_VELOCIMETER, obj.mjOBJ_SITE, "imu")
     for name in c.JOINT_NAMES:
         add(s.mjSENS_ACTUATORFRC, obj.mjOBJ_ACTUATOR, name)
     add(s.mjSENS_FRAMEPOS, obj.mjOBJ_BODY, "trunk")
     for kind in (s.mjSENS_FRAMEXAXIS, s.mjSENS_FRAMEYAXIS, s.mjSENS_FRAMEZAXIS):
         add(kind, obj.mjOBJ_BODY, "trunk")
-    add(s.mjSENS_VELOCIMETER, obj.mjOBJ_SITE, "imu")
-    add(s.mjSENS_GYRO, obj.mjOBJ_SITE, "imu")
     for leg in c.LEGS:
         add(s.mjSENS_FRAMEPOS, obj.mjOBJ_SITE, f"{leg}_foot")
     for leg in c.LEGS:

@@ -56,6 +56,10 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     spec.compiler.degree = False  # joint ranges are given in rad
     spec.option.timestep = PHYSICS_DT_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Elliptic friction cones with a high impedance ratio keep stance feet from creeping
+    # (with the default pyramidal cones the standing A1 splays 1 cm in 10 s); same cost.
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 100.0
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.map.znear = 0.001  # relative to the model extent: keeps the ground under the
