@@ -92,6 +92,11 @@ class QuadrupedSim:
         self.obs = np.zeros((n, ACTOR_OBS_DIM))
         self.privileged = np.zeros((n, PRIVILEGED_OBS_DIM))
         self.state = self._bind_state()
+        self._targets = np.zeros((n, c.NUM_JOINTS))
+        # Per robot: (model, data, its ctrl, its sensordata, its target row, its sensor row);
+        # MuJoCo's arrays are fixed for the life of an MjData, so the views are taken once.
+        self._robots = [(mdl, d, d.ctrl, d.sensordata, self._targets[i], self.sensors[i])
+                        for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True))]
 
         sl = sensor_slices()
         self._axes = self.sensors[:, sl["base_rot"]]  # trunk x, y, z axes in the world frame
@@ -129,8 +134,10 @@ class QuadrupedSim:
         return st
 
     # ------------------------------------------------------------------ reset
-    def reset(self, ids: np.ndarray, rng: np.random.Generator, init_pose: str | None = None) -> None:
-        """Reset robots ``ids``: draw their randomisation, place them at the spawn point.
+    def reset(self, ids: np.ndarray, rng: np.random.Generator, init_pose: str | None = None,
+              spawn_x_m: float | None = None) -> None:
+        """Reset robots ``ids``: draw their randomisation, place them at the spawn point
+        (or at ``spawn_x_m`` along the course).
 
         ``init_pose`` is "stand", "lie" (belly, side or back at random) or one of
         ``LIE_POSES``; by default the task's.
@@ -143,7 +150,7 @@ class QuadrupedSim:
             self._apply_randomization(i, rand)
             d, mdl = self.datas[i], self.models[i]
             mujoco.mj_resetData(mdl, d)
-            d.qpos[:3] = self.world.spawn_pos()
+            d.qpos[:3] = self.world.spawn_pos(spawn_x_m)
             if pose == "stand":
                 d.qpos[7:] = c.DEFAULT_JOINT_POS
                 if self.config.domain_randomization:
@@ -185,16 +192,17 @@ class QuadrupedSim:
         ``{name: [N]}`` already scaled by weight and dt).
         """
         st = self.state
-        a = np.asarray(actions, dtype=np.float64).reshape(self.n, c.NUM_JOINTS)
         self.actions[:, 1:] = self.actions[:, :-1]
-        np.clip(a, -ACTION_CLIP, ACTION_CLIP, out=self.actions[:, 0])
-        targets = c.DEFAULT_JOINT_POS + c.ACTION_SCALE * st.action
+        np.clip(np.reshape(actions, (self.n, c.NUM_JOINTS)), -ACTION_CLIP, ACTION_CLIP,
+                out=self.actions[:, 0])
+        np.multiply(st.action, c.ACTION_SCALE, out=self._targets)
+        self._targets += c.DEFAULT_JOINT_POS
         st.prev_joint_vel[:] = st.joint_vel
         self.prev_contact[:] = st.foot_contact
-        for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True)):
-            d.ctrl[:] = targets[i]
+        for mdl, d, ctrl, sensordata, target, row in self._robots:
+            ctrl[:] = target
             mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
-            self.sensors[i] = d.sensordata
+            row[:] = sensordata
         self.steps += 1
         self._update(rng)
         terms = {name: REWARD_TERMS[name](st, self.task) * scale

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from sim.tasks import Task
 
 TRACKING_SIGMA = 0.25  # the 0.25 in every exp(-x / 0.25) of the table
+_INV_SIGMA = -1.0 / TRACKING_SIGMA
 
 
 def _sq(x: np.ndarray) -> np.ndarray:
@@ -40,13 +41,12 @@ RewardTerm = Callable[[SimState, "Task"], np.ndarray]
 
 def lin_vel_tracking(s: SimState, task: Task) -> np.ndarray:
     """LVT = exp(-||v_xy - v_xy^cmd||^2 / 0.25)."""
-    err = _sq(s.base_lin_vel[:, :2] - s.command[:, :2])
-    return np.exp(-err / TRACKING_SIGMA)
+    return np.exp(_sq(s.base_lin_vel[:, :2] - s.command[:, :2]) * _INV_SIGMA)
 
 
 def ang_vel_tracking(s: SimState, task: Task) -> np.ndarray:
     """AVT = exp(-(w_yaw - w_yaw^cmd)^2 / 0.25)."""
-    return np.exp(-np.square(s.base_ang_vel[:, 2] - s.command[:, 5]) / TRACKING_SIGMA)
+    return np.exp(np.square(s.base_ang_vel[:, 2] - s.command[:, 5]) * _INV_SIGMA)
 
 
 def torques(s: SimState, task: Task) -> np.ndarray:

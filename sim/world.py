@@ -38,9 +38,9 @@ class World:
     def spawn_xy(self) -> np.ndarray:
         return np.array([self.course.spawn_x_m, 0.0])
 
-    def spawn_pos(self) -> np.ndarray:
-        """Trunk position at reset."""
-        return spawn_position(self.course, self.terrain)
+    def spawn_pos(self, x_m: float | None = None) -> np.ndarray:
+        """Trunk position at reset: at ``x_m`` (default: the course's spawn point) on y = 0."""
+        return spawn_position(self.course, self.terrain, x_m)
 
     def segment_params(self, x: float) -> EnvParams:
         """The instance of the segment under world x."""
@@ -61,7 +61,8 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 100.0
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
     spec.visual.map.znear = 0.001  # relative to the model extent: keeps the ground under the
     # first-person camera from being clipped
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
@@ -69,7 +70,7 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
                      rgb1=[0.55, 0.7, 0.9], rgb2=[0.95, 0.95, 1.0], width=256, height=256)
     spec.worldbody.add_light(name="sun", pos=[0, 0, 10], dir=[0.3, 0.2, -1.0],
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                             diffuse=[0.7, 0.7, 0.7], castshadow=True)
+                             diffuse=[0.55, 0.55, 0.55], castshadow=True)
     for k, params in enumerate(instances):
         _add_segment(spec, terrain, k, params)
     trunk = add_a1(spec, tuple(spawn_position(course, terrain)))
@@ -82,9 +83,9 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     return World(spec.compile(), course, instances, terrain, seed)
 
 
-def spawn_position(course: Course, terrain: TerrainMap) -> np.ndarray:
-    """The spawn point, ``SPAWN_HEIGHT_M`` above the ground there."""
-    x = course.spawn_x_m
+def spawn_position(course: Course, terrain: TerrainMap, x_m: float | None = None) -> np.ndarray:
+    """The spawn point (or ``x_m`` on the centre line), ``SPAWN_HEIGHT_M`` above the ground."""
+    x = course.spawn_x_m if x_m is None else x_m
     return np.array([x, 0.0, float(terrain.height_at(np.array([x, 0.0]))) + SPAWN_HEIGHT_M])
 
 

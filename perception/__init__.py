@@ -1,0 +1,2 @@
+"""Perception: camera frames to environment queries (multimodal LLM clients, answer parsing,
+an offline estimator that needs no network)."""
