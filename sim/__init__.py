@@ -7,5 +7,14 @@ from sim.tasks import TASKS, Task, get_task
 from sim.terrain import ENV_CLASSES, EnvParams, get_env_class
 from sim.vec_env import BatchedQuadrupedEnv
 
-__all__ = ["BatchedQuadrupedEnv", "ENV_CLASSES", "EnvParams", "QuadrupedEnv", "SimConfig",
-           "TASKS", "Task", "get_env_class", "get_task"]
+__all__ = [
+           "ENV_CLASSES",
+           "TASKS",
+           "BatchedQuadrupedEnv",
+           "EnvParams",
+           "QuadrupedEnv",
+           "SimConfig",
+           "Task",
+           "get_env_class",
+           "get_task",
+]

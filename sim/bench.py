@@ -22,8 +22,8 @@ import torch
 
 from sim import constants as c
 from sim.core import SimConfig
-from sim.gaits import open_loop_trot
 from sim.env import QuadrupedEnv
+from sim.gaits import open_loop_trot
 from sim.vec_env import BatchedQuadrupedEnv
 
 BENCH_CONFIG = SimConfig(pushes=False)  # pushes would make the bare replay diverge

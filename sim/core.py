@@ -31,8 +31,8 @@ from sim.randomization import (
     push_velocity,
 )
 from sim.rewards import REWARD_TERMS
-from sim.state import SimState
 from sim.robot import sensor_slices
+from sim.state import SimState
 from sim.tasks import Task
 from sim.world import World
 
@@ -64,7 +64,7 @@ class SimConfig:
 
     @property
     def max_steps(self) -> int:
-        return int(round(self.episode_length_s / c.POLICY_DT_S))
+        return round(self.episode_length_s / c.POLICY_DT_S)
 
 
 class QuadrupedSim:
@@ -118,7 +118,7 @@ class QuadrupedSim:
         self._scales_dt = {k: v * c.POLICY_DT_S for k, v in task.reward_scales.items()}
         self._fall_ends = config.terminate_on_fall and not task.lying_allowed
         self._max_steps = config.max_steps
-        self._push_every = max(int(round(config.push_interval_s / c.POLICY_DT_S)), 1)
+        self._push_every = max(round(config.push_interval_s / c.POLICY_DT_S), 1)
 
     def _bind_state(self) -> SimState:
         """A SimState whose arrays are views of the sim's buffers, bound once."""

@@ -132,16 +132,16 @@ def build_terrain_map(course: Course, instances: list[EnvParams], seed: int,
     """Heights of every segment on one grid; each segment starts at the height where the
     previous one ended (its median height on the shared column)."""
     edges = np.concatenate([[0.0], np.cumsum([s.length_m for s in course.segments])])
-    nx = int(round(edges[-1] / res_m)) + 1
-    ny = int(round(course.width_m / res_m)) + 1
+    nx = round(edges[-1] / res_m) + 1
+    ny = round(course.width_m / res_m) + 1
     xs = np.arange(nx) * res_m
     ys = -course.width_m / 2 + np.arange(ny) * res_m
     heights = np.zeros((ny, nx))
     cols: list[tuple[int, int]] = []
     z0 = 0.0
     for k, params in enumerate(instances):
-        i0 = int(round(edges[k] / res_m))
-        i1 = int(round(edges[k + 1] / res_m))
+        i0 = round(edges[k] / res_m)
+        i1 = round(edges[k + 1] / res_m)
         seg = height_map(params, xs[i0 : i1 + 1], ys, seed=seed * 1000 + k) + z0
         heights[:, i0 : i1 + 1] = seg
         z0 = float(np.median(seg[:, -1]))

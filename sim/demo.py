@@ -31,8 +31,8 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
     env = QuadrupedEnv(render_mode="rgb_array", width=640, height=360)
     env.reset(seed=seed, options={"course": "default"})
     course, terrain = env.world.course, env.world.terrain
-    per_segment = max(int(round(seconds / len(course.segments) / c.POLICY_DT_S)), 1)
-    frame_every = int(round(1.0 / (VIDEO_FPS * c.POLICY_DT_S)))
+    per_segment = max(round(seconds / len(course.segments) / c.POLICY_DT_S), 1)
+    frame_every = round(1.0 / (VIDEO_FPS * c.POLICY_DT_S))
     stops = []
     with VideoWriter(Path(out) / "demo.mp4", VIDEO_FPS) as video:
         for k in track(range(len(course.segments)), description="course tour"):

@@ -21,7 +21,7 @@ and, when the env is made with ``privileged=True``, the critic's privileged obse
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import mujoco
@@ -52,7 +52,7 @@ def as_task(task: Task | str) -> Task:
 class QuadrupedEnv(gym.Env):
     """One A1 doing one of the 31 tasks on a terrain instance or a course."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, env: EnvParams | dict | str = ANCHOR_ENV, task: Task | str = DEFAULT_TASK,
                  config: SimConfig = SimConfig(), privileged: bool = False,

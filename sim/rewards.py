@@ -156,7 +156,8 @@ def jump_body_height(s: SimState, task: Task) -> np.ndarray:
 def lie_position(s: SimState, task: Task) -> np.ndarray:
     """LP = exp(-sum_j |q_j - q_lie,j| / 0.25) if |roll| <= 0.3 else 0."""
     dist = np.abs(s.joint_pos - LIE_JOINT_POS).sum(1)
-    return np.where(np.abs(roll_pitch(s.projected_gravity)[:, 0]) <= 0.3, np.exp(-dist / TRACKING_SIGMA), 0.0)
+    level = np.abs(roll_pitch(s.projected_gravity)[:, 0]) <= 0.3
+    return np.where(level, np.exp(-dist / TRACKING_SIGMA), 0.0)
 
 
 def base_uprightness(s: SimState, task: Task) -> np.ndarray:
@@ -189,7 +190,7 @@ def feet_distance(s: SimState, task: Task) -> np.ndarray:
 
 
 def leg_phase_offsets(theta: tuple[float, float, float]) -> np.ndarray:
-    """Per-leg gait phase offsets (FL, FR, RL, RR) from walk-these-ways' theta = (phase, offset, bound).
+    """Per-leg phase offsets (FL, FR, RL, RR) from walk-these-ways' theta = (phase, offset, bound).
 
     Trot (0.5, 0, 0) -> (0.5, 0, 0, 0.5); pace (0, 0, 0.5) -> (0.5, 0, 0.5, 0);
     bound (0, 0.5, 0) -> (0.5, 0.5, 0, 0) (Margolis & Agrawal 2023, the paper's ref. 66).

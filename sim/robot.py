@@ -21,7 +21,7 @@ EGO_CAMERA_X_M = 0.24  # ahead of the front hips, so they stay out of view
 
 
 def look_quat(forward: np.ndarray, up_hint: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
-    """Quaternion of a MuJoCo camera (looking along its -z, image up +y) that looks along ``forward``."""
+    """Quaternion of a MuJoCo camera (it looks along its -z, image up +y) looking ``forward``."""
     z = -np.asarray(forward, dtype=np.float64)
     z /= np.linalg.norm(z)
     x = np.cross(up_hint, z)

@@ -39,7 +39,6 @@ class SimState:
     start_pos: np.ndarray  # [N, 3] trunk position at reset
     step_count: np.ndarray  # [N] policy steps since reset (int)
 
-    @classmethod
     def joint_acc(self) -> np.ndarray:
         """[N, 12] joint acceleration, the finite difference over one policy step (rad/s^2)."""
         return (self.joint_vel - self.prev_joint_vel) / POLICY_DT_S

@@ -125,4 +125,4 @@ def get_task(name: str) -> Task:
     for task in _TASKS:
         if task.name.lower() == name.strip().lower():
             return task
-    raise KeyError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
+    raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")

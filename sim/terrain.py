@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Literal
 
 import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
+from scipy.ndimage import grey_dilation
 
 Surface = Literal["flat", "stairs", "noise", "pebbles", "blocks"]
 Range = tuple[float, float]
@@ -107,7 +108,7 @@ def get_env_class(name: str) -> EnvClass:
     for cls in _CLASSES:
         if cls.name.replace(" ", "").lower() == key:
             return cls
-    raise KeyError(f"unknown environment class {name!r}; known: {', '.join(ENV_CLASSES)}")
+    raise ValueError(f"unknown environment class {name!r}; known: {', '.join(ENV_CLASSES)}")
 
 
 class EnvParams(BaseModel):
@@ -193,24 +194,31 @@ def height_map(params: EnvParams, xs_m: np.ndarray, ys_m: np.ndarray, seed: int)
 
 def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: EnvParams,
                seed: int) -> np.ndarray:
-    """Zero-centred roughness pattern with peak-to-peak 1 on a grid of spacing ``res_m``."""
+    """Roughness pattern in [-0.5, 0.5] (peak-to-peak 1, locally as well as over the map) on a
+    grid of spacing ``res_m``.
+
+    * noise: Gaussian-filtered white noise scaled to +-2 standard deviations and clipped there
+      (the clipped 5 % are flat tops);
+    * pebbles: domes of height U[0.5, 1] and radius up to ``feature_size_m`` on flat ground;
+    * blocks: square blocks of side ``feature_size_m`` with heights U[0, 1].
+    """
     rng = np.random.default_rng(seed)
-    feature_cells = max(params.resolved_class.feature_size_m / res_m, 1.0)
+    cells = max(params.resolved_class.feature_size_m / res_m, 1.0)
     if surface == "blocks":
-        cells = int(round(feature_cells))
-        coarse = rng.uniform(size=(shape[0] // cells + 1, shape[1] // cells + 1))
-        pattern = np.kron(coarse, np.ones((cells, cells)))[: shape[0], : shape[1]]
-    elif surface == "pebbles":
-        impulses = (rng.uniform(size=shape) < 0.25 / feature_cells**2) * rng.uniform(
-            0.5, 1.0, size=shape)
-        pattern = cv2.GaussianBlur(impulses, (0, 0), sigmaX=feature_cells / 2)
-    else:
-        pattern = cv2.GaussianBlur(rng.standard_normal(shape), (0, 0), sigmaX=feature_cells)
-    lo, hi = pattern.min(), pattern.max()
-    return (pattern - lo) / max(hi - lo, 1e-12) - 0.5
+        n = round(cells)
+        coarse = rng.uniform(size=(shape[0] // n + 1, shape[1] // n + 1))
+        return np.kron(coarse, np.ones((n, n)))[: shape[0], : shape[1]] - 0.5
+    if surface == "pebbles":
+        tops = np.where(rng.uniform(size=shape) < 0.25 / cells**2,
+                        rng.uniform(0.5, 1.0, size=shape), 0.0)
+        r = np.arange(-round(cells), round(cells) + 1)
+        dome = -np.add.outer(r**2, r**2) / cells**2  # 0 at the centre, -1 at the radius
+        return np.maximum(grey_dilation(tops, structure=dome), 0.0) - 0.5
+    noise = cv2.GaussianBlur(rng.standard_normal(shape), (0, 0), sigmaX=cells)
+    return np.clip((noise - noise.mean()) / (4.0 * noise.std()), -0.5, 0.5)
 
 
-@lru_cache(maxsize=None)
+@cache
 def texture_rgb(class_name: str, size: int = 256) -> np.ndarray:
     """The class's procedural texture, [size, size, 3] uint8, deterministic per class."""
     cls = get_env_class(class_name)

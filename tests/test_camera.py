@@ -1,0 +1,70 @@
+"""Cameras and video: class looks tell the terrains apart, depth is metric, mp4s are readable."""
+
+import itertools
+
+import cv2
+import numpy as np
+import pytest
+
+from sim.cameras import gallery, render_ego
+from sim.terrain import ENV_CLASSES, get_env_class
+from sim.video import VideoWriter
+
+
+@pytest.fixture(scope="module")
+def ego_frames() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    return {name: render_ego(cls.midpoint(), width=96, height=72)
+            for name, cls in ENV_CLASSES.items()}
+
+
+def test_frames_of_different_classes_differ(ego_frames):
+    means = {name: rgb.reshape(-1, 3).mean(axis=0) for name, (rgb, _) in ego_frames.items()}
+    distances = {(a, b): float(np.linalg.norm(means[a] - means[b]))
+                 for a, b in itertools.combinations(means, 2)}
+    closest = min(distances, key=distances.get)
+    assert distances[closest] > 5.0, f"{closest} look alike: {distances[closest]:.1f}"
+
+
+def test_depth_sees_the_ground_ahead_in_metres(ego_frames):
+    _, depth = ego_frames["Indoor Floor"]
+    assert depth.shape == (72, 96) and np.isfinite(depth).all()
+    # The bottom row looks 1.21 rad below the horizon from about 0.28 m up: 0.3 m away.
+    assert depth[-1].mean() == pytest.approx(0.28 / np.sin(1.21), rel=0.25)
+    assert depth[0].mean() > 2 * depth[-1].mean()  # the top row looks further out
+
+
+def test_stairs_up_look_nearer_than_stairs_down(ego_frames):
+    up, down = ego_frames["UpStairs"][1], ego_frames["DownStairs"][1]
+    assert np.median(up[:36]) < np.median(down[:36])
+
+
+def test_ego_frames_are_seeded():
+    a = render_ego(get_env_class("Grassland").midpoint(), seed=1, width=64, height=48)[0]
+    b = render_ego(get_env_class("Grassland").midpoint(), seed=1, width=64, height=48)[0]
+    np.testing.assert_array_equal(a, b)
+
+
+def test_gallery_tiles_and_labels():
+    frames = {str(k): np.full((20, 30, 3), 10 * k, dtype=np.uint8) for k in range(5)}
+    grid = gallery(frames, columns=4)
+    assert grid.shape == (40, 120, 3)
+
+
+def test_video_writer_round_trip(tmp_path):
+    path = tmp_path / "clip.mp4"
+    with VideoWriter(path, fps=10) as video:
+        for k in range(12):
+            video.write(np.full((64, 80, 3), 20 * k, dtype=np.uint8))
+    cap = cv2.VideoCapture(str(path))
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    assert count == 12 and video.frames == 12
+
+
+def test_video_writer_leaves_nothing_when_interrupted(tmp_path):
+    path = tmp_path / "broken.mp4"
+    with pytest.raises(RuntimeError), VideoWriter(path, fps=10) as video:
+        video.write(np.zeros((32, 32, 3), dtype=np.uint8))
+        raise RuntimeError("crash mid-recording")
+    assert list(tmp_path.iterdir()) == []
