@@ -8,6 +8,7 @@ started from is restored for the bare loop, which only sets ``ctrl`` and calls
 ``mj_step(model, data, nstep=4)``. The ratio is env time over bare time per policy step, for
 the single gymnasium env and, per env, for the batched form. The robot standing still is
 reported too: its physics is the cheapest there is, so it is the worst case for the ratio.
+Each figure is the best of a few runs, as timing is.
 """
 
 from __future__ import annotations
@@ -81,12 +82,19 @@ def bench_batched(actions: np.ndarray, n: int) -> tuple[float, float]:
     return elapsed, _bare(pairs, states, actions)
 
 
-def run(steps: int = 450, envs: int = 64) -> dict[str, float]:
-    """The benchmark's figures (steps below one 10 s episode, so no env resets)."""
+def best_of(repeats: int, measure, *args) -> tuple[float, float]:
+    """The fastest of ``repeats`` runs of ``measure`` (least disturbed by other processes)."""
+    runs = [measure(*args) for _ in range(repeats)]
+    return min(r[0] for r in runs), min(r[1] for r in runs)
+
+
+def run(steps: int = 450, envs: int = 64, repeats: int = 3) -> dict[str, float]:
+    """The benchmark's figures (steps below one 10 s episode, so no env resets), each the best
+    of ``repeats`` runs."""
     trot = open_loop_trot(steps)
-    env_s, bare_s = bench_single(trot)
-    still_env_s, still_bare_s = bench_single(np.zeros_like(trot))
-    batch_env_s, batch_bare_s = bench_batched(trot, envs)
+    env_s, bare_s = best_of(repeats, bench_single, trot)
+    still_env_s, still_bare_s = best_of(repeats, bench_single, np.zeros_like(trot))
+    batch_env_s, batch_bare_s = best_of(repeats, bench_batched, trot, envs)
     return {
         "env_steps_per_s": steps / env_s,
         "physics_steps_per_s": steps / bare_s,
@@ -103,9 +111,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=450, help="policy steps (< 500)")
     parser.add_argument("--envs", type=int, default=64, help="batched env count")
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
-    figures = run(args.steps, args.envs)
+    figures = run(args.steps, args.envs, args.repeats)
     if args.json:
         print(json.dumps(figures))
         return

@@ -108,6 +108,8 @@ class QuadrupedSim:
         self._xy_cols = np.array([[sl["base_pos"].start, *range(foot, foot + 12, 3)],
                                   [sl["base_pos"].start + 1, *range(foot + 1, foot + 12, 3)]])
         self._scan = np.stack(np.meshgrid(SCAN_X_M, SCAN_Y_M, indexing="ij"), -1).reshape(-1, 2)
+        self._xy = np.zeros((2, n, 1 + c.NUM_LEGS))  # x, y of the trunk and the feet
+        self._ground = np.zeros((n, 1 + c.NUM_LEGS))
         self._yaw_rot = np.zeros((n, 2, 2))
         self._noise = np.zeros((n, ACTOR_OBS_DIM))
         self._privileged_tick = -1  # self._tick when ``privileged`` was last filled
@@ -193,8 +195,9 @@ class QuadrupedSim:
         """
         st = self.state
         self.actions[:, 1:] = self.actions[:, :-1]
-        np.clip(np.reshape(actions, (self.n, c.NUM_JOINTS)), -ACTION_CLIP, ACTION_CLIP,
-                out=self.actions[:, 0])
+        a_t = self.actions[:, 0]
+        np.minimum(np.reshape(actions, (self.n, c.NUM_JOINTS)), ACTION_CLIP, out=a_t)
+        np.maximum(a_t, -ACTION_CLIP, out=a_t)
         np.multiply(st.action, c.ACTION_SCALE, out=self._targets)
         self._targets += c.DEFAULT_JOINT_POS
         st.prev_joint_vel[:] = st.joint_vel
@@ -219,7 +222,8 @@ class QuadrupedSim:
         st = self.state
         self._tick += 1
         np.negative(self._axes[:, 2::3], out=st.projected_gravity)  # -R[2, :]
-        ground = self.world.terrain.height_at(self.sensors[:, self._xy_cols].transpose(1, 0, 2))
+        self._xy[:] = self.sensors[:, self._xy_cols].transpose(1, 0, 2)
+        ground = self.world.terrain.height_at(self._xy, out=self._ground)
         np.subtract(st.base_pos[:, 2], ground[:, 0], out=st.base_height)
         np.subtract(self._foot_pos[:, :, 2], ground[:, 1:], out=st.foot_height)
 

@@ -104,13 +104,16 @@ class TerrainMap:
     segment_x_m: np.ndarray  # [n_segments + 1] segment edges along x
     segment_cols: tuple[tuple[int, int], ...]  # inclusive column range of each segment
 
-    def height_at(self, xy: np.ndarray) -> np.ndarray:
-        """Bilinear ground height at world points ``xy`` [2, ...] (x then y), shaped ``xy[0]``;
-        points off the map get the height of the nearest edge."""
+    def height_at(self, xy: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Bilinear ground height at world points ``xy`` [2, ...] (x then y), shaped ``xy[0]``
+        (written into ``out`` when given, a contiguous array of that shape); points off the
+        map get the height of the nearest edge."""
         xy = np.asarray(xy, dtype=np.float64)
+        out = np.empty(xy.shape[1:]) if out is None else out
         rows_cols = (xy.reshape(2, -1)[::-1] - self._origin_yx) * (1.0 / self.res_m)
-        return map_coordinates(self.heights, rows_cols, order=1, mode="nearest").reshape(
-            xy.shape[1:])
+        map_coordinates(self.heights, rows_cols, output=out.reshape(-1), order=1,
+                        mode="nearest")
+        return out
 
     @cached_property
     def _origin_yx(self) -> np.ndarray:

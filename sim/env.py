@@ -14,8 +14,7 @@
 * ``spawn_x_m``: where along the course to start (default: the course's spawn point).
 
 The world is rebuilt only when the terrain changes. ``info`` carries the per-term rewards,
-the CoM velocity (body-frame linear and angular), the foot contacts, the segment's class
-and, when the env is made with ``privileged=True``, the critic's privileged observation
+the CoM velocity (body-frame linear and angular), the foot contacts and, when the env is made with ``privileged=True``, the critic's privileged observation
 (computing it costs about as much as the rest of the observation, so a plain rollout skips it).
 """
 
@@ -139,7 +138,6 @@ class QuadrupedEnv(gym.Env):
             "base_lin_vel": st.base_lin_vel[0].copy(),
             "base_ang_vel": st.base_ang_vel[0].copy(),
             "foot_contact": st.foot_contact[0].copy(),
-            "segment": int(self.world.terrain.segment_index(st.base_pos[0, 0])),
         }
         if self.privileged:
             info["privileged_obs"] = self.sim.privileged_obs()[0].astype(np.float32)
