@@ -14,8 +14,9 @@
 * ``spawn_x_m``: where along the course to start (default: the course's spawn point).
 
 The world is rebuilt only when the terrain changes. ``info`` carries the per-term rewards,
-the CoM velocity (body-frame linear and angular), the foot contacts and, when the env is made with ``privileged=True``, the critic's privileged observation
-(computing it costs about as much as the rest of the observation, so a plain rollout skips it).
+the CoM velocity (body-frame linear and angular), the foot contacts and, when the env is made
+with ``privileged=True``, the critic's privileged observation (computing it costs about as
+much as the rest of the observation, so a plain rollout skips it).
 """
 
 from __future__ import annotations
