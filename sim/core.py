@@ -207,6 +207,7 @@ class QuadrupedSim:
             mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
             row[:] = sensordata
         self.steps += 1
+        self.air_time += c.POLICY_DT_S
         self._update(rng)
         terms = {name: REWARD_TERMS[name](st, self.task) * scale
                  for name, scale in self._scales_dt.items()}
@@ -230,7 +231,6 @@ class QuadrupedSim:
         contact = st.foot_contact
         np.greater(self._touch[:, :4], CONTACT_FORCE_N, out=contact)
         np.greater(contact, self.prev_contact, out=st.foot_first_contact)
-        self.air_time += c.POLICY_DT_S
         st.foot_air_time[:] = self.air_time
         self.air_time[contact] = 0.0
 

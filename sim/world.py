@@ -22,6 +22,7 @@ ROBOT_GROUP = 1
 CHASE_CAMERA = "chase"
 CHASE_OFFSET_M = np.array([-1.0, -1.9, 0.9])
 TEXTURE_METRES = 2.0  # one texture tile covers this many metres
+SPAWN_FOOTPRINT_M = (np.linspace(-0.3, 0.3, 13), np.linspace(-0.2, 0.2, 9))  # x, y offsets
 
 
 @dataclass
@@ -84,9 +85,12 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
 
 
 def spawn_position(course: Course, terrain: TerrainMap, x_m: float | None = None) -> np.ndarray:
-    """The spawn point (or ``x_m`` on the centre line), ``SPAWN_HEIGHT_M`` above the ground."""
+    """The spawn point (or ``x_m`` on the centre line), ``SPAWN_HEIGHT_M`` above the highest
+    ground under the robot's footprint, so no foot starts inside a bump or a step."""
     x = course.spawn_x_m if x_m is None else x_m
-    return np.array([x, 0.0, float(terrain.height_at(np.array([x, 0.0]))) + SPAWN_HEIGHT_M])
+    fx, fy = np.meshgrid(x + SPAWN_FOOTPRINT_M[0], SPAWN_FOOTPRINT_M[1])
+    ground = float(terrain.height_at(np.stack([fx, fy])).max())
+    return np.array([x, 0.0, ground + SPAWN_HEIGHT_M])
 
 
 def _add_segment(spec: mujoco.MjSpec, terrain: TerrainMap, k: int, params: EnvParams) -> None:
