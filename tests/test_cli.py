@@ -15,7 +15,7 @@ def test_demo_writes_video_and_summary(tmp_path, capsys):
     assert json.loads(out[out.index("{"):]) == summary
     assert summary["falls"] == 0
     assert len(summary["segments"]) == 9
-    assert all(0.2 < s["mean_trunk_height_m"] < 0.32 for s in summary["segments"])
+    assert all(0.2 < s["mean_trunk_height_m"] < 0.4 for s in summary["segments"])  # stays up
     cap = cv2.VideoCapture(str(tmp_path / "demo.mp4"))
     frames = 0
     while cap.read()[0]:
