@@ -48,7 +48,6 @@ THIGH_INERTIA = (0.0055, 0.0051, 0.0014)
 CALF_MASS_KG = 0.226
 CALF_COM_M = (0.0064, 0.0, -0.1074)
 CALF_INERTIA = (0.0030, 0.0030, 0.00003)
-TOTAL_MASS_KG = TRUNK_MASS_KG + NUM_LEGS * (HIP_MASS_KG + THIGH_MASS_KG + CALF_MASS_KG)
 
 # --- passive joint properties (typical MuJoCo values, reference table) ---
 JOINT_DAMPING = 1.0  # N m s / rad
@@ -72,3 +71,8 @@ DEFAULT_JOINT_POS = np.array(
 LIE_JOINT_POS = np.tile(np.array([0.0, 1.56, -2.7]), NUM_LEGS)
 NOMINAL_BASE_HEIGHT_M = 0.25  # h_target of the tasks that do not give one ("Others" row)
 SPAWN_HEIGHT_M = 0.30  # trunk height above the ground at reset
+
+# Actions whose targets reach the joint limits: target = default + ACTION_SCALE * action.
+JOINT_LIMITS_RAD = np.array([JOINT_RANGE_RAD[j] for _ in LEGS for j in LEG_JOINTS])  # [12, 2]
+ACTION_LOW = (JOINT_LIMITS_RAD[:, 0] - DEFAULT_JOINT_POS) / ACTION_SCALE
+ACTION_HIGH = (JOINT_LIMITS_RAD[:, 1] - DEFAULT_JOINT_POS) / ACTION_SCALE

@@ -9,9 +9,14 @@ Actor observation (44, DESIGN.md "Observations"), in SI units:
 ``[projected gravity (3), q - q_default (12), qd (12), previous action (12),
 base angular velocity (3), base linear velocity xy (2)]``.
 Privileged observation (computed on demand, :meth:`QuadrupedSim.privileged_obs`): the
-noise-free actor observation, then the height of the trunk above
-each point of a body-yaw-aligned scan grid (``SCAN_X_M`` x ``SCAN_Y_M``), foot contact forces
-(4, N) and states (4), ground friction, payload (kg), Kp and Kd factors (12 each).
+noise-free actor observation, then the height of the trunk above each point of a
+body-yaw-aligned scan grid (``SCAN_X_M`` x ``SCAN_Y_M``), foot contact forces (4, N) and
+states (4), ground friction, payload (kg), Kp and Kd factors (12 each).
+
+Everything is read from MuJoCo sensors, which ``mj_step`` evaluates before it integrates:
+observations and rewards describe the state at the start of the policy step's last 5 ms
+physics step, a one-physics-step sensor latency (the A1's encoders and IMU lag a few ms too).
+"Base" velocities are the trunk frame's, which the paper calls the CoM velocity.
 """
 
 from __future__ import annotations
@@ -41,7 +46,6 @@ SCAN_Y_M = np.linspace(-0.3, 0.3, 7)
 ACTOR_OBS_DIM = 3 + 3 * c.NUM_JOINTS + 3 + 2
 PRIVILEGED_OBS_DIM = ACTOR_OBS_DIM + SCAN_X_M.size * SCAN_Y_M.size + 8 + 2 + 2 * c.NUM_JOINTS
 CONTACT_FORCE_N = 1.0  # a touch sensor above this counts as contact
-ACTION_CLIP = 100.0
 LIE_POSES = ("belly", "side", "back")
 _ACTOR_NOISE = np.concatenate([
     np.full(3, OBS_NOISE["projected_gravity"]), np.full(12, OBS_NOISE["joint_pos"]),
@@ -71,7 +75,8 @@ class QuadrupedSim:
     """N robots doing one task on one world. Arrays are [N, ...].
 
     ``state`` (a :class:`SimState`) and ``obs``/``privileged`` are buffers that every step
-    overwrites in place: copy what must outlive a step.
+    overwrites in place: copy what must outlive a step. ``state.command`` starts as the task's
+    command and may be changed between steps (:meth:`set_command`).
     """
 
     def __init__(self, world: World, task: Task, n: int = 1, config: SimConfig = SimConfig()):
@@ -81,8 +86,7 @@ class QuadrupedSim:
         self._trunk_body = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
         self._nominal_mass = float(world.model.body_mass[self._trunk_body])
         self.friction = np.array([p.friction for p in world.instances])
-        self.randomization = [Randomization.nominal() for _ in range(n)]
-        self._static = np.zeros((n, 1 + 2 * c.NUM_JOINTS))  # payload, Kp and Kd factors
+        self.dr_values = np.zeros((n, 1 + 2 * c.NUM_JOINTS))  # payload kg, Kp, Kd factors
 
         self.sensors = np.zeros((n, world.model.nsensordata))
         self.actions = np.zeros((n, 3, c.NUM_JOINTS))  # a_t, a_{t-1}, a_{t-2}
@@ -92,6 +96,7 @@ class QuadrupedSim:
         self.obs = np.zeros((n, ACTOR_OBS_DIM))
         self.privileged = np.zeros((n, PRIVILEGED_OBS_DIM))
         self.state = self._bind_state()
+        self.state.command[:] = task.command
         self._targets = np.zeros((n, c.NUM_JOINTS))
         # Per robot: (model, data, its ctrl, its sensordata, its target row, its sensor row);
         # MuJoCo's arrays are fixed for the life of an MjData, so the views are taken once.
@@ -99,6 +104,8 @@ class QuadrupedSim:
                         for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True))]
 
         sl = sensor_slices()
+        assert sl["joint_pos"].stop == sl["joint_vel"].start, "joint blocks must be adjacent"
+        assert sl["base_ang_vel"].stop == sl["base_lin_vel"].start, "IMU blocks must be adjacent"
         self._axes = self.sensors[:, sl["base_rot"]]  # trunk x, y, z axes in the world frame
         self._touch = self.sensors[:, sl["touch"]]
         self._foot_pos = self.sensors[:, sl["foot_pos"]].reshape(n, c.NUM_LEGS, 3)
@@ -114,7 +121,7 @@ class QuadrupedSim:
         self._noise = np.zeros((n, ACTOR_OBS_DIM))
         self._privileged_tick = -1  # self._tick when ``privileged`` was last filled
         self._tick = 0  # counts steps and resets, to know when ``privileged`` is stale
-        self._scan_rng = np.random.default_rng()
+        self._scan_rng = np.random.default_rng(0)  # reseeded from the caller's rng at reset
         self._map_center, self._map_half = world.terrain.bounds(margin_m=0.3)
         self._obs_noise_width = 2.0 * _ACTOR_NOISE * task.noise_scale
         self._scales_dt = {k: v * c.POLICY_DT_S for k, v in task.reward_scales.items()}
@@ -135,14 +142,19 @@ class QuadrupedSim:
         st.step_count = self.steps
         return st
 
+    def set_command(self, ids: np.ndarray, command: np.ndarray) -> None:
+        """Set the (vx, vy, vz, wx, wy, wz) body-frame command of robots ``ids``."""
+        self.state.command[ids] = command
+
     # ------------------------------------------------------------------ reset
     def reset(self, ids: np.ndarray, rng: np.random.Generator, init_pose: str | None = None,
               spawn_x_m: float | None = None) -> None:
-        """Reset robots ``ids``: draw their randomisation, place them at the spawn point
-        (or at ``spawn_x_m`` along the course).
+        """Reset robots ``ids`` and leave the others as they are.
 
-        ``init_pose`` is "stand", "lie" (belly, side or back at random) or one of
-        ``LIE_POSES``; by default the task's.
+        Each draws its randomisation (with it on, its joints also start within +-0.05 rad of
+        the default pose, as in legged_gym) and is placed at the spawn point (or at
+        ``spawn_x_m`` along the course). ``init_pose`` is "stand", "lie" (belly, side or back
+        at random) or one of ``LIE_POSES``; by default the task's. The command is kept.
         """
         ids = np.atleast_1d(ids)
         pose = init_pose or self.task.init_pose
@@ -166,15 +178,21 @@ class QuadrupedSim:
             d.ctrl[:] = d.qpos[7:]
             mujoco.mj_forward(mdl, d)
             self.sensors[i] = d.sensordata
+        st = self.state
         self.actions[ids] = 0.0
         self.steps[ids] = 0
         self.air_time[ids] = 0.0
-        self.state.start_pos[ids] = self.state.base_pos[ids]
-        self.state.prev_joint_vel[ids] = self.state.joint_vel[ids]
-        self.prev_contact[ids] = self._touch[ids, :4] > CONTACT_FORCE_N
+        st.start_pos[ids] = st.base_pos[ids]
+        st.prev_joint_vel[ids] = st.joint_vel[ids]
+        st.foot_contact[ids] = self._touch[ids, :4] > CONTACT_FORCE_N
+        st.foot_first_contact[ids] = False
+        st.foot_air_time[ids] = 0.0
         self._scan_rng = np.random.default_rng(rng.integers(2**63))
-        self._update(rng)
-        self.state.foot_first_contact[ids] = False
+        others = self.obs.copy()
+        self._derive(rng)  # idempotent for the others, whose observations are put back
+        keep = np.ones(self.n, dtype=bool)
+        keep[ids] = False
+        self.obs[keep] = others[keep]
 
     def _apply_randomization(self, i: int, rand: Randomization) -> None:
         mdl = self.models[i]
@@ -183,12 +201,12 @@ class QuadrupedSim:
         mdl.actuator_gainprm[:, 0] = kp
         mdl.actuator_biasprm[:, 1] = -kp
         mdl.actuator_biasprm[:, 2] = -kd
-        self.randomization[i] = rand
-        self._static[i] = np.concatenate([[rand.payload_kg], rand.kp_factor, rand.kd_factor])
+        self.dr_values[i] = np.concatenate([[rand.payload_kg], rand.kp_factor, rand.kd_factor])
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray, rng: np.random.Generator):
-        """Apply actions [N, 12] for one policy step (4 physics steps of 5 ms).
+        """Apply actions [N, 12] for one policy step (4 physics steps of 5 ms); actions are
+        clipped to the joint limits (``ACTION_LOW``, ``ACTION_HIGH``).
 
         Returns (actor obs [N, 44], reward [N], terminated [N], truncated [N], reward terms
         ``{name: [N]}`` already scaled by weight and dt).
@@ -196,9 +214,9 @@ class QuadrupedSim:
         st = self.state
         self.actions[:, 1:] = self.actions[:, :-1]
         a_t = self.actions[:, 0]
-        np.minimum(np.reshape(actions, (self.n, c.NUM_JOINTS)), ACTION_CLIP, out=a_t)
-        np.maximum(a_t, -ACTION_CLIP, out=a_t)
-        np.multiply(st.action, c.ACTION_SCALE, out=self._targets)
+        np.minimum(np.reshape(actions, (self.n, c.NUM_JOINTS)), c.ACTION_HIGH, out=a_t)
+        np.maximum(a_t, c.ACTION_LOW, out=a_t)
+        np.multiply(a_t, c.ACTION_SCALE, out=self._targets)
         self._targets += c.DEFAULT_JOINT_POS
         st.prev_joint_vel[:] = st.joint_vel
         self.prev_contact[:] = st.foot_contact
@@ -207,8 +225,8 @@ class QuadrupedSim:
             mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
             row[:] = sensordata
         self.steps += 1
-        self.air_time += c.POLICY_DT_S
-        self._update(rng)
+        self._track_contacts()
+        self._derive(rng)
         terms = {name: REWARD_TERMS[name](st, self.task) * scale
                  for name, scale in self._scales_dt.items()}
         reward = sum(terms.values())
@@ -217,9 +235,19 @@ class QuadrupedSim:
             self._push(rng)
         return self.obs, reward, terminated, truncated, terms
 
-    def _update(self, rng: np.random.Generator) -> None:
-        """Derive the rest of the state and the actor observation from the sensor buffer; it
-        runs every step, so it is a few vectorised operations on preallocated buffers."""
+    def _track_contacts(self) -> None:
+        """Foot contacts, touchdowns and air times after a step (legged_gym's bookkeeping)."""
+        st = self.state
+        contact = st.foot_contact
+        np.greater(self._touch[:, :4], CONTACT_FORCE_N, out=contact)
+        np.greater(contact, self.prev_contact, out=st.foot_first_contact)
+        self.air_time += c.POLICY_DT_S
+        st.foot_air_time[:] = self.air_time
+        self.air_time[contact] = 0.0
+
+    def _derive(self, rng: np.random.Generator) -> None:
+        """Trunk and foot heights and the actor observation from the sensor buffer. It runs
+        every step, so it is a few vectorised operations on preallocated buffers."""
         st = self.state
         self._tick += 1
         np.negative(self._axes[:, 2::3], out=st.projected_gravity)  # -R[2, :]
@@ -227,12 +255,6 @@ class QuadrupedSim:
         ground = self.world.terrain.height_at(self._xy, out=self._ground)
         np.subtract(st.base_pos[:, 2], ground[:, 0], out=st.base_height)
         np.subtract(self._foot_pos[:, :, 2], ground[:, 1:], out=st.foot_height)
-
-        contact = st.foot_contact
-        np.greater(self._touch[:, :4], CONTACT_FORCE_N, out=contact)
-        np.greater(contact, self.prev_contact, out=st.foot_first_contact)
-        st.foot_air_time[:] = self.air_time
-        self.air_time[contact] = 0.0
 
         obs = self.obs
         obs[:, 0:3] = st.projected_gravity
@@ -266,7 +288,7 @@ class QuadrupedSim:
         p[:, k2 : k2 + 4] = self._touch[:, :4]
         p[:, k2 + 4 : k2 + 8] = st.foot_contact
         p[:, k2 + 8] = self.friction[self.world.terrain.segment_index(st.base_pos[:, 0])]
-        p[:, k2 + 9 :] = self._static
+        p[:, k2 + 9 :] = self.dr_values
         self._privileged_tick = self._tick
         return p
 
@@ -281,8 +303,8 @@ class QuadrupedSim:
         due = self.steps % self._push_every == 0
         if due.any():
             ids = np.flatnonzero(due)
-            for i, kick in zip(ids, push_velocity(rng, ids.size), strict=True):
-                self.datas[i].qvel[:2] += kick
+            for i, velocity in zip(ids, push_velocity(rng, ids.size), strict=True):
+                self.datas[i].qvel[:2] = velocity  # the paper sets the base velocity
 
     def fallen(self) -> np.ndarray:
         """Whether each robot is down now (trunk touching or flipped), whatever the task."""

@@ -32,7 +32,7 @@ class Segment(BaseModel):
     length_m: float = Field(gt=0.5, le=200.0)
     friction: float | None = None
     flatness: float | None = None
-    slope: float | None = None
+    slope_rad: float | None = None
 
     @field_validator("env_class")
     @classmethod
@@ -46,7 +46,7 @@ class Segment(BaseModel):
             env_class=self.env_class,
             friction=drawn.friction if self.friction is None else self.friction,
             flatness=drawn.flatness if self.flatness is None else self.flatness,
-            slope=drawn.slope if self.slope is None else self.slope,
+            slope_rad=drawn.slope_rad if self.slope_rad is None else self.slope_rad,
         )
 
 
@@ -74,7 +74,7 @@ def single_env_course(params: EnvParams, back_m: float = 8.0, ahead_m: float = 2
                       width_m: float = 16.0) -> Course:
     """A one-segment world for training or evaluating a skill on one instance."""
     seg = Segment(env_class=params.resolved_class.name, length_m=back_m + ahead_m,
-                  friction=params.friction, flatness=params.flatness, slope=params.slope)
+                  friction=params.friction, flatness=params.flatness, slope_rad=params.slope_rad)
     return Course(name=seg.env_class, width_m=width_m, spawn_x_m=back_m, segments=[seg])
 
 

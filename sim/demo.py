@@ -48,7 +48,7 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
                     video.write(overlay(env.render(), [
                         f"segment {k + 1}/{len(course.segments)}: {params.env_class}",
                         f"friction {params.friction:.2f}  flatness {params.flatness:.1f}  "
-                        f"slope {params.slope:+.2f} rad",
+                        f"slope {params.slope_rad:+.2f} rad",
                         f"trunk height {heights[-1]:.3f} m  (standing, default pose)"]))
             stops.append({**params.model_dump(), "x_m": round(x_mid, 2), "fell": fell,
                           "mean_trunk_height_m": round(float(np.mean(heights)), 4)})

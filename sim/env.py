@@ -4,7 +4,8 @@
     obs, info = env.reset(seed=0, options={"env": "Grassland", "task": "Forward Walking"})
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-``reset`` options (all optional; what is not given is kept from the previous reset):
+``reset`` options (all optional; the terrain and the task are kept from the previous reset
+when not given, the start pose and point are the defaults):
 
 * ``env``: an :class:`EnvParams`, a dict of its fields, or a class name (its midpoint);
 * ``course``: a :class:`Course` or a shipped course name (replaces ``env``);
@@ -14,7 +15,8 @@
 * ``spawn_x_m``: where along the course to start (default: the course's spawn point).
 
 The world is rebuilt only when the terrain changes. ``info`` carries the per-term rewards,
-the CoM velocity (body-frame linear and angular), the foot contacts and, when the env is made
+the trunk's body-frame linear and angular velocity (the paper's CoM velocity), the foot
+contacts and, when the env is made
 with ``privileged=True``, the critic's privileged observation (computing it costs about as
 much as the rest of the observation, so a plain rollout skips it).
 """
@@ -27,7 +29,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from sim.core import ACTION_CLIP, ACTOR_OBS_DIM, QuadrupedSim, SimConfig
+from sim import constants as c
+from sim.core import ACTOR_OBS_DIM, QuadrupedSim, SimConfig
 from sim.course import Course, load_course, single_env_course
 from sim.tasks import Task, get_task
 from sim.terrain import ANCHOR_ENV, EnvParams, get_env_class
@@ -61,7 +64,9 @@ class QuadrupedEnv(gym.Env):
         self.config, self.privileged, self.render_mode = config, privileged, render_mode
         self.camera, self.width, self.height = camera, width, height
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (ACTOR_OBS_DIM,), np.float32)
-        self.action_space = gym.spaces.Box(-ACTION_CLIP, ACTION_CLIP, (12,), np.float32)
+        # Actions past these bounds would command targets past the joint limits.
+        self.action_space = gym.spaces.Box(c.ACTION_LOW.astype(np.float32),
+                                           c.ACTION_HIGH.astype(np.float32), dtype=np.float32)
         self._course: Course = single_env_course(as_env_params(env))
         self._terrain_seed = 0
         self._task = as_task(task)

@@ -50,7 +50,8 @@ class Randomization:
 
 
 def push_velocity(rng: np.random.Generator, n: int) -> np.ndarray:
-    """[n, 2] planar velocity kicks: uniform direction, speed uniform in PUSH_SPEED_RANGE_MPS."""
+    """[n, 2] planar base velocities that pushes set (the paper "emulates an impulse by setting
+    a randomized base velocity"): uniform direction, speed uniform in PUSH_SPEED_RANGE_MPS."""
     angle = rng.uniform(0.0, 2 * np.pi, size=n)
     speed = rng.uniform(*PUSH_SPEED_RANGE_MPS, size=n)
     return np.stack([np.cos(angle), np.sin(angle)], axis=1) * speed[:, None]

@@ -53,20 +53,20 @@ class EnvClass:
         """The instance at the centre of every range."""
         return EnvParams(
             env_class=self.name, friction=sum(self.friction) / 2,
-            flatness=sum(self.flatness) / 2, slope=sum(self.slope_rad) / 2,
+            flatness=sum(self.flatness) / 2, slope_rad=sum(self.slope_rad) / 2,
         )
 
     def sample(self, rng: np.random.Generator) -> EnvParams:
         """An instance drawn uniformly from the class's ranges."""
         return EnvParams(
             env_class=self.name, friction=rng.uniform(*self.friction),
-            flatness=rng.uniform(*self.flatness), slope=rng.uniform(*self.slope_rad),
+            flatness=rng.uniform(*self.flatness), slope_rad=rng.uniform(*self.slope_rad),
         )
 
     def contains(self, params: EnvParams, tol: float = 1e-9) -> bool:
         """True when every value of ``params`` lies in this class's ranges."""
         pairs = ((params.friction, self.friction), (params.flatness, self.flatness),
-                 (params.slope, self.slope_rad))
+                 (params.slope_rad, self.slope_rad))
         return all(lo - tol <= v <= hi + tol for v, (lo, hi) in pairs)
 
 
@@ -123,7 +123,7 @@ class EnvParams(BaseModel):
     env_class: str | None = None
     friction: float = Field(gt=0.0, le=2.0, allow_inf_nan=False, description="Coulomb friction")
     flatness: float = Field(ge=0.0, le=30.0, allow_inf_nan=False, description="roughness units")
-    slope: float = Field(ge=-0.6, le=0.6, allow_inf_nan=False, description="rad, uphill > 0")
+    slope_rad: float = Field(ge=-0.6, le=0.6, allow_inf_nan=False, description="uphill > 0")
 
     @field_validator("env_class")
     @classmethod
@@ -145,7 +145,7 @@ def nearest_class(params: EnvParams) -> EnvClass:
     ]
 
     def dist(c: EnvClass) -> float:
-        values = (params.friction, params.flatness, params.slope)
+        values = (params.friction, params.flatness, params.slope_rad)
         ranges = (c.friction, c.flatness, c.slope_rad)
         return sum(
             (max(lo - v, 0.0, v - hi) / span) ** 2
@@ -173,10 +173,10 @@ def height_map(params: EnvParams, xs_m: np.ndarray, ys_m: np.ndarray, seed: int)
     """Terrain heights [len(ys), len(xs)] (m) on a regular grid, x measured from the start.
 
     The inclination ``tan(slope) * x`` (quantised into steps for stairs) plus the class's
-    zero-mean roughness of peak-to-peak ``roughness_m``; deterministic in ``seed``.
+    roughness of peak-to-peak ``roughness_m``; deterministic in ``seed``.
     """
     surface = params.resolved_class.surface
-    grad = math.tan(params.slope)
+    grad = math.tan(params.slope_rad)
     x = xs_m[None, :] - xs_m[0]
     step = step_height_m(params)
     if surface == "stairs" and step >= MIN_STEP_HEIGHT_M and abs(grad) > 1e-6:
@@ -194,13 +194,14 @@ def height_map(params: EnvParams, xs_m: np.ndarray, ys_m: np.ndarray, seed: int)
 
 def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: EnvParams,
                seed: int) -> np.ndarray:
-    """Roughness pattern in [-0.5, 0.5] (peak-to-peak 1, locally as well as over the map) on a
-    grid of spacing ``res_m``.
+    """Roughness pattern of peak-to-peak 1 (locally as well as over the map) on a grid of
+    spacing ``res_m``.
 
-    * noise: Gaussian-filtered white noise scaled to +-2 standard deviations and clipped there
-      (the clipped 5 % are flat tops);
-    * pebbles: domes of height U[0.5, 1] and radius up to ``feature_size_m`` on flat ground;
-    * blocks: square blocks of side ``feature_size_m`` with heights U[0, 1].
+    * noise: Gaussian-filtered white noise scaled to +-2 standard deviations and clipped
+      there (the clipped 5 % are flat tops), in [-0.5, 0.5] about the slope line;
+    * pebbles: domes of height U[0.5, 1] and radius up to ``feature_size_m`` lying on the
+      slope line, in [0, 1];
+    * blocks: square blocks of side ``feature_size_m`` with heights in [-0.5, 0.5].
     """
     rng = np.random.default_rng(seed)
     cells = max(params.resolved_class.feature_size_m / res_m, 1.0)
@@ -213,7 +214,7 @@ def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: E
                         rng.uniform(0.5, 1.0, size=shape), 0.0)
         r = np.arange(-round(cells), round(cells) + 1)
         dome = -np.add.outer(r**2, r**2) / cells**2  # 0 at the centre, -1 at the radius
-        return np.maximum(grey_dilation(tops, structure=dome), 0.0) - 0.5
+        return np.maximum(grey_dilation(tops, structure=dome), 0.0)
     noise = cv2.GaussianBlur(rng.standard_normal(shape), (0, 0), sigmaX=cells)
     return np.clip((noise - noise.mean()) / (4.0 * noise.std()), -0.5, 0.5)
 

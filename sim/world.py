@@ -35,17 +35,9 @@ class World:
     terrain: TerrainMap
     seed: int
 
-    @property
-    def spawn_xy(self) -> np.ndarray:
-        return np.array([self.course.spawn_x_m, 0.0])
-
     def spawn_pos(self, x_m: float | None = None) -> np.ndarray:
         """Trunk position at reset: at ``x_m`` (default: the course's spawn point) on y = 0."""
         return spawn_position(self.course, self.terrain, x_m)
-
-    def segment_params(self, x: float) -> EnvParams:
-        """The instance of the segment under world x."""
-        return self.instances[int(self.terrain.segment_index(x))]
 
 
 def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None = None) -> World:

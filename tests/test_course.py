@@ -28,7 +28,7 @@ def test_segment_index_follows_x():
 
 def test_segments_join_at_the_height_where_the_last_one_ended():
     course = Course(segments=[Segment(env_class="UpStairs", length_m=3.0, friction=1.3,
-                                      flatness=10.0, slope=0.3),
+                                      flatness=10.0, slope_rad=0.3),
                               Segment(env_class="Indoor Floor", length_m=2.0, friction=0.7)])
     terrain = build_terrain_map(course, course.instances(0), seed=0)
     top = terrain.height_at(np.array([2.98, 0.0]))

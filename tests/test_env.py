@@ -81,10 +81,11 @@ def test_pushes_kick_the_base_every_interval():
                                             domain_randomization=False))
         env.reset(seed=0)
         speeds[pushes] = [np.linalg.norm(env.step(zero)[4]["base_lin_vel"][:2])
-                          for _ in range(52)]
+                          for _ in range(102)]
     np.testing.assert_allclose(speeds[True][:50], speeds[False][:50])  # none before 1 s
     assert max(speeds[False][40:]) < 0.02  # standing still
     assert speeds[True][50] > 0.05  # kicked at the end of step 50, seen at step 51
+    assert speeds[True][100] > speeds[True][99] + 0.05  # and again after step 100
 
 
 def test_batched_env_of_one_matches_single_env():
@@ -114,3 +115,70 @@ def test_batched_env_shapes_and_auto_reset():
     assert truncated.all() and torch.equal(info["time_outs"], truncated)
     assert info["episode"]["length"].tolist() == [5, 5, 5, 5]
     assert (venv.sim.steps == 0).all()  # reset at once
+
+
+QUIET = SimConfig(pushes=False, domain_randomization=False, observation_noise=False)
+
+
+def test_task_command_reaches_the_tracking_rewards():
+    env = QuadrupedEnv(config=QUIET)
+    env.reset(seed=0, options={"task": "Forward Walking"})
+    for _ in range(30):
+        info = env.step(np.zeros(12, dtype=np.float32))[4]
+    # Standing still against a 0.6 m/s command: 5 exp(-0.6^2 / 0.25) dt per step.
+    expected = 5 * np.exp(-0.36 / 0.25) * 0.02
+    assert info["reward_terms"]["lin_vel_tracking"] == pytest.approx(expected, rel=0.03)
+    env.sim.set_command(0, np.zeros(6))
+    info = env.step(np.zeros(12, dtype=np.float32))[4]
+    assert info["reward_terms"]["lin_vel_tracking"] == pytest.approx(5 * 0.02, rel=0.01)
+
+
+def test_partial_reset_leaves_the_other_robots_alone():
+    def run(reset_second: bool) -> list[np.ndarray]:
+        venv = BatchedQuadrupedEnv(2, seed=0, config=QUIET)
+        venv.reset()
+        actions = torch.from_numpy(np.random.default_rng(1).uniform(-1, 1, (30, 2, 12)))
+        trace = []
+        for k, a in enumerate(actions):
+            obs = venv.step(a.float())[0]
+            if k == 10 and reset_second:
+                before = (venv.sim.obs[0].copy(), venv.sim.state.foot_air_time[0].copy())
+                venv.sim.reset(np.array([1]), venv.rng)
+                np.testing.assert_array_equal(venv.sim.obs[0], before[0])
+                np.testing.assert_array_equal(venv.sim.state.foot_air_time[0], before[1])
+            trace.append(obs[0].numpy().copy())
+        return trace
+
+    for with_reset, without in zip(run(True), run(False), strict=True):
+        np.testing.assert_array_equal(with_reset, without)
+
+
+def test_domain_randomisation_and_noise_ranges_double_for_their_tasks():
+    from sim.randomization import OBS_NOISE, Randomization
+
+    rng = np.random.default_rng(0)
+    for task, mass_kg in (("Forward Walking", 1.0), ("Forward Mass", 2.0)):
+        payloads = [Randomization.sample(rng, QuadrupedEnv(task=task).task.mass_randomization_kg)
+                    .payload_kg for _ in range(300)]
+        assert mass_kg * 0.95 < max(np.abs(payloads)) <= mass_kg
+    for task, scale in (("Forward Walking", 1.0), ("Forward Noise", 2.0)):
+        clean, noisy = (QuadrupedEnv(task=task, config=SimConfig(observation_noise=on))
+                        for on in (False, True))
+        deviation = np.array([noisy.reset(seed=s)[0] - clean.reset(seed=s)[0]
+                              for s in range(200)])
+        joint_pos = np.abs(deviation[:, 3:15]).max()
+        assert scale * OBS_NOISE["joint_pos"] * 0.95 < joint_pos <= scale * OBS_NOISE["joint_pos"]
+        assert np.abs(deviation[:, 27:39]).max() == 0.0  # no noise on the previous action
+
+
+def test_privileged_observation_carries_the_randomisation():
+    env = QuadrupedEnv(env={"env_class": "Ice Surface", "friction": 0.05, "flatness": 0.0,
+                            "slope_rad": 0.0}, privileged=True)
+    env.reset(seed=4)
+    p = env.step(np.zeros(12, dtype=np.float32))[4]["privileged_obs"]
+    model = env.sim.models[0]
+    tail = p[-(2 + 2 * 12):]
+    assert tail[0] == pytest.approx(0.05)  # ground friction
+    assert tail[1] == pytest.approx(model.body_mass[1] - 4.713, abs=1e-5)  # payload
+    np.testing.assert_allclose(tail[2:14], model.actuator_gainprm[:, 0] / 28.0, rtol=1e-6)
+    np.testing.assert_allclose(tail[14:], -model.actuator_biasprm[:, 2] / 0.7, rtol=1e-6)

@@ -49,16 +49,16 @@ def test_built_world_matches_sampled_instance(name):
     params = cls.sample(np.random.default_rng(7))
     if cls.surface == "stairs":  # make sure the staircase has steps worth measuring
         params = params.model_copy(update={"flatness": max(params.flatness, 6.0),
-                                           "slope": params.slope or 0.0})
-        if abs(params.slope) < 0.05:
-            params = params.model_copy(update={"slope": 0.2 if cls.slope_rad[1] > 0 else -0.2})
+                                           "slope_rad": params.slope_rad or 0.0})
+        if abs(params.slope_rad) < 0.05:
+            params = params.model_copy(update={"slope_rad": 0.2 if cls.slope_rad[1] > 0 else -0.2})
     world = build_world(single_env_course(params), seed=3)
     x0 = world.course.spawn_x_m
     xs = np.arange(x0 - 4.0, x0 + 12.0, 0.01)
     heights, geoms = ray_heights(world, xs, np.zeros_like(xs))
 
     slope = np.arctan(np.polyfit(xs, heights, 1)[0])
-    assert slope == pytest.approx(params.slope, abs=0.02)
+    assert slope == pytest.approx(params.slope_rad, abs=0.02)
     np.testing.assert_allclose(world.model.geom_friction[geoms, 0], params.friction)
     if cls.surface == "stairs":  # treads are flat: step height = gap between tread levels
         treads = heights[1:][np.abs(np.diff(heights)) < 1e-4]
@@ -68,7 +68,7 @@ def test_built_world_matches_sampled_instance(name):
     if amplitude > 0.005:
         gx, gy = np.meshgrid(np.arange(x0, x0 + 3.0, 0.02), np.arange(-1.5, 1.5, 0.02))
         grid, _ = ray_heights(world, gx.ravel(), gy.ravel())
-        trend = np.tan(params.slope) * gx.ravel()
+        trend = np.tan(params.slope_rad) * gx.ravel()
         spread = np.ptp(grid - trend)
         assert 0.8 * amplitude < spread < 1.05 * amplitude + 0.003
 
@@ -83,8 +83,13 @@ def test_terrain_map_agrees_with_rays():
 
 
 def test_contacts_softer_on_sand_and_grass_than_floor():
-    soft = {n: c.solref_timeconst_s for n, c in ENV_CLASSES.items()}
-    assert soft["Grass and Sand"] > soft["Grassland"] > soft["Indoor Floor"]
+    timeconst = {}
+    for name in ("Indoor Floor", "Grassland", "Grass and Sand"):
+        model = build_world(single_env_course(get_env_class(name).midpoint())).model
+        ground = [g for g in range(model.ngeom) if model.geom_group[g] == TERRAIN_GROUP]
+        timeconst[name] = float(model.geom_solref[ground[0], 0])
+    assert timeconst["Grass and Sand"] > timeconst["Grassland"] > timeconst["Indoor Floor"]
+    assert timeconst["Indoor Floor"] == pytest.approx(0.02)
 
 
 def test_sampling_stays_in_ranges_and_is_seeded():
@@ -98,21 +103,22 @@ def test_sampling_stays_in_ranges_and_is_seeded():
 
 
 @pytest.mark.parametrize("field,value", [("friction", -0.1), ("friction", 0.0),
-                                         ("slope", float("nan")), ("flatness", 1e6),
-                                         ("slope", 1.2)])
+                                         ("slope_rad", float("nan")), ("flatness", 1e6),
+                                         ("slope_rad", 1.2)])
 def test_env_params_reject_unphysical_values(field, value):
-    values = {"friction": 0.5, "flatness": 1.0, "slope": 0.0, field: value}
+    values = {"friction": 0.5, "flatness": 1.0, "slope_rad": 0.0, field: value}
     with pytest.raises(ValidationError, match=field):
         EnvParams(**values)
 
 
 def test_unknown_class_names_the_known_ones():
     with pytest.raises(ValidationError, match="Indoor Floor"):
-        EnvParams(env_class="Lava", friction=0.5, flatness=0.0, slope=0.0)
+        EnvParams(env_class="Lava", friction=0.5, flatness=0.0, slope_rad=0.0)
 
 
 def test_nearest_class_of_unnamed_instances():
-    assert nearest_class(EnvParams(friction=0.05, flatness=0.0, slope=0.0)).name == "Ice Surface"
-    assert nearest_class(EnvParams(friction=0.9, flatness=2.4, slope=0.2)).name == \
+    ice = EnvParams(friction=0.05, flatness=0.0, slope_rad=0.0)
+    assert nearest_class(ice).name == "Ice Surface"
+    assert nearest_class(EnvParams(friction=0.9, flatness=2.4, slope_rad=0.2)).name == \
         "Marble Slope Uphill"
-    assert nearest_class(EnvParams(friction=1.3, flatness=10, slope=-0.2)).name == "DownStairs"
+    assert nearest_class(EnvParams(friction=1.3, flatness=10, slope_rad=-0.2)).name == "DownStairs"
