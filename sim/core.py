@@ -153,7 +153,7 @@ class QuadrupedSim:
 
         Each draws its randomisation (with it on, its joints also start within +-0.05 rad of
         the default pose, as in legged_gym) and is placed at the spawn point (or at
-        ``spawn_x_m`` along the course). ``init_pose`` is "stand", "lie" (belly, side or back
+        ``spawn_x_m`` along the course), standing with its trunk parallel to the slope. ``init_pose`` is "stand", "lie" (belly, side or back
         at random) or one of ``LIE_POSES``; by default the task's. The command is kept.
         """
         ids = np.atleast_1d(ids)
@@ -164,8 +164,9 @@ class QuadrupedSim:
             self._apply_randomization(i, rand)
             d, mdl = self.datas[i], self.models[i]
             mujoco.mj_resetData(mdl, d)
-            d.qpos[:3] = self.world.spawn_pos(spawn_x_m)
-            if pose == "stand":
+            d.qpos[:3], pitch = self.world.spawn_pose(spawn_x_m)
+            if pose == "stand":  # trunk parallel to the slope: a rotation of -pitch about y
+                d.qpos[3:7] = [np.cos(pitch / 2), 0.0, -np.sin(pitch / 2), 0.0]
                 d.qpos[7:] = c.DEFAULT_JOINT_POS
                 if self.config.domain_randomization:
                     d.qpos[7:] += rng.uniform(-0.05, 0.05, size=c.NUM_JOINTS)
@@ -201,6 +202,10 @@ class QuadrupedSim:
         mdl.actuator_gainprm[:, 0] = kp
         mdl.actuator_biasprm[:, 1] = -kp
         mdl.actuator_biasprm[:, 2] = -kd
+        # Quantities MuJoCo derives from masses at compile time (subtree masses, which the
+        # chase camera's centre-of-mass tracking uses; inverse weights of the constraint
+        # solver) must be recomputed; this overwrites the data's state, which reset then sets.
+        mujoco.mj_setConst(mdl, self.datas[i])
         self.dr_values[i] = np.concatenate([[rand.payload_kg], rand.kp_factor, rand.kd_factor])
 
     # ------------------------------------------------------------------ step

@@ -35,9 +35,12 @@ class World:
     terrain: TerrainMap
     seed: int
 
-    def spawn_pos(self, x_m: float | None = None) -> np.ndarray:
-        """Trunk position at reset: at ``x_m`` (default: the course's spawn point) on y = 0."""
-        return spawn_position(self.course, self.terrain, x_m)
+    def spawn_pose(self, x_m: float | None = None) -> tuple[np.ndarray, float]:
+        """Trunk position and pitch (rad, nose up > 0) at reset, at ``x_m`` (default: the
+        course's spawn point) on y = 0: the trunk parallel to the segment's mean slope."""
+        x = self.course.spawn_x_m if x_m is None else x_m
+        slope = self.instances[int(self.terrain.segment_index(x))].slope_rad
+        return spawn_position(self.terrain, x, slope), slope
 
 
 def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None = None) -> World:
@@ -66,7 +69,7 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
                              diffuse=[0.55, 0.55, 0.55], castshadow=True)
     for k, params in enumerate(instances):
         _add_segment(spec, terrain, k, params)
-    trunk = add_a1(spec, tuple(spawn_position(course, terrain)))
+    trunk = add_a1(spec, tuple(spawn_position(terrain, course.spawn_x_m)))
     trunk.add_camera(
         name=CHASE_CAMERA, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
         pos=list(CHASE_OFFSET_M), quat=list(look_quat(-CHASE_OFFSET_M)), fovy=50.0)
@@ -76,13 +79,21 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     return World(spec.compile(), course, instances, terrain, seed)
 
 
-def spawn_position(course: Course, terrain: TerrainMap, x_m: float | None = None) -> np.ndarray:
-    """The spawn point (or ``x_m`` on the centre line), ``SPAWN_HEIGHT_M`` above the highest
-    ground under the robot's footprint, so no foot starts inside a bump or a step."""
-    x = course.spawn_x_m if x_m is None else x_m
-    fx, fy = np.meshgrid(x + SPAWN_FOOTPRINT_M[0], SPAWN_FOOTPRINT_M[1])
-    ground = float(terrain.height_at(np.stack([fx, fy])).max())
-    return np.array([x, 0.0, ground + SPAWN_HEIGHT_M])
+def footprint_relief(terrain: TerrainMap, x_m: float, slope_rad: float) -> np.ndarray:
+    """Ground under the robot's footprint at ``x_m`` (centre line) relative to the plane of
+    the slope through the ground at the trunk (m)."""
+    dx, dy = np.meshgrid(*SPAWN_FOOTPRINT_M)
+    ground = terrain.height_at(np.stack([x_m + dx, dy]))
+    return ground - (float(terrain.height_at(np.array([x_m, 0.0]))) + np.tan(slope_rad) * dx)
+
+
+def spawn_position(terrain: TerrainMap, x_m: float, slope_rad: float = 0.0) -> np.ndarray:
+    """Where the trunk starts at ``x_m`` on the centre line: ``SPAWN_HEIGHT_M`` above the
+    ground measured across the slope, raised by whatever ground under the robot's footprint
+    sticks out of the slope's plane, so no foot starts inside a bump or a step."""
+    h0 = float(terrain.height_at(np.array([x_m, 0.0])))
+    above_plane = float(footprint_relief(terrain, x_m, slope_rad).max())
+    return np.array([x_m, 0.0, h0 + max(above_plane, 0.0) + SPAWN_HEIGHT_M / np.cos(slope_rad)])
 
 
 def _add_segment(spec: mujoco.MjSpec, terrain: TerrainMap, k: int, params: EnvParams) -> None:

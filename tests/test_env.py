@@ -182,3 +182,12 @@ def test_privileged_observation_carries_the_randomisation():
     assert tail[1] == pytest.approx(model.body_mass[1] - 4.713, abs=1e-5)  # payload
     np.testing.assert_allclose(tail[2:14], model.actuator_gainprm[:, 0] / 28.0, rtol=1e-6)
     np.testing.assert_allclose(tail[14:], -model.actuator_biasprm[:, 2] / 0.7, rtol=1e-6)
+
+
+def test_mass_randomisation_keeps_derived_masses_consistent():
+    env = QuadrupedEnv()
+    env.reset(seed=2, options={"course": "default", "spawn_x_m": 25.0})
+    model, data = env.sim.models[0], env.data
+    assert abs(model.body_mass[1] - 4.713) > 0.01  # a payload was drawn
+    assert model.body_subtreemass[1] == pytest.approx(model.body_mass[1:].sum())
+    np.testing.assert_allclose(data.subtree_com[1], data.qpos[:3], atol=0.05)
