@@ -153,8 +153,9 @@ class QuadrupedSim:
 
         Each draws its randomisation (with it on, its joints also start within +-0.05 rad of
         the default pose, as in legged_gym) and is placed at the spawn point (or at
-        ``spawn_x_m`` along the course), standing with its trunk parallel to the slope. ``init_pose`` is "stand", "lie" (belly, side or back
-        at random) or one of ``LIE_POSES``; by default the task's. The command is kept.
+        ``spawn_x_m`` along the course), standing with its trunk parallel to the slope.
+        ``init_pose`` is "stand", "lie" (belly, side or back at random) or one of
+        ``LIE_POSES``; by default the task's. The command is kept.
         """
         ids = np.atleast_1d(ids)
         pose = init_pose or self.task.init_pose

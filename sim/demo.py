@@ -3,8 +3,8 @@
 Until the skills land (a later issue makes this the parkour run) the robot holds its default
 pose: it is dropped onto each segment in turn (at its most even spot, trunk parallel to the
 slope) and stands there for a while under the PD loop, with domain randomisation on, so the
-video shows every terrain of the course with the robot on it. Writes ``demo.mp4``, ``terrains.png`` (the first-person view of each of
-the 12 classes) and ``summary.json``.
+video shows every terrain of the course with the robot on it. Writes ``demo.mp4``,
+``terrains.png`` (the first-person view of each of the 12 classes) and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
     """Run the demo into folder ``out`` (``seconds`` of video in all); returns the summary."""
     env = QuadrupedEnv(render_mode="rgb_array", width=640, height=360)
     env.reset(seed=seed, options={"course": "default"})
-    course, terrain = env.world.course, env.world.terrain
+    course = env.world.course
     per_segment = max(round(seconds / len(course.segments) / c.POLICY_DT_S), 1)
     frame_every = round(1.0 / (VIDEO_FPS * c.POLICY_DT_S))
     stops = []
