@@ -140,13 +140,14 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
     add(s.mjSENS_VELOCIMETER, obj.mjOBJ_SITE, "imu")
     for name in c.JOINT_NAMES:
         add(s.mjSENS_ACTUATORFRC, obj.mjOBJ_ACTUATOR, name)
-    add(s.mjSENS_FRAMEPOS, obj.mjOBJ_BODY, "trunk")
+    # XBODY: the trunk's own frame (BODY would be its inertial frame, centred on the CoM).
+    add(s.mjSENS_FRAMEPOS, obj.mjOBJ_XBODY, "trunk")
     for kind in (s.mjSENS_FRAMEXAXIS, s.mjSENS_FRAMEYAXIS, s.mjSENS_FRAMEZAXIS):
-        add(kind, obj.mjOBJ_BODY, "trunk")
+        add(kind, obj.mjOBJ_XBODY, "trunk")
     for leg in c.LEGS:
         add(s.mjSENS_FRAMEPOS, obj.mjOBJ_SITE, f"{leg}_foot")
     for leg in c.LEGS:
-        add(s.mjSENS_FRAMEPOS, obj.mjOBJ_SITE, f"{leg}_foot", reftype=obj.mjOBJ_BODY,
+        add(s.mjSENS_FRAMEPOS, obj.mjOBJ_SITE, f"{leg}_foot", reftype=obj.mjOBJ_XBODY,
             refname="trunk")
     for leg in c.LEGS:
         add(s.mjSENS_FRAMELINVEL, obj.mjOBJ_SITE, f"{leg}_foot")
