@@ -54,3 +54,13 @@ def leg_angles(feet: torch.Tensor) -> torch.Tensor:
     thigh = torch.atan2(-px, -z_leg) - torch.atan2(L3 * torch.sin(calf), L2 + L3 * torch.cos(calf))
     hip = torch.remainder(hip + torch.pi, 2 * torch.pi) - torch.pi
     return torch.stack([hip, thigh, calf], dim=-1)
+
+
+def foot_jacobians(q: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
+    """d foot / d q per leg [..., 4, 3 (xyz), 3 (hip, thigh, calf)], by central differences."""
+    cols = []
+    for k in range(3):
+        dq = torch.zeros_like(q)
+        dq[..., k] = eps
+        cols.append((foot_positions(q + dq) - foot_positions(q - dq)) / (2 * eps))
+    return torch.stack(cols, dim=-1)

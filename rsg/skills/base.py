@@ -1,0 +1,79 @@
+"""The one interface every skill has: a torch policy with a Gaussian action distribution.
+
+A skill maps the actor observation [N, 44] to the mean and standard deviation [N, 12] of the
+joint-position action (DESIGN.md "Skills"), so the composition of appendix B,
+``a* = sum_i w_i a_i + b ~ N(sum_i w_i mu_i + b, sum_i (w_i sigma_i)^2)``, treats all skills
+alike. Structured skills (gaits, phase-based motions) keep their clock inside and are reset
+per episode; an optional residual MLP, zero at initialisation, lets PPO refine any of them.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import nn
+
+from sim.core import ACTOR_OBS_DIM
+
+Family = Literal["locomotion", "jump", "roll", "standup"]
+DEFAULT_ACTION_STD = 0.1
+
+
+class SkillMeta(BaseModel):
+    """What a skill is for and how it was made (stored in the library's manifest)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    id: str
+    task: str
+    env_class: str
+    family: Family
+    kind: str = Field(description="the structured policy: a gait name or a motion name")
+    params: list[float] = Field(description="the structured policy's parameters, in [0, 1]")
+    train_return: float | None = None
+
+
+class Residual(nn.Module):
+    """An MLP whose last layer starts at zero, so it adds nothing until it is trained."""
+
+    def __init__(self, hidden: tuple[int, ...] = (64, 64)):
+        super().__init__()
+        dims = (ACTOR_OBS_DIM, *hidden)
+        layers: list[nn.Module] = []
+        for a, b in zip(dims[:-1], dims[1:], strict=True):
+            layers += [nn.Linear(a, b), nn.ELU()]
+        last = nn.Linear(dims[-1], 12)
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
+        self.net = nn.Sequential(*layers, last)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class Skill(nn.Module):
+    """Base class: subclasses implement ``structured(obs)`` and ``reset``."""
+
+    def __init__(self, meta: SkillMeta, action_std: float = DEFAULT_ACTION_STD,
+                 residual: bool = False):
+        super().__init__()
+        self.meta = meta
+        self.log_std = nn.Parameter(torch.full((12,), float(torch.log(torch.tensor(action_std)))))
+        self.residual = Residual() if residual else None
+
+    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
+        """Start new episodes for ``n`` robots (or only for robots ``ids``)."""
+        raise NotImplementedError
+
+    def structured(self, obs: torch.Tensor) -> torch.Tensor:
+        """[N, 44] -> [N, 12] the structured policy's action; advances its clock one step."""
+        raise NotImplementedError
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) of the action [N, 12]."""
+        mean = self.structured(obs)
+        if self.residual is not None:
+            mean = mean + self.residual(obs)
+        return mean, self.log_std.exp().expand_as(mean)

@@ -1,0 +1,163 @@
+"""Locomotion skills: a gait generator with feedback, through analytic leg IK.
+
+Each leg follows a clock ``phi_j = phi + offset_j`` (gait pattern) at ``freq_hz``: stance
+for ``phi_j < duty``, swing after. The commanded body velocity ``(vx, vy)`` and yaw rate
+``wz`` set each foot's stance displacement (Raibert-style stepping)
+
+    D_j = stride_gain * T_stance * (vx - wz y_j, vy + wz x_j),   T_stance = duty / freq,
+
+the foot sliding back by ``D_j`` in stance and swinging forward to ``+D_j / 2``, lifting
+``swing_height_m`` on a sine. Feedback: the stride is planned for the commanded velocity plus
+``k_vel (v_cmd - v)`` (v low-passed), which moves where the feet land when the robot is too
+slow or too fast (with the soft PD a stance foot lags its target, so this is what makes the
+robot go at the commanded speed); ``k_yaw (wz_cmd - wz)`` is added to the stride's turn;
+attitude feedback lengthens or shortens legs by ``k_pitch pitch x_j + k_roll roll y_j``.
+Feet are placed in the trunk frame and turned into joint targets by ``leg_angles``.
+
+The PD loop is soft (Kp 28): a stance leg holding its share of the weight ``W`` sags by
+``tau / Kp``, several centimetres. Stance targets therefore carry the load feedforward
+``dq = J^T (0, 0, -load_comp W) / Kp`` (statics: the joint torques that push the foot down
+with ``W``, with J the foot Jacobian), ``W = m g / (legs in stance)``. And a moving joint is
+held back by the PD's damping and the joint's own, ``(Kd + b) qd``: targets lead by
+``lead (Kd + b) qd* / Kp``, qd* the planned joint velocity.
+
+Parameters live in [0, 1] (what CMA-ES searches) and map linearly onto ``PARAM_RANGES``;
+they are a tensor [N, P], one row per robot, so a population is evaluated in one batch.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from rsg.skills.base import Skill, SkillMeta
+from rsg.skills.kinematics import HIP_OFFSETS_M, foot_jacobians, leg_angles
+from sim import constants as c
+from sim.rewards import leg_phase_offsets
+
+GAITS: dict[str, tuple[tuple[float, float, float, float], float]] = {
+    # name: (phase offset per leg FL, FR, RL, RR; duty factor)
+    "trot": (tuple(leg_phase_offsets((0.5, 0.0, 0.0))), 0.5),
+    "pace": (tuple(leg_phase_offsets((0.0, 0.0, 0.5))), 0.5),
+    "bound": (tuple(leg_phase_offsets((0.0, 0.5, 0.0))), 0.4),
+    "walk": ((0.0, 0.5, 0.75, 0.25), 0.75),  # lateral-sequence walk: FL, RR, FR, RL
+}
+
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    "freq_hz": (1.5, 4.0),
+    "swing_height_m": (0.04, 0.16),
+    "stride_gain": (0.8, 3.0),
+    "body_height_m": (0.14, 0.30),
+    "foot_x_m": (-0.06, 0.06),  # nominal feet fore/aft of the hips (shifts the support)
+    "foot_width_m": (-0.03, 0.06),  # nominal feet wider than the hips
+    "k_vel_x": (0.0, 3.0),  # stride velocity added per m/s of velocity error
+    "k_vel_y": (0.0, 3.0),
+    "k_yaw": (0.0, 1.5),
+    "k_pitch": (-0.3, 0.3),  # m/rad
+    "k_roll": (-0.3, 0.3),
+    "load_comp": (0.0, 1.5),  # share of the weight fed forward into stance targets
+    "lead": (0.0, 1.5),  # share of the damping torque fed forward
+    "stiffness": (1.0, 4.0),  # targets q + stiffness (q* - q): a stiffer virtual PD
+}
+PARAM_NAMES = tuple(PARAM_RANGES)
+_LO = torch.tensor([lo for lo, _ in PARAM_RANGES.values()], dtype=torch.float64)
+_HI = torch.tensor([hi for _, hi in PARAM_RANGES.values()], dtype=torch.float64)
+DEFAULT_PARAMS = (0.4, 0.5, 0.09, 0.75, 0.5, 0.333, 0.167, 0.167, 0.333, 0.5, 0.5, 0.4, 0.667, 0.667)
+WEIGHT_N = 12.45 * 9.81
+NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
+VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
+MAX_STRIDE_SPEED_MPS = 2.5
+
+
+def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
+    """[N, P] parameters in [0, 1] -> {name: [N]} in physical units."""
+    x = _LO + params01.clamp(0.0, 1.0) * (_HI - _LO)
+    return dict(zip(PARAM_NAMES, x.unbind(-1), strict=True))
+
+
+def smoothstep(s: torch.Tensor) -> torch.Tensor:
+    """3 s^2 - 2 s^3: 0 to 1 with zero slope at both ends."""
+    return s * s * (3.0 - 2.0 * s)
+
+
+class GaitSkill(Skill):
+    """A locomotion skill: one gait, one command, parameters [N, P] (or [P] for all)."""
+
+    def __init__(self, meta: SkillMeta, command: tuple[float, float, float], **kwargs):
+        super().__init__(meta, **kwargs)
+        offsets, duty = GAITS[meta.kind]
+        self.duty = duty
+        self.register_buffer("offsets", torch.tensor(offsets, dtype=torch.float64))
+        self.register_buffer("params01", torch.tensor(meta.params, dtype=torch.float64))
+        self.register_buffer("command", torch.tensor(command, dtype=torch.float64))  # vx vy wz
+        self.phase = torch.zeros(0, dtype=torch.float64)
+        self.velocity = torch.zeros(0, 3, dtype=torch.float64)  # low-passed (vx, vy, wz)
+        self.last_q = torch.zeros(0, 4, 3, dtype=torch.float64)  # last planned joint angles
+
+    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
+        if ids is None or self.phase.numel() != n:
+            self.phase = torch.zeros(n, dtype=torch.float64)
+            self.velocity = torch.zeros(n, 3, dtype=torch.float64)
+            self.last_q = torch.full((n, 4, 3), torch.nan, dtype=torch.float64)
+        else:
+            self.phase[ids] = 0.0
+            self.velocity[ids] = 0.0
+            self.last_q[ids] = torch.nan
+
+    def set_params(self, params01: torch.Tensor) -> None:
+        """Parameters [P] for every robot or [N, P] one row per robot."""
+        self.params01 = params01.to(torch.float64)
+
+    def structured(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = obs.to(torch.float64)
+        n = obs.shape[0]
+        p = decode(self.params01.expand(n, -1))
+        gravity, ang_vel, lin_vel = obs[:, 0:3], obs[:, 39:42], obs[:, 42:44]
+        roll = torch.atan2(-gravity[:, 1], -gravity[:, 2])
+        pitch = torch.asin(gravity[:, 0].clamp(-1.0, 1.0))
+        cmd = self.command.expand(n, -1)
+        measured = torch.cat([lin_vel, ang_vel[:, 2:3]], dim=1)
+        self.velocity = self.velocity + VELOCITY_FILTER * (measured - self.velocity)
+        gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
+        planned = (cmd + gains * (cmd - self.velocity)).clamp(-MAX_STRIDE_SPEED_MPS,
+                                                              MAX_STRIDE_SPEED_MPS)
+        wz = planned[:, 2]
+
+        hips = HIP_OFFSETS_M.to(obs)
+        side = torch.tensor(c.LEG_SIDE, dtype=obs.dtype)
+        nominal = torch.zeros(n, 4, 3, dtype=obs.dtype)
+        nominal[..., 0] = hips[:, 0] + p["foot_x_m"][:, None]
+        nominal[..., 1] = side * (NOMINAL_FOOT_Y_M + p["foot_width_m"][:, None])
+        stance_s = self.duty / p["freq_hz"]
+        ground_vel = torch.stack([planned[:, 0:1] - wz[:, None] * nominal[..., 1],
+                                  planned[:, 1:2] + wz[:, None] * nominal[..., 0]], dim=-1)
+        stride = (p["stride_gain"] * stance_s)[:, None, None] * ground_vel  # [N, 4, 2]
+
+        leg_phase = torch.remainder(self.phase[:, None] + self.offsets, 1.0)
+        in_stance = leg_phase < self.duty
+        s_stance = (leg_phase / self.duty).clamp(0.0, 1.0)
+        s_swing = ((leg_phase - self.duty) / (1.0 - self.duty)).clamp(0.0, 1.0)
+        stance_xy = stride * (0.5 - s_stance)[..., None]
+        swing_xy = stride * (smoothstep(s_swing) - 0.5)[..., None]
+        xy = torch.where(in_stance[..., None], stance_xy, swing_xy)
+        lift = torch.where(in_stance, 0.0, p["swing_height_m"][:, None]
+                           * torch.sin(torch.pi * s_swing))
+        sign_x = torch.tensor(c.LEG_FRONT, dtype=obs.dtype)
+        attitude = (p["k_pitch"][:, None] * pitch[:, None] * sign_x
+                    + p["k_roll"][:, None] * roll[:, None] * side)
+        feet = nominal.clone()
+        feet[..., :2] = nominal[..., :2] + xy
+        feet[..., 2] = -p["body_height_m"][:, None] + lift + attitude
+        q = leg_angles(feet)
+        planned_qd = torch.nan_to_num((q - self.last_q) / c.POLICY_DT_S)  # 0 at the start
+        self.last_q = q
+        n_stance = in_stance.sum(-1, keepdim=True).clamp(min=1)
+        push = torch.zeros(n, 4, 3, dtype=obs.dtype)
+        push[..., 2] = -p["load_comp"][:, None] * WEIGHT_N / n_stance * in_stance
+        torque = (foot_jacobians(q).transpose(-1, -2) @ push[..., None])[..., 0]
+        damping = (c.KD + c.JOINT_DAMPING) * planned_qd * p["lead"][:, None, None]
+        q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
+        q = q_meas + p["stiffness"][:, None, None] * (q - q_meas)
+        q = (q + (torque + damping) / c.KP).reshape(n, 12)
+        self.phase = torch.remainder(self.phase + p["freq_hz"] * c.POLICY_DT_S, 1.0)
+        action = (q - torch.as_tensor(c.DEFAULT_JOINT_POS)) / c.ACTION_SCALE
+        return action.to(torch.float32)

@@ -1,0 +1,101 @@
+"""Skills: leg kinematics against MuJoCo, and the common skill interface."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from rsg.skills.base import SkillMeta
+from rsg.skills.gait import DEFAULT_PARAMS, PARAM_RANGES, GaitSkill, decode
+from rsg.skills.kinematics import foot_jacobians, foot_positions, leg_angles
+from sim import constants as c
+from sim.core import SimConfig
+from sim.env import QuadrupedEnv
+from sim.robot import sensor_slices
+
+
+def walking_range_angles(n: int, seed: int = 0) -> torch.Tensor:
+    """Joint angles [n, 4, 3] with the feet below the hips, knees behind."""
+    g = torch.Generator().manual_seed(seed)
+    lo = torch.tensor([-0.7, 0.2, -2.4], dtype=torch.float64)
+    hi = torch.tensor([0.7, 1.4, -0.95], dtype=torch.float64)
+    return lo + (hi - lo) * torch.rand(n, 4, 3, generator=g, dtype=torch.float64)
+
+
+def test_forward_kinematics_matches_mujoco():
+    env = QuadrupedEnv(config=SimConfig(pushes=False))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(rng.uniform(-2, 2, 12).astype(np.float32))
+        d = env.data
+        mujoco.mj_forward(env.sim.models[0], d)
+        feet = d.sensordata[sensor_slices()["foot_pos_body"]].reshape(4, 3)
+        q = torch.tensor(d.qpos[7:]).reshape(4, 3)
+        np.testing.assert_allclose(foot_positions(q).numpy(), feet, atol=1e-9)
+
+
+def test_inverse_kinematics_inverts_forward_kinematics():
+    q = walking_range_angles(2000)
+    torch.testing.assert_close(leg_angles(foot_positions(q)), q, atol=1e-9, rtol=0)
+
+
+def test_unreachable_feet_give_finite_angles():
+    far = torch.tensor([[[0.0, 0.0, -1.0]] * 4], dtype=torch.float64)
+    assert torch.isfinite(leg_angles(far)).all()
+
+
+def test_jacobian_matches_autograd():
+    q = walking_range_angles(3)[0]
+    full = torch.autograd.functional.jacobian(foot_positions, q)  # [4, 3, 4, 3]
+    expected = torch.stack([full[k, :, k, :] for k in range(4)])  # legs are independent
+    torch.testing.assert_close(foot_jacobians(q), expected, atol=1e-8, rtol=1e-6)
+
+
+def make_skill(**kwargs) -> GaitSkill:
+    meta = SkillMeta(id="test", task="Forward Walking", env_class="Indoor Floor",
+                     family="locomotion", kind="trot", params=list(DEFAULT_PARAMS))
+    return GaitSkill(meta, (0.6, 0.0, 0.0), **kwargs)
+
+
+def test_decode_maps_unit_box_onto_ranges():
+    lo = decode(torch.zeros(1, len(PARAM_RANGES), dtype=torch.float64))
+    hi = decode(torch.ones(1, len(PARAM_RANGES), dtype=torch.float64))
+    for name, (a, b) in PARAM_RANGES.items():
+        assert lo[name].item() == pytest.approx(a) and hi[name].item() == pytest.approx(b)
+
+
+def test_skill_interface_shapes_reset_and_determinism():
+    skill = make_skill()
+    obs = torch.zeros(5, 44)
+    obs[:, 2] = -1.0  # upright
+    skill.reset(5)
+    first = [skill(obs)[0] for _ in range(10)]
+    mean, std = skill(obs)
+    assert mean.shape == (5, 12) and std.shape == (5, 12) and (std > 0).all()
+    skill.reset(5)
+    again = [skill(obs)[0] for _ in range(10)]
+    for a, b in zip(first, again, strict=True):
+        torch.testing.assert_close(a, b)
+    skill.reset(5, ids=torch.tensor([1]))
+    assert skill.phase[1] == 0 and skill.phase[0] > 0
+
+
+def test_standing_targets_are_near_the_default_pose():
+    skill = make_skill()
+    obs = torch.zeros(1, 44)
+    obs[:, 2] = -1.0
+    skill.command.zero_()
+    skill.reset(1)
+    q = skill(obs)[0].double() * c.ACTION_SCALE + torch.as_tensor(c.DEFAULT_JOINT_POS)
+    assert torch.isfinite(q).all()
+    assert (q.reshape(4, 3)[:, 2] < -0.9).all()  # knees bent
+
+
+def test_residual_changes_nothing_until_trained():
+    plain, residual = make_skill(), make_skill(residual=True)
+    obs = torch.randn(4, 44)
+    plain.reset(4)
+    residual.reset(4)
+    torch.testing.assert_close(plain(obs)[0], residual(obs)[0])
+    assert sum(p.numel() for p in residual.residual.parameters()) > 0
