@@ -48,6 +48,7 @@ THIGH_INERTIA = (0.0055, 0.0051, 0.0014)
 CALF_MASS_KG = 0.226
 CALF_COM_M = (0.0064, 0.0, -0.1074)
 CALF_INERTIA = (0.0030, 0.0030, 0.00003)
+TOTAL_MASS_KG = TRUNK_MASS_KG + NUM_LEGS * (HIP_MASS_KG + THIGH_MASS_KG + CALF_MASS_KG)
 
 # --- passive joint properties (typical MuJoCo values, reference table) ---
 JOINT_DAMPING = 1.0  # N m s / rad

@@ -121,7 +121,11 @@ class QuadrupedSim:
         self._noise = np.zeros((n, ACTOR_OBS_DIM))
         self._privileged_tick = -1  # self._tick when ``privileged`` was last filled
         self._tick = 0  # counts steps and resets, to know when ``privileged`` is stale
-        self._scan_rng = np.random.default_rng(0)  # reseeded from the caller's rng at reset
+        # One generator per robot (and one for its scan noise), seeded at its reset, so a
+        # robot's episode depends on its seed only: not on its slot, the batch size, the other
+        # robots' resets, or whether the privileged observation is read.
+        self.rngs = [np.random.default_rng(0) for _ in range(n)]
+        self._scan_rngs = [np.random.default_rng(0) for _ in range(n)]
         self._map_center, self._map_half = world.terrain.bounds(margin_m=0.3)
         self._obs_noise_width = 2.0 * _ACTOR_NOISE * task.noise_scale
         self._scales_dt = {k: v * c.POLICY_DT_S for k, v in task.reward_scales.items()}
@@ -148,18 +152,23 @@ class QuadrupedSim:
 
     # ------------------------------------------------------------------ reset
     def reset(self, ids: np.ndarray, rng: np.random.Generator, init_pose: str | None = None,
-              spawn_x_m: float | None = None) -> None:
+              spawn_x_m: float | None = None, seeds: np.ndarray | None = None) -> None:
         """Reset robots ``ids`` and leave the others as they are.
 
         Each draws its randomisation (with it on, its joints also start within +-0.05 rad of
         the default pose, as in legged_gym) and is placed at the spawn point (or at
         ``spawn_x_m`` along the course), standing with its trunk parallel to the slope.
         ``init_pose`` is "stand", "lie" (belly, side or back at random) or one of
-        ``LIE_POSES``; by default the task's. The command is kept.
+        ``LIE_POSES``; by default the task's. The command is kept. Each robot's seed is drawn
+        from ``rng`` unless ``seeds`` gives them (robots given one seed share their
+        randomisation and noise: common random numbers for comparing policies).
         """
         ids = np.atleast_1d(ids)
         pose = init_pose or self.task.init_pose
-        for i in ids:
+        seeds = rng.integers(2**63, size=ids.size) if seeds is None else np.atleast_1d(seeds)
+        for i, seed in zip(ids, seeds, strict=True):
+            rng = self.rngs[i] = np.random.default_rng(seed)
+            self._scan_rngs[i] = np.random.default_rng(rng.integers(2**63))
             rand = (Randomization.sample(rng, self.task.mass_randomization_kg)
                     if self.config.domain_randomization else Randomization.nominal())
             self._apply_randomization(i, rand)
@@ -189,9 +198,8 @@ class QuadrupedSim:
         st.foot_contact[ids] = self._touch[ids, :4] > CONTACT_FORCE_N
         st.foot_first_contact[ids] = False
         st.foot_air_time[ids] = 0.0
-        self._scan_rng = np.random.default_rng(rng.integers(2**63))
         others = self.obs.copy()
-        self._derive(rng)  # idempotent for the others, whose observations are put back
+        self._derive(noisy=ids)  # idempotent for the others, whose observations are put back
         keep = np.ones(self.n, dtype=bool)
         keep[ids] = False
         self.obs[keep] = others[keep]
@@ -210,7 +218,7 @@ class QuadrupedSim:
         self.dr_values[i] = np.concatenate([[rand.payload_kg], rand.kp_factor, rand.kd_factor])
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray, rng: np.random.Generator):
+    def step(self, actions: np.ndarray):
         """Apply actions [N, 12] for one policy step (4 physics steps of 5 ms); actions are
         clipped to the joint limits (``ACTION_LOW``, ``ACTION_HIGH``).
 
@@ -232,13 +240,13 @@ class QuadrupedSim:
             row[:] = sensordata
         self.steps += 1
         self._track_contacts()
-        self._derive(rng)
+        self._derive()
         terms = {name: REWARD_TERMS[name](st, self.task) * scale
                  for name, scale in self._scales_dt.items()}
         reward = sum(terms.values())
         terminated, truncated = self._done()
         if self.config.pushes:
-            self._push(rng)
+            self._push()
         return self.obs, reward, terminated, truncated, terms
 
     def _track_contacts(self) -> None:
@@ -251,9 +259,10 @@ class QuadrupedSim:
         st.foot_air_time[:] = self.air_time
         self.air_time[contact] = 0.0
 
-    def _derive(self, rng: np.random.Generator) -> None:
-        """Trunk and foot heights and the actor observation from the sensor buffer. It runs
-        every step, so it is a few vectorised operations on preallocated buffers."""
+    def _derive(self, noisy: np.ndarray | None = None) -> None:
+        """Trunk and foot heights and the actor observation from the sensor buffer, with noise
+        drawn for robots ``noisy`` (default: all). It runs every step, so it is a few
+        vectorised operations on preallocated buffers."""
         st = self.state
         self._tick += 1
         np.negative(self._axes[:, 2::3], out=st.projected_gravity)  # -R[2, :]
@@ -268,7 +277,8 @@ class QuadrupedSim:
         obs[:, 27:39] = st.action  # the previous action, from the next decision's view
         obs[:, 39:44] = self._imu
         if self.config.observation_noise:
-            rng.random(out=self._noise)
+            for i in range(self.n) if noisy is None else noisy:
+                self.rngs[i].random(out=self._noise[i])
             obs += (self._noise - 0.5) * self._obs_noise_width
 
     def privileged_obs(self) -> np.ndarray:
@@ -277,7 +287,7 @@ class QuadrupedSim:
         whether and when this is called does not change the rest of the episode)."""
         if self._privileged_tick == self._tick:
             return self.privileged
-        st, p, n = self.state, self.privileged, self.n
+        st, p = self.state, self.privileged
         k, k2 = ACTOR_OBS_DIM, ACTOR_OBS_DIM + self._scan.shape[0]
         np.subtract(self._proprio, _PROPRIO_OFFSET, out=p[:, 3:27])
         p[:, 0:3] = st.projected_gravity
@@ -289,8 +299,8 @@ class QuadrupedSim:
         pts = (self._scan @ rot).transpose(2, 0, 1) + st.base_pos[:, :2].T[:, :, None]
         np.subtract(st.base_pos[:, 2:3], self.world.terrain.height_at(pts), out=p[:, k:k2])
         if self.config.observation_noise:
-            p[:, k:k2] += self._scan_rng.uniform(-HEIGHT_SCAN_NOISE_M, HEIGHT_SCAN_NOISE_M,
-                                                 size=(n, k2 - k))
+            for i, g in enumerate(self._scan_rngs):
+                p[i, k:k2] += g.uniform(-HEIGHT_SCAN_NOISE_M, HEIGHT_SCAN_NOISE_M, size=k2 - k)
         p[:, k2 : k2 + 4] = self._touch[:, :4]
         p[:, k2 + 4 : k2 + 8] = st.foot_contact
         p[:, k2 + 8] = self.friction[self.world.terrain.segment_index(st.base_pos[:, 0])]
@@ -305,12 +315,11 @@ class QuadrupedSim:
         truncated = (self.steps >= self._max_steps) | off_map
         return terminated, truncated & ~terminated
 
-    def _push(self, rng: np.random.Generator) -> None:
+    def _push(self) -> None:
         due = self.steps % self._push_every == 0
         if due.any():
-            ids = np.flatnonzero(due)
-            for i, velocity in zip(ids, push_velocity(rng, ids.size), strict=True):
-                self.datas[i].qvel[:2] = velocity  # the paper sets the base velocity
+            for i in np.flatnonzero(due):  # the paper sets the base velocity
+                self.datas[i].qvel[:2] = push_velocity(self.rngs[i], 1)[0]
 
     def fallen(self) -> np.ndarray:
         """Whether each robot is down now (trunk touching or flipped), whatever the task."""

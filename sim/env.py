@@ -102,7 +102,7 @@ class QuadrupedEnv(gym.Env):
         return self.sim.obs[0].astype(np.float32), self._info({})
 
     def step(self, action):
-        obs, reward, terminated, truncated, terms = self.sim.step(action, self.np_random)
+        obs, reward, terminated, truncated, terms = self.sim.step(action)
         return (obs[0].astype(np.float32), float(reward[0]), bool(terminated[0]),
                 bool(truncated[0]), self._info(terms))
 

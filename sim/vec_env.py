@@ -39,9 +39,10 @@ class BatchedQuadrupedEnv:
         self.rng = np.random.default_rng(seed)
         self.episode_return = np.zeros(num_envs)
 
-    def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Reset every robot; returns (actor obs, privileged obs)."""
-        self.sim.reset(np.arange(self.num_envs), self.rng)
+    def reset(self, seeds: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset every robot (each with its seed from ``seeds``, or drawn); returns (actor obs,
+        privileged obs). Robots given one seed meet the same randomisation and noise."""
+        self.sim.reset(np.arange(self.num_envs), self.rng, seeds=seeds)
         self.episode_return[:] = 0.0
         return _tensor(self.sim.obs), _tensor(self.sim.privileged_obs())
 
@@ -53,7 +54,7 @@ class BatchedQuadrupedEnv:
         for robots that just finished, ``episode`` ({"ids", "return", "length"}).
         """
         a = actions.detach().to(torch.float64).cpu().numpy()
-        obs, reward, terminated, truncated, terms = self.sim.step(a, self.rng)
+        obs, reward, terminated, truncated, terms = self.sim.step(a)
         self.episode_return += reward
         info = {"reward_terms": {k: _tensor(v) for k, v in terms.items()},
                 "time_outs": torch.from_numpy(truncated.copy())}

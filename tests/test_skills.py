@@ -99,3 +99,23 @@ def test_residual_changes_nothing_until_trained():
     residual.reset(4)
     torch.testing.assert_close(plain(obs)[0], residual(obs)[0])
     assert sum(p.numel() for p in residual.residual.parameters()) > 0
+
+
+def test_short_cma_es_run_improves_the_return():
+    from rsg.skills.tune import TuneConfig, episode_returns, tune
+    from sim.terrain import get_env_class
+
+    skill = make_skill()
+    poor = np.array(DEFAULT_PARAMS)
+    poor[list(PARAM_RANGES).index("k_vel_x")] = 0.0  # no velocity feedback: lags the command
+    poor[list(PARAM_RANGES).index("stride_gain")] = 0.0
+    skill.set_params(torch.from_numpy(poor))
+    floor = [get_env_class("Indoor Floor").midpoint()]
+    terms = ("lin_vel_tracking", "ang_vel_tracking")
+    config = TuneConfig(generations=4, popsize=8, episode_s=2.0, sigma0=0.3, terms=terms, seed=5)
+    before, _ = episode_returns(skill, poor[None], floor, 2.0, seed=5, terms=terms)
+    best, best_return, history = tune(skill, floor, config, progress=False)
+    after, _ = episode_returns(skill, best[None], floor, 2.0, seed=5, terms=terms)
+    assert history == sorted(history)
+    assert best_return == history[-1]
+    assert after[0] > before[0] + 0.5, (before, after)

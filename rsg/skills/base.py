@@ -9,6 +9,7 @@ per episode; an optional residual MLP, zero at initialisation, lets PPO refine a
 
 from __future__ import annotations
 
+import itertools
 from typing import Literal
 
 import torch
@@ -42,7 +43,7 @@ class Residual(nn.Module):
         super().__init__()
         dims = (ACTOR_OBS_DIM, *hidden)
         layers: list[nn.Module] = []
-        for a, b in zip(dims[:-1], dims[1:], strict=True):
+        for a, b in itertools.pairwise(dims):
             layers += [nn.Linear(a, b), nn.ELU()]
         last = nn.Linear(dims[-1], 12)
         nn.init.zeros_(last.weight)

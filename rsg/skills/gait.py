@@ -61,8 +61,11 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
 PARAM_NAMES = tuple(PARAM_RANGES)
 _LO = torch.tensor([lo for lo, _ in PARAM_RANGES.values()], dtype=torch.float64)
 _HI = torch.tensor([hi for _, hi in PARAM_RANGES.values()], dtype=torch.float64)
-DEFAULT_PARAMS = (0.4, 0.5, 0.09, 0.75, 0.5, 0.333, 0.167, 0.167, 0.333, 0.5, 0.5, 0.4, 0.667, 0.667)
-WEIGHT_N = 12.45 * 9.81
+# Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms (a
+# 3.8 Hz trot with 4 cm steps): the warm start of every gait skill.
+DEFAULT_PARAMS = (0.9117, 0.0227, 0.0817, 0.6091, 0.053, 0.2596, 0.6648, 0.0772, 0.8292,
+                  0.5989, 0.5199, 0.6946, 0.6274, 0.0094)
+WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
 MAX_STRIDE_SPEED_MPS = 2.5

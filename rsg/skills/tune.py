@@ -3,7 +3,9 @@
 A generation is evaluated in one batch: every candidate runs on every environment instance
 (sampled from the skill's class, domain randomisation on) in a ``BatchedQuadrupedEnv``, one
 robot per (candidate, instance) pair, for whole episodes; a candidate's fitness is its mean
-episode return (the sum of the task's reward terms until the episode ends).
+episode return (the sum of the task's reward terms until the episode ends). The instances
+and their seeds stay the same across generations, so the objective is deterministic and
+CMA-ES's ranking is not noise; generalisation is for a held-out evaluation to show.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ def episode_returns(skill: GaitSkill, params01: np.ndarray, instances: list[EnvP
     for k, params in enumerate(instances):
         venv = BatchedQuadrupedEnv(n_cand, env=params, task=skill.meta.task, config=config,
                                    seed=seed + k, terrain_seed=seed + k)
-        obs, _ = venv.reset()
+        obs, _ = venv.reset(seeds=np.full(n_cand, seed + k))  # common random numbers
         skill.set_params(torch.from_numpy(params01))
         skill.reset(n_cand)
         alive = np.ones(n_cand, dtype=bool)
@@ -81,10 +83,10 @@ def tune(skill: GaitSkill, instances: list[EnvParams], config: TuneConfig = Tune
     best_x, best_f, history = start, -np.inf, []
     with Progress(disable=not progress) as bar:
         job = bar.add_task(f"CMA-ES {skill.meta.id}", total=config.generations)
-        for gen in range(config.generations):
+        for _ in range(config.generations):
             xs = np.array(es.ask())
-            returns, _ = episode_returns(skill, xs, instances, config.episode_s,
-                                         config.seed + 100 * gen, config.terms)
+            returns, _ = episode_returns(skill, xs, instances, config.episode_s, config.seed,
+                                         config.terms)
             es.tell(list(xs), list(-returns))
             if returns.max() > best_f:
                 best_f, best_x = float(returns.max()), xs[returns.argmax()]
