@@ -119,3 +119,32 @@ def test_short_cma_es_run_improves_the_return():
     assert history == sorted(history)
     assert best_return == history[-1]
     assert after[0] > before[0] + 0.5, (before, after)
+
+
+def test_library_round_trip_and_checksum(tmp_path):
+    from rsg.skills.library import LibraryError, SkillLibrary
+
+    library = SkillLibrary(tmp_path / "lib")
+    skill = make_skill(residual=True)
+    with torch.no_grad():
+        skill.residual.net[-1].bias.fill_(0.25)
+    contexts = np.arange(300, dtype=np.float64).reshape(100, 3)
+    library.add(skill, extra={"env_contexts": contexts})
+    library.add(make_skill())  # same id: replaces the record
+    library.add(skill, extra={"env_contexts": contexts})
+    reopened = SkillLibrary(tmp_path / "lib")
+    assert reopened.ids == ["test"] and len(reopened) == 1
+    loaded = reopened.load("test")
+    obs = torch.randn(3, 44)
+    loaded.reset(3)
+    skill.reset(3)
+    torch.testing.assert_close(loaded(obs)[0], skill(obs)[0])
+    np.testing.assert_array_equal(reopened.arrays("test")["env_contexts"], contexts)
+
+    path = tmp_path / "lib" / reopened.record("test").file
+    path.write_bytes(path.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(LibraryError, match="checksum"):
+        SkillLibrary(tmp_path / "lib").load("test")
+    (tmp_path / "lib" / "manifest.json").write_text("{broken")
+    with pytest.raises(LibraryError, match="not a valid skill manifest"):
+        SkillLibrary(tmp_path / "lib")

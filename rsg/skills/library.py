@@ -1,0 +1,134 @@
+"""A skill library on disk: ``manifest.json`` (pydantic-validated) and one ``.npz`` per skill.
+
+    library/
+      manifest.json        {"version": 1, "skills": [SkillRecord, ...]}
+      skills/<id>.npz      the skill's tensors (no pickle: loaded with allow_pickle=False)
+
+Every file is written atomically (temporary file, then rename) and the manifest only after
+the skill's file, so an interrupted build leaves a valid library of the skills finished so
+far (which is what lets a build resume). Each record carries the SHA-256 of its file, checked
+on load.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from rsg.skills.base import Skill, SkillMeta
+from rsg.skills.gait import GaitSkill
+from sim.files import atomic_path
+
+MANIFEST = "manifest.json"
+VERSION = 1
+
+
+class SkillRecord(BaseModel):
+    """One skill in the manifest: what it is, its command, where its tensors are."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    meta: SkillMeta
+    command: tuple[float, float, float] = Field(description="vx (m/s), vy (m/s), wz (rad/s)")
+    file: str
+    sha256: str
+
+
+class Manifest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    version: int = VERSION
+    skills: list[SkillRecord] = Field(default_factory=list)
+
+
+class LibraryError(ValueError):
+    """A library that cannot be read: names the file and what is wrong with it."""
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def skill_arrays(skill: Skill, extra: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """The tensors that define a skill (its torch state), plus ``extra`` arrays (contexts)."""
+    arrays = {f"state/{k}": v.detach().cpu().numpy() for k, v in skill.state_dict().items()}
+    return {**arrays, **(extra or {})}
+
+
+class SkillLibrary:
+    """A folder of skills; records are added one at a time, each write atomic."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self.manifest = self._read_manifest()
+
+    def _read_manifest(self) -> Manifest:
+        path = self.root / MANIFEST
+        if not path.exists():
+            return Manifest()
+        try:
+            manifest = Manifest.model_validate(json.loads(path.read_text()))
+        except (json.JSONDecodeError, ValidationError) as err:
+            raise LibraryError(f"{path}: not a valid skill manifest: {err}") from err
+        if manifest.version != VERSION:
+            raise LibraryError(f"{path}: manifest version {manifest.version}, expected {VERSION}")
+        return manifest
+
+    @property
+    def ids(self) -> list[str]:
+        return [r.meta.id for r in self.manifest.skills]
+
+    def __len__(self) -> int:
+        return len(self.manifest.skills)
+
+    def record(self, skill_id: str) -> SkillRecord:
+        for r in self.manifest.skills:
+            if r.meta.id == skill_id:
+                return r
+        raise KeyError(f"no skill {skill_id!r} in {self.root}")
+
+    def add(self, skill: GaitSkill, extra: dict[str, np.ndarray] | None = None) -> SkillRecord:
+        """Write the skill's file, then the manifest with its record (replacing one of the
+        same id)."""
+        rel = f"skills/{skill.meta.id}.npz"
+        path = self.root / rel
+        buffer = io.BytesIO()
+        np.savez(buffer, **skill_arrays(skill, extra))
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(buffer.getvalue())
+        command = tuple(float(v) for v in skill.command.tolist())
+        record = SkillRecord(meta=skill.meta, command=command, file=rel, sha256=_sha256(path))
+        skills = [r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record]
+        manifest = Manifest(skills=skills)
+        with atomic_path(self.root / MANIFEST) as tmp:
+            tmp.write_text(manifest.model_dump_json(indent=1) + "\n")
+        self.manifest = manifest
+        return record
+
+    def arrays(self, skill_id: str) -> dict[str, np.ndarray]:
+        """A skill's arrays, after checking its file against the manifest's checksum."""
+        record = self.record(skill_id)
+        path = self.root / record.file
+        if not path.is_file():
+            raise LibraryError(f"{path}: missing (listed in {self.root / MANIFEST})")
+        if _sha256(path) != record.sha256:
+            raise LibraryError(f"{path}: checksum mismatch, the file is corrupt or was changed")
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+
+    def load(self, skill_id: str) -> GaitSkill:
+        """Rebuild a skill from its record and tensors."""
+        record = self.record(skill_id)
+        arrays = self.arrays(skill_id)
+        state = {k.removeprefix("state/"): torch.from_numpy(v) for k, v in arrays.items()
+                 if k.startswith("state/")}
+        skill = GaitSkill(record.meta, record.command,
+                          residual=any(k.startswith("residual.") for k in state))
+        skill.load_state_dict(state)
+        return skill
