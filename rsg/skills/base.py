@@ -63,6 +63,11 @@ class Skill(nn.Module):
         self.meta = meta
         self.log_std = nn.Parameter(torch.full((12,), float(torch.log(torch.tensor(action_std)))))
         self.residual = Residual() if residual else None
+        self.register_buffer("params01", torch.tensor(meta.params, dtype=torch.float64))
+
+    def set_params(self, params01: torch.Tensor) -> None:
+        """Structured parameters in [0, 1]: [P] for every robot or [N, P] one row per robot."""
+        self.params01 = params01.to(torch.float64)
 
     def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
         """Start new episodes for ``n`` robots (or only for robots ``ids``)."""

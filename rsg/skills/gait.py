@@ -90,7 +90,6 @@ class GaitSkill(Skill):
         offsets, duty = GAITS[meta.kind]
         self.duty = duty
         self.register_buffer("offsets", torch.tensor(offsets, dtype=torch.float64))
-        self.register_buffer("params01", torch.tensor(meta.params, dtype=torch.float64))
         self.register_buffer("command", torch.tensor(command, dtype=torch.float64))  # vx vy wz
         self.phase = torch.zeros(0, dtype=torch.float64)
         self.velocity = torch.zeros(0, 3, dtype=torch.float64)  # low-passed (vx, vy, wz)
@@ -105,10 +104,6 @@ class GaitSkill(Skill):
             self.phase[ids] = 0.0
             self.velocity[ids] = 0.0
             self.last_q[ids] = torch.nan
-
-    def set_params(self, params01: torch.Tensor) -> None:
-        """Parameters [P] for every robot or [N, P] one row per robot."""
-        self.params01 = params01.to(torch.float64)
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.to(torch.float64)

@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import GaitSkill
+from rsg.skills.motion import JumpSkill
 from sim.files import atomic_path
 
 MANIFEST = "manifest.json"
@@ -93,7 +94,7 @@ class SkillLibrary:
                 return r
         raise KeyError(f"no skill {skill_id!r} in {self.root}")
 
-    def add(self, skill: GaitSkill, extra: dict[str, np.ndarray] | None = None) -> SkillRecord:
+    def add(self, skill: Skill, extra: dict[str, np.ndarray] | None = None) -> SkillRecord:
         """Write the skill's file, then the manifest with its record (replacing one of the
         same id)."""
         rel = f"skills/{skill.meta.id}.npz"
@@ -102,7 +103,7 @@ class SkillLibrary:
         np.savez(buffer, **skill_arrays(skill, extra))
         with atomic_path(path) as tmp:
             tmp.write_bytes(buffer.getvalue())
-        command = tuple(float(v) for v in skill.command.tolist())
+        command = tuple(float(v) for v in getattr(skill, "command", torch.zeros(3)).tolist())
         record = SkillRecord(meta=skill.meta, command=command, file=rel, sha256=_sha256(path))
         skills = [r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record]
         manifest = Manifest(skills=skills)
@@ -122,13 +123,16 @@ class SkillLibrary:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
 
-    def load(self, skill_id: str) -> GaitSkill:
+    def load(self, skill_id: str) -> Skill:
         """Rebuild a skill from its record and tensors."""
         record = self.record(skill_id)
         arrays = self.arrays(skill_id)
         state = {k.removeprefix("state/"): torch.from_numpy(v) for k, v in arrays.items()
                  if k.startswith("state/")}
-        skill = GaitSkill(record.meta, record.command,
-                          residual=any(k.startswith("residual.") for k in state))
+        residual = any(k.startswith("residual.") for k in state)
+        if record.meta.family == "jump":
+            skill: Skill = JumpSkill(record.meta, residual=residual)
+        else:
+            skill = GaitSkill(record.meta, record.command, residual=residual)
         skill.load_state_dict(state)
         return skill

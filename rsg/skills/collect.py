@@ -1,0 +1,174 @@
+"""Collect the fundamental skill library: one skill per reasonable (task, environment class).
+
+For each pair the skill's parameters are optimised with CMA-ES (``rsg.skills.tune``) on the
+task's reward over instances of the class, warm-started from the same task's skill on the
+anchor environment (Indoor Floor, built first), then its contexts are recorded:
+``env_contexts`` [K, 3] instances (friction, flatness, slope) sampled from the class and
+``task_contexts`` [K, 11, 7] eq.-(3) vectors of K rollouts on the anchor environment.
+
+Objective. CMA-ES maximises the task's goal terms with each step's reward floored at zero
+(legged_gym's ``only_positive_rewards``); the regularisers (``REGULARISERS``: torques, action
+rate and smoothness, joint acceleration and power) are left out of the objective but kept in
+the reported return. With the table's weights a standing A1 out-scores any gait under the
+soft PD (torques squared at -0.01: a tuned 0.6 m/s trot returns -33 per 10 s episode, standing
++4.6), so optimising them would optimise the gait away.
+
+Work runs in worker processes; only the parent writes the library, one skill at a time and
+atomically, so a build can stop anywhere and resume.
+"""
+
+from __future__ import annotations
+
+import zlib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import torch
+from rich.progress import Progress
+
+from rsg.contexts import PROFILE_STEPS, task_vector
+from rsg.skills.base import Skill, SkillMeta
+from rsg.skills.gait import DEFAULT_PARAMS, GaitSkill
+from rsg.skills.library import SkillLibrary
+from rsg.skills.motion import JUMP_DEFAULT_PARAMS, JumpSkill
+from rsg.skills.tune import TuneConfig, episode_returns, tune
+from sim.core import SimConfig
+from sim.tasks import TASKS, Task, get_task
+from sim.terrain import ANCHOR_ENV, ENV_CLASSES, get_env_class
+from sim.vec_env import BatchedQuadrupedEnv
+
+REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
+                          "joint_power", "joint_power_distribution"})
+STAIRS = ("UpStairs", "DownStairs")
+SLIPPERY = ("Ice Surface", "Grass and Pebble")  # friction at most 0.1
+GAIT_OF_TASK = {"Gallop": "bound", "Pace": "pace", "Crawl": "walk"}  # others trot
+UNBUILT_KINDS = ("roll", "standup")  # their controllers are not written yet
+
+
+def excluded(task: Task, env_class: str) -> str | None:
+    """Why a (task, class) pair has no skill, or None when it is reasonable."""
+    if task.kind in UNBUILT_KINDS:
+        return f"no {task.kind} controller yet"
+    if task.kind in ("jump", "roll") and env_class in STAIRS:
+        return "no jumping or rolling on stairs"
+    if task.kind == "jump" and env_class in SLIPPERY:
+        return "no jumping where friction is at most 0.1"
+    if task.name == "Gallop" and (env_class in STAIRS + SLIPPERY + ("Uneven Terrains",)):
+        return "no gallop on stairs, rough blocks or friction at most 0.1"
+    if env_class == "Ice Surface" and task.name in ("Forward Walking Fast", "Spin Clockwise",
+                                                    "Spin Counter-clockwise"):
+        return "no fast gaits on ice"
+    return None
+
+
+def pairs() -> list[tuple[str, str]]:
+    """Every reasonable (task, class), anchor class first."""
+    classes = [ANCHOR_ENV] + [c for c in ENV_CLASSES if c != ANCHOR_ENV]
+    return [(t, e) for e in classes for t in TASKS if excluded(TASKS[t], e) is None]
+
+
+def skill_id(task: str, env_class: str) -> str:
+    return f"{task}--{env_class}".lower().replace(" ", "_")
+
+
+def make_skill(task_name: str, env_class: str, params: list[float] | None = None) -> Skill:
+    """The structured skill for a task on a class (default or given parameters)."""
+    task = get_task(task_name)
+    meta = dict(id=skill_id(task_name, env_class), task=task.name, env_class=env_class)
+    if task.kind == "jump":
+        return JumpSkill(SkillMeta(**meta, family="jump", kind="jump",
+                                   params=list(params or JUMP_DEFAULT_PARAMS)))
+    gait = GAIT_OF_TASK.get(task.name, "trot")
+    vx, vy, _, _, _, wz = task.command
+    return GaitSkill(SkillMeta(**meta, family="locomotion", kind=gait,
+                               params=list(params or DEFAULT_PARAMS)), (vx, vy, wz))
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    """Budgets of a build; ``quick()`` is the tiny one the tests use."""
+
+    anchor: TuneConfig = field(default_factory=lambda: TuneConfig(generations=30, popsize=12))
+    transfer: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1))
+    instances: int = 2  # environment instances per CMA-ES evaluation
+    contexts: int = 100
+    workers: int = 2
+
+    @classmethod
+    def quick(cls) -> BuildConfig:
+        small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
+        return cls(anchor=small, transfer=small, instances=1, contexts=8, workers=1)
+
+
+def objective(task: Task) -> tuple[str, ...]:
+    return tuple(k for k in task.reward_scales if k not in REGULARISERS)
+
+
+def task_contexts(skill: Skill, count: int, seed: int) -> np.ndarray:
+    """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts on the anchor environment."""
+    venv = BatchedQuadrupedEnv(count, env=ANCHOR_ENV, task=skill.meta.task, seed=seed,
+                               config=SimConfig(pushes=False))
+    obs, _ = venv.reset()
+    skill.reset(count)
+    lin, yaw = [], []
+    lin.append(venv.sim.state.base_lin_vel.copy())
+    yaw.append(venv.sim.state.base_ang_vel[:, 2].copy())
+    for _ in range(PROFILE_STEPS[-1]):
+        with torch.no_grad():
+            action, _ = skill(obs)
+        obs, *_ = venv.step(action)
+        lin.append(venv.sim.state.base_lin_vel.copy())
+        yaw.append(venv.sim.state.base_ang_vel[:, 2].copy())
+    return task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1))
+
+
+def build_skill(task_name: str, env_class: str, start: list[float] | None, config: BuildConfig,
+                seed: int) -> tuple[Skill, dict[str, np.ndarray]]:
+    """Tune one skill from ``start`` and record its contexts (runs in a worker)."""
+    torch.set_num_threads(1)
+    skill = make_skill(task_name, env_class, start)
+    cls = get_env_class(env_class)
+    rng = np.random.default_rng(seed)
+    instances = [cls.sample(rng) for _ in range(config.instances)]
+    tune_config = replace(config.anchor if start is None else config.transfer,
+                          terms=objective(skill_task(skill)), seed=seed)
+    best, _, history = tune(skill, instances, tune_config, progress=False)
+    full_return, _ = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
+    skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
+                                               "train_return": float(full_return[0])})
+    env_contexts = np.array([[p.friction, p.flatness, p.slope_rad]
+                             for p in (cls.sample(rng) for _ in range(config.contexts))])
+    extra = {"env_contexts": env_contexts,
+             "task_contexts": task_contexts(skill, config.contexts, seed),
+             "objective_history": np.asarray(history)}
+    return skill, extra
+
+
+def skill_task(skill: Skill) -> Task:
+    return get_task(skill.meta.task)
+
+
+def build_library(root: str, config: BuildConfig = BuildConfig(),
+                  only: list[tuple[str, str]] | None = None, seed: int = 0) -> SkillLibrary:
+    """Build (or resume) the library in ``root``: anchors first, then every other class."""
+    library = SkillLibrary(root)
+    todo = [p for p in (only or pairs()) if skill_id(*p) not in library.ids]
+    anchors = [p for p in todo if p[1] == ANCHOR_ENV]
+    others = [p for p in todo if p[1] != ANCHOR_ENV]
+    with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
+        job = bar.add_task("skills", total=len(todo))
+        for stage in (anchors, others):
+            futures = {}
+            for task, env in stage:
+                anchor_id = skill_id(task, ANCHOR_ENV)
+                start = (library.record(anchor_id).meta.params
+                         if env != ANCHOR_ENV and anchor_id in library.ids else None)
+                job_seed = seed + zlib.crc32(skill_id(task, env).encode())
+                futures[pool.submit(build_skill, task, env, start, config, job_seed)] = task
+            for future in as_completed(futures):
+                skill, extra = future.result()
+                library.add(skill, extra)
+                bar.update(job, advance=1, description=f"skills ({skill.meta.id})")
+    return library

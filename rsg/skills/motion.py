@@ -1,0 +1,98 @@
+"""Phase-based motion skills (jumps; later roll and stand-up): joint-space keyframes.
+
+A motion is a cycle of keyframes, each a pose of the front and the rear legs (hip, thigh,
+calf; left and right mirrored in the hip) reached by smooth interpolation over the
+keyframe's duration; a pose past what the soft PD can reach is how a keyframe asks for full
+torque. A jump cycles: stand, crouch, push (the legs extend towards the push pose, leaning
+for a directed jump), tuck in the air, land in the default pose, wait. Parameters in [0, 1]
+map onto ``JUMP_RANGES``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from rsg.skills.base import Skill, SkillMeta
+from sim import constants as c
+
+JUMP_RANGES: dict[str, tuple[float, float]] = {
+    "crouch_s": (0.1, 0.4),
+    "crouch_thigh": (0.9, 1.6),
+    "crouch_calf": (-2.6, -1.8),
+    "push_s": (0.04, 0.2),
+    "push_front_thigh": (-0.4, 1.2),  # rad: the lean of the push (thrust direction)
+    "push_rear_thigh": (-0.4, 1.2),
+    "push_calf": (-1.4, -0.9),
+    "push_hip": (-0.4, 0.4),  # rad, left legs' sign: sideways thrust
+    "tuck_s": (0.05, 0.3),
+    "tuck_thigh": (0.6, 1.6),
+    "tuck_calf": (-2.6, -1.4),
+    "land_s": (0.6, 1.6),  # time in the default pose before the next jump
+}
+JUMP_NAMES = tuple(JUMP_RANGES)
+_LO = torch.tensor([lo for lo, _ in JUMP_RANGES.values()], dtype=torch.float64)
+_HI = torch.tensor([hi for _, hi in JUMP_RANGES.values()], dtype=torch.float64)
+STAND_S = 0.4  # in the default pose before the first crouch
+JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3)
+
+
+def decode_jump(params01: torch.Tensor) -> dict[str, torch.Tensor]:
+    x = _LO + params01.clamp(0.0, 1.0) * (_HI - _LO)
+    return dict(zip(JUMP_NAMES, x.unbind(-1), strict=True))
+
+
+def leg_pose(hip: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
+             rear: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    """[N, 12] joints from a hip angle (left legs; right legs mirrored) and the (thigh, calf)
+    of the front and rear legs."""
+    side = torch.tensor(c.LEG_SIDE, dtype=hip.dtype)
+    rows = []
+    for leg in range(4):
+        thigh, calf = front if c.LEG_FRONT[leg] > 0 else rear
+        rows.append(torch.stack([hip * side[leg], thigh, calf], dim=-1))
+    return torch.stack(rows, dim=1).reshape(-1, 12)
+
+
+def smoothstep(s: torch.Tensor) -> torch.Tensor:
+    return s * s * (3.0 - 2.0 * s)
+
+
+class JumpSkill(Skill):
+    """Repeated jumps; the task (in place, forward, backward, left, right) is in the params."""
+
+    def __init__(self, meta: SkillMeta, **kwargs):
+        super().__init__(meta, **kwargs)
+        self.time_s = torch.zeros(0, dtype=torch.float64)
+
+    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
+        if ids is None or self.time_s.numel() != n:
+            self.time_s = torch.zeros(n, dtype=torch.float64)
+        else:
+            self.time_s[ids] = 0.0
+
+    def structured(self, obs: torch.Tensor) -> torch.Tensor:
+        n = obs.shape[0]
+        p = decode_jump(self.params01.expand(n, -1))
+        default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
+        zero = torch.zeros(n, dtype=torch.float64)
+        crouch = leg_pose(zero, (p["crouch_thigh"], p["crouch_calf"]),
+                          (p["crouch_thigh"], p["crouch_calf"]))
+        push = leg_pose(p["push_hip"], (p["push_front_thigh"], p["push_calf"]),
+                        (p["push_rear_thigh"], p["push_calf"]))
+        tuck = leg_pose(zero, (p["tuck_thigh"], p["tuck_calf"]),
+                        (p["tuck_thigh"], p["tuck_calf"]))
+        # Keyframes: (pose reached at the end of the segment, segment duration).
+        frames = [(crouch, p["crouch_s"]), (push, p["push_s"]), (tuck, p["tuck_s"]),
+                  (default, p["land_s"])]
+        cycle = sum(d for _, d in frames)
+        t = torch.where(self.time_s < STAND_S, torch.zeros_like(self.time_s),
+                        torch.remainder(self.time_s - STAND_S, cycle))
+        target, start, begin = default.clone(), default, torch.zeros(n, dtype=torch.float64)
+        for pose, duration in frames:
+            inside = (t >= begin) & (t < begin + duration)
+            s = smoothstep(((t - begin) / duration).clamp(0.0, 1.0))[:, None]
+            target = torch.where(inside[:, None], start + (pose - start) * s, target)
+            start, begin = pose, begin + duration
+        target = torch.where((self.time_s < STAND_S)[:, None], default, target)
+        self.time_s = self.time_s + c.POLICY_DT_S
+        return ((target - default) / c.ACTION_SCALE).to(torch.float32)

@@ -1,0 +1,44 @@
+"""Collection: the pair rules, and a quick build that writes, reloads and resumes."""
+
+import numpy as np
+import torch
+
+from rsg.skills.collect import BuildConfig, build_library, excluded, pairs, skill_id
+from rsg.skills.library import SkillLibrary
+from sim.tasks import TASKS
+
+
+def test_pair_rules():
+    assert excluded(TASKS["Jump Forward"], "UpStairs") == "no jumping or rolling on stairs"
+    assert excluded(TASKS["Gallop"], "Ice Surface") is not None
+    assert excluded(TASKS["Forward Walking"], "Grass and Pebble") is None
+    all_pairs = pairs()
+    assert len(set(all_pairs)) == len(all_pairs)
+    assert all_pairs[0][1] == "Indoor Floor"  # anchors first
+    assert {e for _, e in all_pairs} == {
+        "Indoor Floor", "Ice Surface", "UpStairs", "DownStairs", "Marble Slope Uphill",
+        "Marble Slope Downhill", "Grassland", "Grassland Slope Uphill",
+        "Grassland Slope Downhill", "Grass and Pebble", "Uneven Terrains", "Grass and Sand"}
+
+
+def test_quick_build_writes_reloads_and_resumes(tmp_path):
+    only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
+            ("Forward Walking", "Grassland")]
+    library = build_library(tmp_path, BuildConfig.quick(), only=only)
+    assert sorted(library.ids) == sorted(skill_id(*p) for p in only)
+    arrays = library.arrays(skill_id("Forward Walking", "Grassland"))
+    assert arrays["env_contexts"].shape == (8, 3)
+    assert arrays["task_contexts"].shape == (8, 11, 7)
+    assert (arrays["env_contexts"][:, 0] >= 0.5).all()  # Grassland friction range
+    grass = library.record(skill_id("Forward Walking", "Grassland")).meta
+    assert grass.train_return is not None and len(grass.params) == 14
+    for skill_name in library.ids:
+        skill = SkillLibrary(tmp_path).load(skill_name)
+        skill.reset(2)
+        mean, _ = skill(torch.zeros(2, 44))
+        assert mean.shape == (2, 12) and torch.isfinite(mean).all()
+    before = (tmp_path / "manifest.json").read_text()
+    build_library(tmp_path, BuildConfig.quick(), only=only)  # nothing left to do
+    assert (tmp_path / "manifest.json").read_text() == before
+    forward = library.arrays(skill_id("Forward Walking", "Indoor Floor"))["task_contexts"]
+    assert np.mean(forward[:, :, 0]) > 0.0  # rollouts head forward
