@@ -27,6 +27,52 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+DEFAULT_LIBRARY = Path(__file__).parent / "data" / "library"
+
+
+def _library(args: argparse.Namespace) -> int:
+    from rsg.skills.library import SkillLibrary
+
+    if args.action == "build":
+        from rsg.skills.collect import BuildConfig, build_library
+
+        config = BuildConfig.quick() if args.quick else BuildConfig(workers=args.workers)
+        only = None
+        if args.quick:
+            only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
+                    ("Forward Walking", "Grassland")]
+        library = build_library(str(args.path), config, only=only)
+        print(f"{len(library)} skills in {args.path}")
+        return 0
+    library = SkillLibrary(args.path)
+    if args.action == "info":
+        records = library.manifest.skills
+        info = {"n_skills": len(records), "tasks": sorted({r.meta.task for r in records}),
+                "envs": sorted({r.meta.env_class for r in records}), "path": str(args.path),
+                "skills": [{"id": r.meta.id, "task": r.meta.task, "env": r.meta.env_class,
+                            "family": r.meta.family} for r in records]}
+        if args.json:
+            print(json.dumps(info))
+        else:
+            print(f"{info['n_skills']} skills, {len(info['tasks'])} tasks, "
+                  f"{len(info['envs'])} environment classes in {args.path}")
+            for r in records:
+                print(f"  {r.meta.id:55s} {r.meta.family:11s} return {r.meta.train_return}")
+        return 0
+    from rsg.skills.report import heatmap, report
+
+    rows = report(library, args.skill or None, args.episodes, args.pushes)
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        for row in rows:
+            print("  ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
+                            for k, v in row.items()))
+    if args.plot:
+        heatmap(rows, Path(args.plot))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rsg", description="Robot Skill Graph for the A1.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -39,6 +85,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="env overhead against bare physics (sim.bench)")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
+    library = sub.add_parser("library", help="build, describe or evaluate the skill library")
+    library.add_argument("action", choices=["build", "info", "report"])
+    library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
+    library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
+    library.add_argument("--workers", type=int, default=2)
+    library.add_argument("--json", action="store_true")
+    library.add_argument("--episodes", type=int, default=20, help="report: episodes per skill")
+    library.add_argument("--skill", action="append", help="report: only these skill ids")
+    library.add_argument("--pushes", action="store_true", help="report: random pushes on")
+    library.add_argument("--plot", help="report: write the return heat map to this file")
+    library.set_defaults(func=_library)
     return parser
 
 

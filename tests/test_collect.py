@@ -42,3 +42,23 @@ def test_quick_build_writes_reloads_and_resumes(tmp_path):
     assert (tmp_path / "manifest.json").read_text() == before
     forward = library.arrays(skill_id("Forward Walking", "Indoor Floor"))["task_contexts"]
     assert np.mean(forward[:, :, 0]) > 0.0  # rollouts head forward
+
+
+def test_report_and_info_of_a_quick_library(tmp_path, capsys):
+    import json
+
+    from rsg.cli import main
+    from rsg.skills.report import report
+
+    only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor")]
+    library = build_library(tmp_path, BuildConfig.quick(), only=only)
+    rows = {r["task"]: r for r in report(library, episodes=2)}
+    walk, jump = rows["Forward Walking"], rows["Jump in Place"]
+    assert walk["episodes"] == 2 and 0 <= walk["falls"] <= 2
+    assert {"tracking_error", "distance_ratio", "return"} <= set(walk)
+    assert {"airborne_s", "landed_upright"} <= set(jump) and "tracking_error" not in jump
+    capsys.readouterr()  # drop the build's progress output
+    assert main(["library", "info", "--json", "--path", str(tmp_path)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["n_skills"] == 2 and info["envs"] == ["Indoor Floor"]
+    assert {s["family"] for s in info["skills"]} == {"locomotion", "jump"}

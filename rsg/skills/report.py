@@ -1,0 +1,121 @@
+"""How well each skill does its task: seeded episodes on instances of its own class.
+
+Per skill, ``episodes`` 10 s episodes run in one batch (episode k uses seed k and an instance
+drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
+
+* ``falls``: episodes ended by a fall;
+* ``tracking_error`` (locomotion): the relative error of the mean velocity after the first
+  second, the larger of planar ``|v - v_cmd| / |v_cmd|`` and yaw ``|w - w_cmd| / |w_cmd|``
+  over the parts of the command that are not zero;
+* ``distance_ratio`` (locomotion with a planar command): distance travelled along the command
+  over the commanded distance, mean over episodes;
+* ``airborne_s`` (jumps): longest time with no foot on the ground, mean over episodes;
+  ``landed_upright``: episodes that end upright;
+* ``return``: the mean episode return of the task's full reward.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rsg.skills.base import Skill
+from rsg.skills.library import SkillLibrary
+from sim.core import SimConfig
+from sim.course import Course, single_env_course
+from sim.tasks import get_task
+from sim.terrain import get_env_class
+from sim.vec_env import BatchedQuadrupedEnv
+
+SETTLE_STEPS = 50
+
+
+def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
+    """The figures of one skill (see the module docstring)."""
+    task = get_task(skill.meta.task)
+    cls = get_env_class(skill.meta.env_class)
+    figures = {"id": skill.meta.id, "task": task.name, "env": cls.name, "episodes": episodes}
+    per_episode = [_episode_batch(skill, cls.sample(np.random.default_rng(k)), k, pushes)
+                   for k in range(episodes)]
+    falls = np.array([e["fell"] for e in per_episode])
+    figures["falls"] = int(falls.sum())
+    figures["return"] = float(np.mean([e["return"] for e in per_episode]))
+    cmd = np.array([task.command[0], task.command[1], task.command[5]])
+    if skill.meta.family == "locomotion":
+        velocity = np.mean([e["velocity"] for e in per_episode], axis=0)
+        errors = []
+        if np.linalg.norm(cmd[:2]) > 0:
+            errors.append(np.linalg.norm(velocity[:2] - cmd[:2]) / np.linalg.norm(cmd[:2]))
+            figures["distance_ratio"] = float(np.mean([e["distance_ratio"] for e in per_episode]))
+        if abs(cmd[2]) > 0:
+            errors.append(abs(velocity[2] - cmd[2]) / abs(cmd[2]))
+        figures["tracking_error"] = float(max(errors))
+    if skill.meta.family == "jump":
+        figures["airborne_s"] = float(np.mean([e["airborne_s"] for e in per_episode]))
+        figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
+    return figures
+
+
+def _episode_batch(skill: Skill, params, seed: int, pushes: bool) -> dict:
+    """One seeded episode on one instance (a batch of one robot)."""
+    course: Course = single_env_course(params)
+    venv = BatchedQuadrupedEnv(1, course=course, task=skill.meta.task, seed=seed,
+                               terrain_seed=seed, config=SimConfig(pushes=pushes))
+    obs, _ = venv.reset()
+    skill.reset(1)
+    st = venv.sim.state
+    start = st.base_pos[0].copy()
+    total, fell, velocity, flight, airborne, steps = 0.0, False, np.zeros(3), 0.0, 0.0, 0
+    for step in range(venv.max_episode_length):
+        with torch.no_grad():
+            action, _ = skill(obs)
+        obs, reward, terminated, truncated, _ = venv.step(action)
+        if terminated[0] or truncated[0]:
+            total += float(reward[0])
+            fell = bool(terminated[0])
+            break
+        total += float(reward[0])
+        if step >= SETTLE_STEPS:
+            velocity += np.r_[st.base_lin_vel[0, :2], st.base_ang_vel[0, 2]]
+            steps += 1
+        flight = 0.0 if st.foot_contact[0].any() else flight + 0.02
+        airborne = max(airborne, flight)
+    end = st.base_pos[0]
+    task = get_task(skill.meta.task)
+    cmd = np.array(task.command[:2])
+    commanded = np.linalg.norm(cmd) * venv.max_episode_length * 0.02
+    along = float((end - start)[:2] @ cmd) / max(np.linalg.norm(cmd), 1e-9)
+    return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
+            "distance_ratio": along / commanded if commanded > 0 else 0.0,
+            "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8)}
+
+
+def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 20,
+           pushes: bool = False) -> list[dict]:
+    """Figures of every skill (or of ``ids``)."""
+    return [evaluate(library.load(i), episodes, pushes) for i in (ids or library.ids)]
+
+
+def heatmap(rows: list[dict], path: Path) -> None:
+    """Return per task x environment class as an image."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({r["task"] for r in rows})
+    envs = sorted({r["env"] for r in rows})
+    grid = np.full((len(tasks), len(envs)), np.nan)
+    for r in rows:
+        grid[tasks.index(r["task"]), envs.index(r["env"])] = r["return"]
+    fig, ax = plt.subplots(figsize=(1.0 + 0.7 * len(envs), 1.0 + 0.3 * len(tasks)))
+    image = ax.imshow(grid, cmap="viridis", aspect="auto")
+    ax.set_xticks(range(len(envs)), envs, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(tasks)), tasks, fontsize=7)
+    fig.colorbar(image, ax=ax, label="episode return")
+    ax.set_title("skill return per task and environment")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
