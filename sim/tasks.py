@@ -6,8 +6,8 @@ names; the table's sign is the weight's sign) and a few targets. Readings of the
 * Commands are (vx, vy, vz, wx, wy, wz) in the body frame; the jump rows' last entry (0.6) is
   the target trunk height, kept in ``jump_target_m``.
 * "Forward Walking" keeps the base-height term that its siblings lack, as the table has it.
-* "Standup" keeps the table's +1 BH (a bonus for distance from the target height, at most
-  0.03 per step from lying): the table is data, not edited here.
+* "Standup" reads the table's "+1BH" as -1 BH: every other row penalises the height error,
+  and a bonus for being far from the standing height would pay a robot for staying down.
 * Typos fixed: "Sidestep Right Slow" is [0, -0.3, ...] (the table prints +0.3, which is
   "Sidestep Left Slow"); "Backward Left" turns with wz = -0.4 (the table gives both backward
   turns +0.4; backing up with wz > 0 drifts to the robot's right, which is "Backward Right");
@@ -101,7 +101,7 @@ _TASKS: tuple[Task, ...] = (
           "yaw_stillness": 2.0, "joint_acc": -1e-6, "joint_power": -1e-5, "action_rate": -0.05},
          kind="roll", init_pose="lie"),
     Task("Standup", _cmd(),
-         {"stand_hip_position": 1.0, "base_uprightness": 1.0, "base_height": 1.0,
+         {"stand_hip_position": 1.0, "base_uprightness": 1.0, "base_height": -1.0,
           "foot_full_contact": 1.0, "joint_acc": -1e-6, "joint_power": -1e-5,
           "action_rate": -0.05},
          kind="standup", init_pose="lie"),

@@ -148,3 +148,27 @@ def test_library_round_trip_and_checksum(tmp_path):
     (tmp_path / "lib" / "manifest.json").write_text("{broken")
     with pytest.raises(LibraryError, match="not a valid skill manifest"):
         SkillLibrary(tmp_path / "lib")
+
+
+def test_standup_rises_when_level_and_rights_itself_when_not():
+    from rsg.skills.motion import STANDUP_NAMES, STANDUP_RANGES, StandupSkill
+
+    params = [0.0] * len(STANDUP_NAMES)  # fold 0.1 s, rise 0.3 s, level below 0.3 rad
+    meta = SkillMeta(id="up", task="Standup", env_class="Indoor Floor", family="standup",
+                     kind="standup", params=params)
+    skill = StandupSkill(meta)
+    level = torch.zeros(1, 44)
+    level[:, 2] = -1.0
+    skill.reset(1)
+    for _ in range(25):  # 0.5 s > fold + rise
+        action = skill(level)[0]
+    torch.testing.assert_close(action, torch.zeros(1, 12))  # the default pose
+    on_side = torch.zeros(1, 44)
+    on_side[:, 1], on_side[:, 2] = -np.sin(1.2), -np.cos(1.2)  # roll +1.2: right side down
+    q = skill(on_side)[0].double() * c.ACTION_SCALE + torch.as_tensor(c.DEFAULT_JOINT_POS)
+    lo = {name: low for name, (low, _) in STANDUP_RANGES.items()}
+    fr = q.reshape(4, 3)[1]  # front right: a lower leg; its hip is mirrored
+    torch.testing.assert_close(fr, torch.tensor([-lo["hip_lower"], lo["thigh_lower"],
+                                                 lo["calf_lower"]], dtype=torch.float64),
+                               atol=1e-6, rtol=0)
+    assert skill.rise.item() == 0.0  # rising starts over once level again

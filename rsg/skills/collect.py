@@ -31,7 +31,12 @@ from rsg.contexts import PROFILE_STEPS, task_vector
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import DEFAULT_PARAMS, GaitSkill
 from rsg.skills.library import SkillLibrary
-from rsg.skills.motion import JUMP_DEFAULT_PARAMS, JumpSkill
+from rsg.skills.motion import (
+    JUMP_DEFAULT_PARAMS,
+    STANDUP_DEFAULT_PARAMS,
+    JumpSkill,
+    StandupSkill,
+)
 from rsg.skills.tune import TuneConfig, episode_returns, tune
 from sim.core import SimConfig
 from sim.tasks import TASKS, Task, get_task
@@ -43,7 +48,7 @@ REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_
 STAIRS = ("UpStairs", "DownStairs")
 SLIPPERY = ("Ice Surface", "Grass and Pebble")  # friction at most 0.1
 GAIT_OF_TASK = {"Gallop": "bound", "Pace": "pace", "Crawl": "walk"}  # others trot
-UNBUILT_KINDS = ("roll", "standup")  # their controllers are not written yet
+UNBUILT_KINDS = ("roll",)  # its controller is not written yet
 
 
 def excluded(task: Task, env_class: str) -> str | None:
@@ -79,6 +84,9 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
     if task.kind == "jump":
         return JumpSkill(SkillMeta(**meta, family="jump", kind="jump",
                                    params=list(params or JUMP_DEFAULT_PARAMS)))
+    if task.kind == "standup":
+        return StandupSkill(SkillMeta(**meta, family="standup", kind="standup",
+                                      params=list(params or STANDUP_DEFAULT_PARAMS)))
     gait = GAIT_OF_TASK.get(task.name, "trot")
     vx, vy, _, _, _, wz = task.command
     return GaitSkill(SkillMeta(**meta, family="locomotion", kind=gait,

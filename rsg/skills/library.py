@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import GaitSkill
-from rsg.skills.motion import JumpSkill
+from rsg.skills.motion import JumpSkill, StandupSkill
 from sim.files import atomic_path
 
 MANIFEST = "manifest.json"
@@ -132,6 +132,8 @@ class SkillLibrary:
         residual = any(k.startswith("residual.") for k in state)
         if record.meta.family == "jump":
             skill: Skill = JumpSkill(record.meta, residual=residual)
+        elif record.meta.family == "standup":
+            skill = StandupSkill(record.meta, residual=residual)
         else:
             skill = GaitSkill(record.meta, record.command, residual=residual)
         skill.load_state_dict(state)

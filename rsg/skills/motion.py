@@ -1,4 +1,4 @@
-"""Phase-based motion skills (jumps; later roll and stand-up): joint-space keyframes.
+"""Phase-based motion skills: jumps (joint-space keyframes) and stand-up (righting, rising).
 
 A motion is a cycle of keyframes, each a pose of the front and the rear legs (hip, thigh,
 calf; left and right mirrored in the hip) reached by smooth interpolation over the
@@ -95,4 +95,64 @@ class JumpSkill(Skill):
             start, begin = pose, begin + duration
         target = torch.where((self.time_s < STAND_S)[:, None], default, target)
         self.time_s = self.time_s + c.POLICY_DT_S
+        return ((target - default) / c.ACTION_SCALE).to(torch.float32)
+
+
+STANDUP_RANGES: dict[str, tuple[float, float]] = {
+    "fold_s": (0.1, 0.6),  # legs folded (the lying pose) before rising
+    "rise_s": (0.3, 1.5),  # from the folded pose to the default pose
+    "level_rad": (0.3, 0.9),  # |roll| below which the robot counts as on its belly
+    "hip_lower": (-0.8, 0.8),  # righting: the legs on the lower side (+ = outward)
+    "thigh_lower": (-0.5, 2.5),
+    "calf_lower": (-2.7, -0.9),
+    "hip_upper": (-0.8, 0.8),  # righting: the legs on the upper side
+    "thigh_upper": (-0.5, 2.5),
+    "calf_upper": (-2.7, -0.9),
+}
+STANDUP_NAMES = tuple(STANDUP_RANGES)
+_SLO = torch.tensor([lo for lo, _ in STANDUP_RANGES.values()], dtype=torch.float64)
+_SHI = torch.tensor([hi for _, hi in STANDUP_RANGES.values()], dtype=torch.float64)
+# After 20 CMA-ES generations (popsize 12) on the time spent standing, from lying on the
+# belly, a side and the back (2 each): stands in 4 of 6 held-out starts (not from the back).
+STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, 0.1503, 1.0, 0.3261, 0.3845, 0.8875, 0.3151)
+
+
+class StandupSkill(Skill):
+    """Stand up from lying: on the belly, fold the legs and rise into the default pose; on a
+    side or the back, first right the body (the legs of the lower and of the upper side take
+    the righting poses, mirrored by the side that is down). Feedback from the measured roll
+    switches between the two, so a robot knocked back over starts again."""
+
+    def __init__(self, meta: SkillMeta, **kwargs):
+        super().__init__(meta, **kwargs)
+        self.rise = torch.zeros(0, dtype=torch.float64)  # seconds spent rising while level
+
+    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
+        if ids is None or self.rise.numel() != n:
+            self.rise = torch.zeros(n, dtype=torch.float64)
+        else:
+            self.rise[ids] = 0.0
+
+    def structured(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = obs.to(torch.float64)
+        n = obs.shape[0]
+        x = _SLO + self.params01.expand(n, -1).clamp(0.0, 1.0) * (_SHI - _SLO)
+        p = dict(zip(STANDUP_NAMES, x.unbind(-1), strict=True))
+        roll = torch.atan2(-obs[:, 1], -obs[:, 2])
+        level = roll.abs() < p["level_rad"]
+        self.rise = torch.where(level, self.rise + c.POLICY_DT_S, torch.zeros_like(self.rise))
+        lie = torch.as_tensor(c.LIE_JOINT_POS).expand(n, -1)
+        default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
+        s = smoothstep(((self.rise - p["fold_s"]) / p["rise_s"]).clamp(0.0, 1.0))[:, None]
+        stand = lie + (default - lie) * s
+        side = torch.tensor(c.LEG_SIDE, dtype=obs.dtype)
+        lower = (side * torch.sign(roll)[:, None]) < 0  # roll > 0 puts the right side down
+        right = []
+        for leg in range(4):
+            hip = torch.where(lower[:, leg], p["hip_lower"], p["hip_upper"]) * side[leg]
+            thigh = torch.where(lower[:, leg], p["thigh_lower"], p["thigh_upper"])
+            calf = torch.where(lower[:, leg], p["calf_lower"], p["calf_upper"])
+            right.append(torch.stack([hip, thigh, calf], dim=-1))
+        righting = torch.stack(right, dim=1).reshape(n, 12)
+        target = torch.where(level[:, None], stand, righting)
         return ((target - default) / c.ACTION_SCALE).to(torch.float32)
