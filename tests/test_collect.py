@@ -4,6 +4,7 @@ import numpy as np
 import torch
 
 from rsg.skills.collect import BuildConfig, build_library, excluded, pairs, skill_id
+from rsg.skills.gait import PARAM_RANGES
 from rsg.skills.library import SkillLibrary
 from sim.tasks import TASKS
 
@@ -31,7 +32,7 @@ def test_quick_build_writes_reloads_and_resumes(tmp_path):
     assert arrays["task_contexts"].shape == (8, 11, 7)
     assert (arrays["env_contexts"][:, 0] >= 0.5).all()  # Grassland friction range
     grass = library.record(skill_id("Forward Walking", "Grassland")).meta
-    assert grass.train_return is not None and len(grass.params) == 14
+    assert grass.train_return is not None and len(grass.params) == len(PARAM_RANGES)
     for skill_name in library.ids:
         skill = SkillLibrary(tmp_path).load(skill_name)
         skill.reset(2)

@@ -112,7 +112,7 @@ def test_short_cma_es_run_improves_the_return():
     skill.set_params(torch.from_numpy(poor))
     floor = [get_env_class("Indoor Floor").midpoint()]
     terms = ("lin_vel_tracking", "ang_vel_tracking")
-    config = TuneConfig(generations=4, popsize=8, episode_s=2.0, sigma0=0.3, terms=terms, seed=5)
+    config = TuneConfig(generations=6, popsize=8, episode_s=2.0, sigma0=0.2, terms=terms, seed=5)
     before, _ = episode_returns(skill, poor[None], floor, 2.0, seed=5, terms=terms)
     best, best_return, history = tune(skill, floor, config, progress=False)
     after, _ = episode_returns(skill, best[None], floor, 2.0, seed=5, terms=terms)

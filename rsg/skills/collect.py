@@ -47,7 +47,9 @@ REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_
                           "joint_power", "joint_power_distribution"})
 STAIRS = ("UpStairs", "DownStairs")
 SLIPPERY = ("Ice Surface", "Grass and Pebble")  # friction at most 0.1
-GAIT_OF_TASK = {"Gallop": "bound", "Pace": "pace", "Crawl": "walk"}  # others trot
+# Others trot. Gallop too: tuned for 2 m/s on Indoor Floor, the bound reached 1.25 m/s and fell
+# in 2 of 6 held-out episodes, a fast trot (4 Hz) 1.96 m/s with no fall.
+GAIT_OF_TASK = {"Pace": "pace", "Crawl": "walk"}
 UNBUILT_KINDS = ("roll",)  # its controller is not written yet
 
 

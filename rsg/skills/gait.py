@@ -7,7 +7,8 @@ for ``phi_j < duty``, swing after. The commanded body velocity ``(vx, vy)`` and 
     D_j = stride_gain * T_stance * (vx - wz y_j, vy + wz x_j),   T_stance = duty / freq,
 
 the foot sliding back by ``D_j`` in stance and swinging forward to ``+D_j / 2``, lifting
-``swing_height_m`` on a sine. Feedback: the stride is planned for the commanded velocity plus
+``swing_height_m`` on a sine (the forward move can wait ``lift_first`` of the swing, so a
+foot rises before it meets a step). Feedback: the stride is planned for the commanded velocity plus
 ``k_vel (v_cmd - v)`` (v low-passed), which moves where the feet land when the robot is too
 slow or too fast (with the soft PD a stance foot lags its target, so this is what makes the
 robot go at the commanded speed); ``k_yaw (wz_cmd - wz)`` is added to the stride's turn;
@@ -57,6 +58,7 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "load_comp": (0.0, 1.5),  # share of the weight fed forward into stance targets
     "lead": (0.0, 1.5),  # share of the damping torque fed forward
     "stiffness": (1.0, 4.0),  # targets q + stiffness (q* - q): a stiffer virtual PD
+    "lift_first": (0.0, 0.6),  # share of the swing spent lifting before moving forward
 }
 PARAM_NAMES = tuple(PARAM_RANGES)
 _LO = torch.tensor([lo for lo, _ in PARAM_RANGES.values()], dtype=torch.float64)
@@ -64,7 +66,7 @@ _HI = torch.tensor([hi for _, hi in PARAM_RANGES.values()], dtype=torch.float64)
 # Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms (a
 # 3.8 Hz trot with 4 cm steps): the warm start of every gait skill.
 DEFAULT_PARAMS = (0.9117, 0.0227, 0.0817, 0.6091, 0.053, 0.2596, 0.6648, 0.0772, 0.8292,
-                  0.5989, 0.5199, 0.6946, 0.6274, 0.0094)
+                  0.5989, 0.5199, 0.6946, 0.6274, 0.0094, 0.0)
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
@@ -135,7 +137,9 @@ class GaitSkill(Skill):
         s_stance = (leg_phase / self.duty).clamp(0.0, 1.0)
         s_swing = ((leg_phase - self.duty) / (1.0 - self.duty)).clamp(0.0, 1.0)
         stance_xy = stride * (0.5 - s_stance)[..., None]
-        swing_xy = stride * (smoothstep(s_swing) - 0.5)[..., None]
+        delay = p["lift_first"][:, None]  # the foot clears a step edge before it moves on
+        s_move = ((s_swing - delay) / (1.0 - delay)).clamp(0.0, 1.0)
+        swing_xy = stride * (smoothstep(s_move) - 0.5)[..., None]
         xy = torch.where(in_stance[..., None], stance_xy, swing_xy)
         lift = torch.where(in_stance, 0.0, p["swing_height_m"][:, None]
                            * torch.sin(torch.pi * s_swing))

@@ -93,7 +93,10 @@ def tune(skill: Skill, instances: list[EnvParams], config: TuneConfig = TuneConf
     es = cma.CMAEvolutionStrategy(start, config.sigma0, {
         "popsize": config.popsize, "bounds": [0.0, 1.0], "seed": config.seed + 1,
         "verbose": -9})
-    best_x, best_f, history = start, -np.inf, []
+    # The start is a candidate too, so tuning never returns worse than it began.
+    start_return, _ = episode_returns(skill, start[None], instances, config.episode_s,
+                                      config.seed, config.terms, config.clip_negative)
+    best_x, best_f, history = start, float(start_return[0]), []
     with Progress(disable=not progress) as bar:
         job = bar.add_task(f"CMA-ES {skill.meta.id}", total=config.generations)
         for _ in range(config.generations):
