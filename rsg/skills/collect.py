@@ -11,7 +11,9 @@ Objective. CMA-ES maximises the task's goal terms with each step's reward floore
 rate and smoothness, joint acceleration and power) are left out of the objective but kept in
 the reported return. With the table's weights a standing A1 out-scores any gait under the
 soft PD (torques squared at -0.01: a tuned 0.6 m/s trot returns -33 per 10 s episode, standing
-+4.6), so optimising them would optimise the gait away.
++4.6), so optimising them would optimise the gait away. Stand-up skills keep the default
+parameters (tuned on the time spent standing): Standup's terms score lying folded on the
+belly almost as high as standing.
 
 Work runs in worker processes; only the parent writes the library, one skill at a time and
 atomically, so a build can stop anywhere and resume.
@@ -144,15 +146,18 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     instances = [cls.sample(rng) for _ in range(config.instances)]
     tune_config = replace(config.anchor if start is None else config.transfer,
                           terms=objective(skill_task(skill)), seed=seed)
-    best, _, history = tune(skill, instances, tune_config, progress=False)
+    if skill.meta.family == "standup":  # its reward cannot tell lying from standing: keep
+        best, history = skill.params01.numpy().copy(), []  # the default tuned on standing
+    else:
+        best, _, history = tune(skill, instances, tune_config, progress=False)
     full_return, _ = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})
     env_contexts = np.array([[p.friction, p.flatness, p.slope_rad]
                              for p in (cls.sample(rng) for _ in range(config.contexts))])
-    extra = {"env_contexts": env_contexts,
-             "task_contexts": task_contexts(skill, config.contexts, seed),
-             "objective_history": np.asarray(history)}
+    extra = {"env_contexts": env_contexts.astype(np.float32),
+             "task_contexts": task_contexts(skill, config.contexts, seed).astype(np.float32),
+             "objective_history": np.asarray(history, dtype=np.float32)}
     return skill, extra
 
 
