@@ -12,7 +12,10 @@ foot rises before it meets a step). Feedback: the stride is planned for the comm
 ``k_vel (v_cmd - v)`` (v low-passed), which moves where the feet land when the robot is too
 slow or too fast (with the soft PD a stance foot lags its target, so this is what makes the
 robot go at the commanded speed); ``k_yaw (wz_cmd - wz)`` is added to the stride's turn;
-attitude feedback lengthens or shortens legs by ``k_pitch pitch x_j + k_roll roll y_j``.
+attitude feedback lengthens or shortens legs by ``k_pitch pitch x_j + k_roll roll y_j``, and
+on a slope the feet move by ``gravity_align h (g_x, g_y) / -g_z`` (g the projected gravity,
+h the body height) towards the point straight below the trunk, so the support stays under
+the centre of mass when the trunk tilts with the ground.
 Feet are placed in the trunk frame and turned into joint targets by ``leg_angles``.
 
 The PD loop is soft (Kp 28): a stance leg holding its share of the weight ``W`` sags by
@@ -59,6 +62,7 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "lead": (0.0, 1.5),  # share of the damping torque fed forward
     "stiffness": (1.0, 4.0),  # targets q + stiffness (q* - q): a stiffer virtual PD
     "lift_first": (0.0, 0.6),  # share of the swing spent lifting before moving forward
+    "gravity_align": (0.0, 1.5),  # feet shifted towards the point below the trunk on slopes
 }
 PARAM_NAMES = tuple(PARAM_RANGES)
 _LO = torch.tensor([lo for lo, _ in PARAM_RANGES.values()], dtype=torch.float64)
@@ -66,7 +70,7 @@ _HI = torch.tensor([hi for _, hi in PARAM_RANGES.values()], dtype=torch.float64)
 # Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms (a
 # 3.8 Hz trot with 4 cm steps): the warm start of every gait skill.
 DEFAULT_PARAMS = (0.9117, 0.0227, 0.0817, 0.6091, 0.053, 0.2596, 0.6648, 0.0772, 0.8292,
-                  0.5989, 0.5199, 0.6946, 0.6274, 0.0094, 0.0)
+                  0.5989, 0.5199, 0.6946, 0.6274, 0.0094, 0.0, 0.0)
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
@@ -125,8 +129,10 @@ class GaitSkill(Skill):
         hips = HIP_OFFSETS_M.to(obs)
         side = torch.tensor(c.LEG_SIDE, dtype=obs.dtype)
         nominal = torch.zeros(n, 4, 3, dtype=obs.dtype)
-        nominal[..., 0] = hips[:, 0] + p["foot_x_m"][:, None]
-        nominal[..., 1] = side * (NOMINAL_FOOT_Y_M + p["foot_width_m"][:, None])
+        lean = (p["gravity_align"] * p["body_height_m"])[:, None] / (-gravity[:, 2:3]).clamp(
+            min=0.5) * gravity[:, :2]  # [N, 2]
+        nominal[..., 0] = hips[:, 0] + p["foot_x_m"][:, None] + lean[:, 0:1]
+        nominal[..., 1] = side * (NOMINAL_FOOT_Y_M + p["foot_width_m"][:, None]) + lean[:, 1:2]
         stance_s = self.duty / p["freq_hz"]
         ground_vel = torch.stack([planned[:, 0:1] - wz[:, None] * nominal[..., 1],
                                   planned[:, 1:2] + wz[:, None] * nominal[..., 0]], dim=-1)
