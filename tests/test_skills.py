@@ -151,9 +151,9 @@ def test_library_round_trip_and_checksum(tmp_path):
 
 
 def test_standup_rises_when_level_and_rights_itself_when_not():
-    from rsg.skills.motion import STANDUP_NAMES, STANDUP_RANGES, StandupSkill
+    from rsg.skills.motion import STANDUP_RANGES, StandupSkill
 
-    params = [0.0] * len(STANDUP_NAMES)  # fold 0.1 s, rise 0.3 s, level below 0.3 rad
+    params = [0.0] * len(STANDUP_RANGES)  # fold 0.1 s, rise 0.3 s, level below 0.3 rad
     meta = SkillMeta(id="up", task="Standup", env_class="Indoor Floor", family="standup",
                      kind="standup", params=params)
     skill = StandupSkill(meta)

@@ -10,7 +10,7 @@ per episode; an optional residual MLP, zero at initialisation, lets PPO refine a
 from __future__ import annotations
 
 import itertools
-from typing import Literal
+from typing import ClassVar, Literal
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -54,8 +54,26 @@ class Residual(nn.Module):
         return self.net(obs)
 
 
+def decode_params(ranges: dict[str, tuple[float, float]], params01: torch.Tensor
+                  ) -> dict[str, torch.Tensor]:
+    """[..., P] parameters in [0, 1] -> {name: [...]} mapped linearly onto ``ranges``."""
+    lo = torch.tensor([a for a, _ in ranges.values()], dtype=params01.dtype)
+    hi = torch.tensor([b for _, b in ranges.values()], dtype=params01.dtype)
+    x = lo + params01.clamp(0.0, 1.0) * (hi - lo)
+    return dict(zip(ranges, x.unbind(-1), strict=True))
+
+
+def smoothstep(s: torch.Tensor) -> torch.Tensor:
+    """3 s^2 - 2 s^3: from 0 to 1 on [0, 1] with zero slope at both ends."""
+    return s * s * (3.0 - 2.0 * s)
+
+
 class Skill(nn.Module):
-    """Base class: subclasses implement ``structured(obs)`` and ``reset``."""
+    """Base class: subclasses implement ``structured(obs)`` and declare the per-robot state
+    it keeps in ``episode_state`` ({name: (shape per robot, value at reset)}), which
+    ``reset`` allocates and clears."""
+
+    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {}
 
     def __init__(self, meta: SkillMeta, action_std: float = DEFAULT_ACTION_STD,
                  residual: bool = False):
@@ -64,6 +82,8 @@ class Skill(nn.Module):
         self.log_std = nn.Parameter(torch.full((12,), float(torch.log(torch.tensor(action_std)))))
         self.residual = Residual() if residual else None
         self.register_buffer("params01", torch.tensor(meta.params, dtype=torch.float64))
+        for name, (shape, _) in self.episode_state.items():
+            setattr(self, name, torch.zeros((0, *shape), dtype=torch.float64))
 
     def set_params(self, params01: torch.Tensor) -> None:
         """Structured parameters in [0, 1]: [P] for every robot or [N, P] one row per robot."""
@@ -71,7 +91,12 @@ class Skill(nn.Module):
 
     def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
         """Start new episodes for ``n`` robots (or only for robots ``ids``)."""
-        raise NotImplementedError
+        for name, (shape, value) in self.episode_state.items():
+            state = getattr(self, name)
+            if ids is None or state.shape[0] != n:
+                setattr(self, name, torch.full((n, *shape), value, dtype=torch.float64))
+            else:
+                state[ids] = value
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         """[N, 44] -> [N, 12] the structured policy's action; advances its clock one step."""

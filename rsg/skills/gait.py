@@ -31,9 +31,11 @@ they are a tensor [N, P], one row per robot, so a population is evaluated in one
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import torch
 
-from rsg.skills.base import Skill, SkillMeta
+from rsg.skills.base import Skill, SkillMeta, decode_params, smoothstep
 from rsg.skills.kinematics import HIP_OFFSETS_M, foot_jacobians, leg_angles
 from sim import constants as c
 from sim.rewards import leg_phase_offsets
@@ -65,8 +67,6 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "gravity_align": (0.0, 1.5),  # feet shifted towards the point below the trunk on slopes
 }
 PARAM_NAMES = tuple(PARAM_RANGES)
-_LO = torch.tensor([lo for lo, _ in PARAM_RANGES.values()], dtype=torch.float64)
-_HI = torch.tensor([hi for _, hi in PARAM_RANGES.values()], dtype=torch.float64)
 # Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms (a
 # 3.8 Hz trot with 4 cm steps): the warm start of every gait skill.
 DEFAULT_PARAMS = (0.9117, 0.0227, 0.0817, 0.6091, 0.053, 0.2596, 0.6648, 0.0772, 0.8292,
@@ -79,17 +79,17 @@ MAX_STRIDE_SPEED_MPS = 2.5
 
 def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
     """[N, P] parameters in [0, 1] -> {name: [N]} in physical units."""
-    x = _LO + params01.clamp(0.0, 1.0) * (_HI - _LO)
-    return dict(zip(PARAM_NAMES, x.unbind(-1), strict=True))
-
-
-def smoothstep(s: torch.Tensor) -> torch.Tensor:
-    """3 s^2 - 2 s^3: 0 to 1 with zero slope at both ends."""
-    return s * s * (3.0 - 2.0 * s)
+    return decode_params(PARAM_RANGES, params01)
 
 
 class GaitSkill(Skill):
     """A locomotion skill: one gait, one command, parameters [N, P] (or [P] for all)."""
+
+    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
+        "phase": ((), 0.0),  # gait clock in [0, 1)
+        "velocity": ((3,), 0.0),  # low-passed (vx, vy, wz)
+        "last_q": ((4, 3), float("nan")),  # last planned joint angles (none yet)
+    }
 
     def __init__(self, meta: SkillMeta, command: tuple[float, float, float], **kwargs):
         super().__init__(meta, **kwargs)
@@ -97,19 +97,6 @@ class GaitSkill(Skill):
         self.duty = duty
         self.register_buffer("offsets", torch.tensor(offsets, dtype=torch.float64))
         self.register_buffer("command", torch.tensor(command, dtype=torch.float64))  # vx vy wz
-        self.phase = torch.zeros(0, dtype=torch.float64)
-        self.velocity = torch.zeros(0, 3, dtype=torch.float64)  # low-passed (vx, vy, wz)
-        self.last_q = torch.zeros(0, 4, 3, dtype=torch.float64)  # last planned joint angles
-
-    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
-        if ids is None or self.phase.numel() != n:
-            self.phase = torch.zeros(n, dtype=torch.float64)
-            self.velocity = torch.zeros(n, 3, dtype=torch.float64)
-            self.last_q = torch.full((n, 4, 3), torch.nan, dtype=torch.float64)
-        else:
-            self.phase[ids] = 0.0
-            self.velocity[ids] = 0.0
-            self.last_q[ids] = torch.nan
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.to(torch.float64)

@@ -10,9 +10,11 @@ map onto ``JUMP_RANGES``.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import torch
 
-from rsg.skills.base import Skill, SkillMeta
+from rsg.skills.base import Skill, decode_params, smoothstep
 from sim import constants as c
 
 JUMP_RANGES: dict[str, tuple[float, float]] = {
@@ -29,16 +31,8 @@ JUMP_RANGES: dict[str, tuple[float, float]] = {
     "tuck_calf": (-2.6, -1.4),
     "land_s": (0.6, 1.6),  # time in the default pose before the next jump
 }
-JUMP_NAMES = tuple(JUMP_RANGES)
-_LO = torch.tensor([lo for lo, _ in JUMP_RANGES.values()], dtype=torch.float64)
-_HI = torch.tensor([hi for _, hi in JUMP_RANGES.values()], dtype=torch.float64)
 STAND_S = 0.4  # in the default pose before the first crouch
 JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3)
-
-
-def decode_jump(params01: torch.Tensor) -> dict[str, torch.Tensor]:
-    x = _LO + params01.clamp(0.0, 1.0) * (_HI - _LO)
-    return dict(zip(JUMP_NAMES, x.unbind(-1), strict=True))
 
 
 def leg_pose(hip: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
@@ -53,26 +47,14 @@ def leg_pose(hip: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
     return torch.stack(rows, dim=1).reshape(-1, 12)
 
 
-def smoothstep(s: torch.Tensor) -> torch.Tensor:
-    return s * s * (3.0 - 2.0 * s)
-
-
 class JumpSkill(Skill):
     """Repeated jumps; the task (in place, forward, backward, left, right) is in the params."""
 
-    def __init__(self, meta: SkillMeta, **kwargs):
-        super().__init__(meta, **kwargs)
-        self.time_s = torch.zeros(0, dtype=torch.float64)
-
-    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
-        if ids is None or self.time_s.numel() != n:
-            self.time_s = torch.zeros(n, dtype=torch.float64)
-        else:
-            self.time_s[ids] = 0.0
+    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {"time_s": ((), 0.0)}
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         n = obs.shape[0]
-        p = decode_jump(self.params01.expand(n, -1))
+        p = decode_params(JUMP_RANGES, self.params01.expand(n, -1))
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         zero = torch.zeros(n, dtype=torch.float64)
         crouch = leg_pose(zero, (p["crouch_thigh"], p["crouch_calf"]),
@@ -109,9 +91,6 @@ STANDUP_RANGES: dict[str, tuple[float, float]] = {
     "thigh_upper": (-0.5, 2.5),
     "calf_upper": (-2.7, -0.9),
 }
-STANDUP_NAMES = tuple(STANDUP_RANGES)
-_SLO = torch.tensor([lo for lo, _ in STANDUP_RANGES.values()], dtype=torch.float64)
-_SHI = torch.tensor([hi for _, hi in STANDUP_RANGES.values()], dtype=torch.float64)
 # After 20 CMA-ES generations (popsize 12) on the time spent standing, from lying on the
 # belly, a side and the back (2 each): stands in 4 of 6 held-out starts (not from the back).
 STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, 0.1503, 1.0, 0.3261, 0.3845, 0.8875, 0.3151)
@@ -123,21 +102,14 @@ class StandupSkill(Skill):
     the righting poses, mirrored by the side that is down). Feedback from the measured roll
     switches between the two, so a robot knocked back over starts again."""
 
-    def __init__(self, meta: SkillMeta, **kwargs):
-        super().__init__(meta, **kwargs)
-        self.rise = torch.zeros(0, dtype=torch.float64)  # seconds spent rising while level
-
-    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
-        if ids is None or self.rise.numel() != n:
-            self.rise = torch.zeros(n, dtype=torch.float64)
-        else:
-            self.rise[ids] = 0.0
+    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
+        "rise": ((), 0.0),  # seconds spent rising while level
+    }
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.to(torch.float64)
         n = obs.shape[0]
-        x = _SLO + self.params01.expand(n, -1).clamp(0.0, 1.0) * (_SHI - _SLO)
-        p = dict(zip(STANDUP_NAMES, x.unbind(-1), strict=True))
+        p = decode_params(STANDUP_RANGES, self.params01.expand(n, -1))
         roll = torch.atan2(-obs[:, 1], -obs[:, 2])
         level = roll.abs() < p["level_rad"]
         self.rise = torch.where(level, self.rise + c.POLICY_DT_S, torch.zeros_like(self.rise))
