@@ -23,7 +23,8 @@ The PD loop is soft (Kp 28): a stance leg holding its share of the weight ``W`` 
 ``dq = J^T (0, 0, -load_comp W) / Kp`` (statics: the joint torques that push the foot down
 with ``W``, with J the foot Jacobian), ``W = m g / (legs in stance)``. And a moving joint is
 held back by the PD's damping and the joint's own, ``(Kd + b) qd``: targets lead by
-``lead (Kd + b) qd* / Kp``, qd* the planned joint velocity.
+``lead (Kd + b) qd* / Kp``, qd* the planned joint velocity. Last, a virtual stiffness
+sends ``q + stiffness (q* - q)`` (q measured) for a stiffer PD than the actuators have.
 
 Parameters live in [0, 1] (what CMA-ES searches) and map linearly onto ``PARAM_RANGES``;
 they are a tensor [N, P], one row per robot, so a population is evaluated in one batch.
