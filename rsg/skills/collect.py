@@ -104,6 +104,13 @@ class BuildConfig:
     anchor: TuneConfig = field(default_factory=lambda: TuneConfig(generations=30, popsize=12))
     transfer: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1))
+    # Classes far from the anchor need a longer search: Forward Walking on Grass and Pebble
+    # went from 0.40 of its command (4 falls in 6) with the transfer budget to 0.62 (1 in 4)
+    # with 20 generations of 12.
+    hard: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25))
+    hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
+                                     "Grassland Slope Downhill", "Marble Slope Downhill")
     instances: int = 2  # environment instances per CMA-ES evaluation
     contexts: int = 100
     workers: int = 2
@@ -111,7 +118,7 @@ class BuildConfig:
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        return cls(anchor=small, transfer=small, instances=1, contexts=8, workers=1)
+        return cls(anchor=small, transfer=small, hard=small, instances=1, contexts=8, workers=1)
 
 
 def objective(task: Task) -> tuple[str, ...]:
@@ -144,8 +151,9 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     cls = get_env_class(env_class)
     rng = np.random.default_rng(seed)
     instances = [cls.sample(rng) for _ in range(config.instances)]
-    tune_config = replace(config.anchor if start is None else config.transfer,
-                          terms=objective(skill_task(skill)), seed=seed)
+    budget = (config.anchor if start is None
+              else config.hard if env_class in config.hard_classes else config.transfer)
+    tune_config = replace(budget, terms=objective(skill_task(skill)), seed=seed)
     if skill.meta.family == "standup":  # its reward cannot tell lying from standing: keep
         best, history = skill.params01.numpy().copy(), []  # the default tuned on standing
     else:
