@@ -167,9 +167,9 @@ class QuadrupedSim:
         pose = init_pose or self.task.init_pose
         seeds = rng.integers(2**63, size=ids.size) if seeds is None else np.atleast_1d(seeds)
         for i, seed in zip(ids, seeds, strict=True):
-            rng = self.rngs[i] = np.random.default_rng(seed)
-            self._scan_rngs[i] = np.random.default_rng(rng.integers(2**63))
-            rand = (Randomization.sample(rng, self.task.mass_randomization_kg)
+            robot_rng = self.rngs[i] = np.random.default_rng(seed)
+            self._scan_rngs[i] = np.random.default_rng(robot_rng.integers(2**63))
+            rand = (Randomization.sample(robot_rng, self.task.mass_randomization_kg)
                     if self.config.domain_randomization else Randomization.nominal())
             self._apply_randomization(i, rand)
             d, mdl = self.datas[i], self.models[i]
@@ -179,10 +179,12 @@ class QuadrupedSim:
                 d.qpos[3:7] = [np.cos(pitch / 2), 0.0, -np.sin(pitch / 2), 0.0]
                 d.qpos[7:] = c.DEFAULT_JOINT_POS
                 if self.config.domain_randomization:
-                    d.qpos[7:] += rng.uniform(-0.05, 0.05, size=c.NUM_JOINTS)
+                    d.qpos[7:] += robot_rng.uniform(-0.05, 0.05, size=c.NUM_JOINTS)
             else:
-                lie = pose if pose in LIE_POSES else LIE_POSES[rng.integers(len(LIE_POSES))]
-                roll = {"belly": 0.0, "side": np.pi / 2 * rng.choice([-1, 1]), "back": np.pi}[lie]
+                lie = (pose if pose in LIE_POSES
+                       else LIE_POSES[robot_rng.integers(len(LIE_POSES))])
+                roll = {"belly": 0.0, "side": np.pi / 2 * robot_rng.choice([-1, 1]),
+                        "back": np.pi}[lie]
                 d.qpos[2] -= 0.12
                 d.qpos[3:7] = [np.cos(roll / 2), np.sin(roll / 2), 0.0, 0.0]
                 d.qpos[7:] = c.LIE_JOINT_POS
