@@ -11,6 +11,8 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
   over the commanded distance, mean over episodes;
 * ``airborne_s`` (jumps): longest time with no foot on the ground, mean over episodes;
   ``landed_upright``: episodes that end upright;
+* ``reached_stand`` (stand-up): episodes in which the trunk reaches ``STAND_HEIGHT_M``,
+  upright;
 * ``return``: the mean episode return of the task's full reward.
 """
 
@@ -23,13 +25,14 @@ import torch
 
 from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
-from sim.core import SimConfig
-from sim.course import Course, single_env_course
+from sim.core import QuadrupedSim, SimConfig
+from sim.course import single_env_course
 from sim.tasks import get_task
 from sim.terrain import get_env_class
-from sim.vec_env import BatchedQuadrupedEnv
+from sim.world import build_world
 
 SETTLE_STEPS = 50
+STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
 
 
 def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
@@ -55,41 +58,43 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
     if skill.meta.family == "jump":
         figures["airborne_s"] = float(np.mean([e["airborne_s"] for e in per_episode]))
         figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
+    if skill.meta.family == "standup":
+        figures["reached_stand"] = int(sum(e["stood"] for e in per_episode))
     return figures
 
 
 def _episode_batch(skill: Skill, params, seed: int, pushes: bool) -> dict:
-    """One seeded episode on one instance (a batch of one robot)."""
-    course: Course = single_env_course(params)
-    venv = BatchedQuadrupedEnv(1, course=course, task=skill.meta.task, seed=seed,
-                               terrain_seed=seed, config=SimConfig(pushes=pushes))
-    obs, _ = venv.reset()
+    """One seeded episode on one instance (the sim stepped directly: no auto-reset)."""
+    world = build_world(single_env_course(params), seed=seed)
+    sim = QuadrupedSim(world, get_task(skill.meta.task), 1, SimConfig(pushes=pushes))
+    sim.reset(np.zeros(1, dtype=np.int64), np.random.default_rng(seed))
     skill.reset(1)
-    st = venv.sim.state
+    st, obs = sim.state, torch.from_numpy(sim.obs.astype(np.float32))
     start = st.base_pos[0].copy()
-    total, fell, velocity, flight, airborne, steps = 0.0, False, np.zeros(3), 0.0, 0.0, 0
-    for step in range(venv.max_episode_length):
+    total, fell, stood, velocity = 0.0, False, False, np.zeros(3)
+    flight, airborne, steps = 0.0, 0.0, 0
+    for step in range(sim.config.max_steps):
         with torch.no_grad():
             action, _ = skill(obs)
-        obs, reward, terminated, truncated, _ = venv.step(action)
-        if terminated[0] or truncated[0]:
-            total += float(reward[0])
-            fell = bool(terminated[0])
-            break
+        obs_np, reward, terminated, truncated, _ = sim.step(action.numpy())
+        obs = torch.from_numpy(obs_np.astype(np.float32))
         total += float(reward[0])
         if step >= SETTLE_STEPS:
             velocity += np.r_[st.base_lin_vel[0, :2], st.base_ang_vel[0, 2]]
             steps += 1
         flight = 0.0 if st.foot_contact[0].any() else flight + 0.02
         airborne = max(airborne, flight)
-    end = st.base_pos[0]
-    task = get_task(skill.meta.task)
-    cmd = np.array(task.command[:2])
-    commanded = np.linalg.norm(cmd) * venv.max_episode_length * 0.02
-    along = float((end - start)[:2] @ cmd) / max(np.linalg.norm(cmd), 1e-9)
+        stood |= bool(st.base_height[0] > STAND_HEIGHT_M and st.projected_gravity[0, 2] < -0.9)
+        if terminated[0] or truncated[0]:
+            fell = bool(terminated[0])
+            break
+    cmd = np.array(get_task(skill.meta.task).command[:2])
+    commanded = np.linalg.norm(cmd) * sim.config.max_steps * 0.02
+    along = float((st.base_pos[0] - start)[:2] @ cmd) / max(np.linalg.norm(cmd), 1e-9)
     return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
             "distance_ratio": along / commanded if commanded > 0 else 0.0,
-            "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8)}
+            "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8),
+            "stood": stood}
 
 
 def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 20,
