@@ -34,11 +34,13 @@ class TuneConfig:
     seed: int = 0
     terms: tuple[str, ...] | None = None  # optimise these reward terms only (None: all)
     clip_negative: bool = True
+    pushes: bool = False  # random pushes during the evaluation episodes
 
 
 def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
                     episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
-                    clip_negative: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+                    clip_negative: bool = False, pushes: bool = False
+                    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Mean return per candidate [C] over ``instances`` (of the reward terms ``terms`` only,
     when given; each step's reward floored at zero with ``clip_negative``, legged_gym's
     ``only_positive_rewards``, so that ending an episode early never pays), and per-candidate
@@ -47,7 +49,7 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
     ``airborne_s`` (longest time with no foot on the ground)."""
     n_cand = params01.shape[0]
     own_params = skill.params01  # restored at the end: evaluating does not change the skill
-    config = SimConfig(episode_length_s=episode_s, pushes=False)
+    config = SimConfig(episode_length_s=episode_s, pushes=pushes)
     returns = np.zeros((len(instances), n_cand))
     fell = np.zeros((len(instances), n_cand))
     velocity = np.zeros((len(instances), n_cand, 3))
@@ -95,14 +97,15 @@ def tune(skill: Skill, instances: list[EnvParams], config: TuneConfig = TuneConf
         "verbose": -9})
     # The start is a candidate too, so tuning never returns worse than it began.
     start_return, _ = episode_returns(skill, start[None], instances, config.episode_s,
-                                      config.seed, config.terms, config.clip_negative)
+                                      config.seed, config.terms, config.clip_negative,
+                                      config.pushes)
     best_x, best_f, history = start, float(start_return[0]), []
     with Progress(disable=not progress) as bar:
         job = bar.add_task(f"CMA-ES {skill.meta.id}", total=config.generations)
         for _ in range(config.generations):
             xs = np.array(es.ask())
             returns, _ = episode_returns(skill, xs, instances, config.episode_s, config.seed,
-                                         config.terms, config.clip_negative)
+                                         config.terms, config.clip_negative, config.pushes)
             es.tell(list(xs), list(-returns))
             if returns.max() > best_f:
                 best_f, best_x = float(returns.max()), xs[returns.argmax()]
