@@ -101,14 +101,17 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
 class BuildConfig:
     """Budgets of a build; ``quick()`` is the tiny one the tests use."""
 
-    anchor: TuneConfig = field(default_factory=lambda: TuneConfig(generations=30, popsize=12))
+    # Pushes on while tuning: tuned without them, Forward Walking fell in 4 of 20 pushed
+    # episodes; re-tuned with them, in none.
+    anchor: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=30, popsize=12, pushes=True))
     transfer: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1))
+        default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1, pushes=True))
     # Classes far from the anchor need a longer search: Forward Walking on Grass and Pebble
     # went from 0.40 of its command (4 falls in 6) with the transfer budget to 0.62 (1 in 4)
     # with 20 generations of 12.
     hard: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25))
+        default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True))
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill")
     instances: int = 2  # environment instances per CMA-ES evaluation

@@ -68,10 +68,11 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "gravity_align": (0.0, 1.5),  # feet shifted towards the point below the trunk on slopes
 }
 PARAM_NAMES = tuple(PARAM_RANGES)
-# Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms (a
-# 3.8 Hz trot with 4 cm steps): the warm start of every gait skill.
-DEFAULT_PARAMS = (0.9117, 0.0227, 0.0817, 0.6091, 0.053, 0.2596, 0.6648, 0.0772, 0.8292,
-                  0.5989, 0.5199, 0.6946, 0.6274, 0.0094, 0.0, 0.0)
+# Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms, then 15
+# with random pushes (a 3.7 Hz trot with 4-5 cm steps; 0 falls in 20 pushed episodes): the
+# warm start of every gait skill.
+DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864, 0.892,
+                  0.5557, 0.5087, 0.7152, 0.5959, 0.0, 0.0008, 0.0915)
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
