@@ -31,6 +31,20 @@ DEFAULT_LIBRARY = Path(__file__).parent / "data" / "library"
 
 
 def _library(args: argparse.Namespace) -> int:
+    from rsg.skills.library import MANIFEST, LibraryError
+
+    if args.action != "build" and not (Path(args.path) / MANIFEST).is_file():
+        print(f"rsg: no skill library in {args.path} (build one with `rsg library build`)",
+              file=sys.stderr)
+        return 2
+    try:
+        return _library_action(args)
+    except (LibraryError, KeyError) as err:
+        print(f"rsg: {err}", file=sys.stderr)
+        return 2
+
+
+def _library_action(args: argparse.Namespace) -> int:
     from rsg.skills.library import SkillLibrary
 
     if args.action == "build":

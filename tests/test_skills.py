@@ -113,9 +113,9 @@ def test_short_cma_es_run_improves_the_return():
     floor = [get_env_class("Indoor Floor").midpoint()]
     terms = ("lin_vel_tracking", "ang_vel_tracking")
     config = TuneConfig(generations=6, popsize=8, episode_s=2.0, sigma0=0.2, terms=terms, seed=5)
-    before, _ = episode_returns(skill, poor[None], floor, 2.0, seed=5, terms=terms)
+    before = episode_returns(skill, poor[None], floor, 2.0, seed=5, terms=terms)
     best, best_return, history = tune(skill, floor, config, progress=False)
-    after, _ = episode_returns(skill, best[None], floor, 2.0, seed=5, terms=terms)
+    after = episode_returns(skill, best[None], floor, 2.0, seed=5, terms=terms)
     assert history == sorted(history)
     assert best_return == history[-1]
     assert after[0] > before[0] + 0.5, (before, after)

@@ -10,6 +10,7 @@ per episode; an optional residual MLP, zero at initialisation, lets PPO refine a
 from __future__ import annotations
 
 import itertools
+import math
 from typing import ClassVar, Literal
 
 import torch
@@ -79,7 +80,7 @@ class Skill(nn.Module):
                  residual: bool = False):
         super().__init__()
         self.meta = meta
-        self.log_std = nn.Parameter(torch.full((12,), float(torch.log(torch.tensor(action_std)))))
+        self.log_std = nn.Parameter(torch.full((12,), math.log(action_std)))
         self.residual = Residual() if residual else None
         self.register_buffer("params01", torch.tensor(meta.params, dtype=torch.float64))
         for name, (shape, _) in self.episode_state.items():

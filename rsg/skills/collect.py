@@ -40,10 +40,11 @@ from rsg.skills.motion import (
     StandupSkill,
 )
 from rsg.skills.tune import TuneConfig, episode_returns, tune
-from sim.core import SimConfig
+from sim.core import QuadrupedSim, SimConfig
+from sim.course import single_env_course
 from sim.tasks import TASKS, Task, get_task
 from sim.terrain import ANCHOR_ENV, ENV_CLASSES, get_env_class
-from sim.vec_env import BatchedQuadrupedEnv
+from sim.world import build_world
 
 REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
                           "joint_power", "joint_power_distribution"})
@@ -129,20 +130,20 @@ def objective(task: Task) -> tuple[str, ...]:
 
 
 def task_contexts(skill: Skill, count: int, seed: int) -> np.ndarray:
-    """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts on the anchor environment."""
-    venv = BatchedQuadrupedEnv(count, env=ANCHOR_ENV, task=skill.meta.task, seed=seed,
-                               config=SimConfig(pushes=False))
-    obs, _ = venv.reset()
+    """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts on the anchor environment (the
+    sim stepped directly, so a robot that falls is recorded falling, not reset)."""
+    world = build_world(single_env_course(get_env_class(ANCHOR_ENV).midpoint()))
+    sim = QuadrupedSim(world, get_task(skill.meta.task), count, SimConfig(pushes=False))
+    sim.reset(np.arange(count), np.random.default_rng(seed))
     skill.reset(count)
     lin, yaw = [], []
-    lin.append(venv.sim.state.base_lin_vel.copy())
-    yaw.append(venv.sim.state.base_ang_vel[:, 2].copy())
-    for _ in range(PROFILE_STEPS[-1]):
-        with torch.no_grad():
-            action, _ = skill(obs)
-        obs, *_ = venv.step(action)
-        lin.append(venv.sim.state.base_lin_vel.copy())
-        yaw.append(venv.sim.state.base_ang_vel[:, 2].copy())
+    for step in range(PROFILE_STEPS[-1] + 1):
+        lin.append(sim.state.base_lin_vel.copy())
+        yaw.append(sim.state.base_ang_vel[:, 2].copy())
+        if step < PROFILE_STEPS[-1]:
+            with torch.no_grad():
+                action, _ = skill(torch.from_numpy(sim.obs.astype(np.float32)))
+            sim.step(action.numpy())
     return task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1))
 
 
@@ -156,12 +157,12 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     instances = [cls.sample(rng) for _ in range(config.instances)]
     budget = (config.anchor if start is None
               else config.hard if env_class in config.hard_classes else config.transfer)
-    tune_config = replace(budget, terms=objective(skill_task(skill)), seed=seed)
+    tune_config = replace(budget, terms=objective(get_task(task_name)), seed=seed)
     if skill.meta.family == "standup":  # its reward cannot tell lying from standing: keep
         best, history = skill.params01.numpy().copy(), []  # the default tuned on standing
     else:
         best, _, history = tune(skill, instances, tune_config, progress=False)
-    full_return, _ = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
+    full_return = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})
     env_contexts = np.array([[p.friction, p.flatness, p.slope_rad]
@@ -170,10 +171,6 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
              "task_contexts": task_contexts(skill, config.contexts, seed).astype(np.float32),
              "objective_history": np.asarray(history, dtype=np.float32)}
     return skill, extra
-
-
-def skill_task(skill: Skill) -> Task:
-    return get_task(skill.meta.task)
 
 
 def build_library(root: str, config: BuildConfig = BuildConfig(),
@@ -191,7 +188,7 @@ def build_library(root: str, config: BuildConfig = BuildConfig(),
                 anchor_id = skill_id(task, ANCHOR_ENV)
                 start = (library.record(anchor_id).meta.params
                          if env != ANCHOR_ENV and anchor_id in library.ids else None)
-                job_seed = seed + zlib.crc32(skill_id(task, env).encode())
+                job_seed = (seed + zlib.crc32(skill_id(task, env).encode())) % 2**31
                 futures[pool.submit(build_skill, task, env, start, config, job_seed)] = task
             for future in as_completed(futures):
                 skill, extra = future.result()

@@ -12,7 +12,8 @@ foot rises before it meets a step). Feedback: the stride is planned for the comm
 ``k_vel (v_cmd - v)`` (v low-passed), which moves where the feet land when the robot is too
 slow or too fast (with the soft PD a stance foot lags its target, so this is what makes the
 robot go at the commanded speed); ``k_yaw (wz_cmd - wz)`` is added to the stride's turn;
-attitude feedback lengthens or shortens legs by ``k_pitch pitch x_j + k_roll roll y_j``, and
+attitude feedback lengthens or shortens legs by ``k_pitch pitch s_x + k_roll roll s_y`` (s_x,
+s_y the +-1 of front/rear and left/right), and
 on a slope the feet move by ``gravity_align h (g_x, g_y) / -g_z`` (g the projected gravity,
 h the body height) towards the point straight below the trunk, so the support stays under
 the centre of mass when the trunk tilts with the ground.
@@ -37,7 +38,7 @@ from typing import ClassVar
 import torch
 
 from rsg.skills.base import Skill, SkillMeta, decode_params, smoothstep
-from rsg.skills.kinematics import HIP_OFFSETS_M, foot_jacobians, leg_angles
+from rsg.skills.kinematics import HIP_OFFSETS_M, SIDE, foot_jacobians, leg_angles
 from sim import constants as c
 from sim.rewards import leg_phase_offsets
 
@@ -46,7 +47,7 @@ GAITS: dict[str, tuple[tuple[float, float, float, float], float]] = {
     "trot": (tuple(leg_phase_offsets((0.5, 0.0, 0.0))), 0.5),
     "pace": (tuple(leg_phase_offsets((0.0, 0.0, 0.5))), 0.5),
     "bound": (tuple(leg_phase_offsets((0.0, 0.5, 0.0))), 0.4),
-    "walk": ((0.0, 0.5, 0.75, 0.25), 0.75),  # lateral-sequence walk: FL, RR, FR, RL
+    "walk": ((0.0, 0.5, 0.75, 0.25), 0.75),  # four-beat walk, swings in the order RL FR RR FL
 }
 
 PARAM_RANGES: dict[str, tuple[float, float]] = {
@@ -59,7 +60,7 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "k_vel_x": (0.0, 3.0),  # stride velocity added per m/s of velocity error
     "k_vel_y": (0.0, 3.0),
     "k_yaw": (0.0, 1.5),
-    "k_pitch": (-0.3, 0.3),  # m/rad
+    "k_pitch": (-0.3, 0.3),  # m/rad, front legs + and rear legs -
     "k_roll": (-0.3, 0.3),
     "load_comp": (0.0, 1.5),  # share of the weight fed forward into stance targets
     "lead": (0.0, 1.5),  # share of the damping torque fed forward
@@ -76,7 +77,7 @@ DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864,
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
-MAX_STRIDE_SPEED_MPS = 2.5
+MAX_PLANNED = torch.tensor([2.5, 2.5, 6.0], dtype=torch.float64)  # m/s, m/s, rad/s
 
 
 def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -111,12 +112,12 @@ class GaitSkill(Skill):
         measured = torch.cat([lin_vel, ang_vel[:, 2:3]], dim=1)
         self.velocity = self.velocity + VELOCITY_FILTER * (measured - self.velocity)
         gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
-        planned = (cmd + gains * (cmd - self.velocity)).clamp(-MAX_STRIDE_SPEED_MPS,
-                                                              MAX_STRIDE_SPEED_MPS)
+        planned = torch.maximum(torch.minimum(cmd + gains * (cmd - self.velocity), MAX_PLANNED),
+                                -MAX_PLANNED)
         wz = planned[:, 2]
 
         hips = HIP_OFFSETS_M.to(obs)
-        side = torch.tensor(c.LEG_SIDE, dtype=obs.dtype)
+        side = SIDE.to(obs)
         nominal = torch.zeros(n, 4, 3, dtype=obs.dtype)
         lean = (p["gravity_align"] * p["body_height_m"])[:, None] / (-gravity[:, 2:3]).clamp(
             min=0.5) * gravity[:, :2]  # [N, 2]

@@ -96,7 +96,10 @@ class SkillLibrary:
 
     def add(self, skill: Skill, extra: dict[str, np.ndarray] | None = None) -> SkillRecord:
         """Write the skill's file, then the manifest with its record (replacing one of the
-        same id)."""
+        same id; records sorted by id, so a library's order does not depend on build order)."""
+        if skill.params01.ndim != 1:
+            raise ValueError(f"skill {skill.meta.id}: parameters of shape "
+                             f"{tuple(skill.params01.shape)}, one row expected")
         rel = f"skills/{skill.meta.id}.npz"
         path = self.root / rel
         buffer = io.BytesIO()
@@ -105,7 +108,8 @@ class SkillLibrary:
             tmp.write_bytes(buffer.getvalue())
         command = tuple(float(v) for v in getattr(skill, "command", torch.zeros(3)).tolist())
         record = SkillRecord(meta=skill.meta, command=command, file=rel, sha256=_sha256(path))
-        skills = [r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record]
+        skills = sorted([r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record],
+                        key=lambda r: r.meta.id)
         manifest = Manifest(skills=skills)
         with atomic_path(self.root / MANIFEST) as tmp:
             tmp.write_text(manifest.model_dump_json(indent=1) + "\n")

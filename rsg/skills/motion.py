@@ -4,7 +4,8 @@ A motion is a cycle of keyframes, each a pose of the front and the rear legs (hi
 calf; left and right mirrored in the hip) reached by smooth interpolation over the
 keyframe's duration; a pose past what the soft PD can reach is how a keyframe asks for full
 torque. A jump cycles: stand, crouch, push (the legs extend towards the push pose, leaning
-for a directed jump), tuck in the air, land in the default pose, wait. Parameters in [0, 1]
+for a directed jump), tuck in the air, then ease back into the default pose until the next
+crouch. Parameters in [0, 1]
 map onto ``JUMP_RANGES``.
 """
 
@@ -29,7 +30,7 @@ JUMP_RANGES: dict[str, tuple[float, float]] = {
     "tuck_s": (0.05, 0.3),
     "tuck_thigh": (0.6, 1.6),
     "tuck_calf": (-2.6, -1.4),
-    "land_s": (0.6, 1.6),  # time in the default pose before the next jump
+    "land_s": (0.6, 1.6),  # back from the tuck to the default pose, until the next crouch
 }
 STAND_S = 0.4  # in the default pose before the first crouch
 JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3)
@@ -75,7 +76,6 @@ class JumpSkill(Skill):
             s = smoothstep(((t - begin) / duration).clamp(0.0, 1.0))[:, None]
             target = torch.where(inside[:, None], start + (pose - start) * s, target)
             start, begin = pose, begin + duration
-        target = torch.where((self.time_s < STAND_S)[:, None], default, target)
         self.time_s = self.time_s + c.POLICY_DT_S
         return ((target - default) / c.ACTION_SCALE).to(torch.float32)
 
@@ -93,6 +93,7 @@ STANDUP_RANGES: dict[str, tuple[float, float]] = {
 }
 # After 20 CMA-ES generations (popsize 12) on the time spent standing, from lying on the
 # belly, a side and the back (2 each): stands in 4 of 6 held-out starts (not from the back).
+BACK_RAD = 2.4  # |roll| above this is lying on the back
 STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, 0.1503, 1.0, 0.3261, 0.3845, 0.8875, 0.3151)
 
 
@@ -104,6 +105,7 @@ class StandupSkill(Skill):
 
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "rise": ((), 0.0),  # seconds spent rising while level
+        "down": ((), 1.0),  # sign of the roll when last seen on a side
     }
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
@@ -117,8 +119,11 @@ class StandupSkill(Skill):
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         s = smoothstep(((self.rise - p["fold_s"]) / p["rise_s"]).clamp(0.0, 1.0))[:, None]
         stand = lie + (default - lie) * s
+        # Which side is down, kept while on the back (where the roll's sign flips with noise).
+        on_side = roll.abs() < BACK_RAD
+        self.down = torch.where(on_side, torch.where(roll >= 0, 1.0, -1.0), self.down)
         side = torch.tensor(c.LEG_SIDE, dtype=obs.dtype)
-        lower = (side * torch.sign(roll)[:, None]) < 0  # roll > 0 puts the right side down
+        lower = (side * self.down[:, None]) < 0  # roll > 0 puts the right side down
         right = []
         for leg in range(4):
             hip = torch.where(lower[:, leg], p["hip_lower"], p["hip_upper"]) * side[leg]

@@ -1,6 +1,6 @@
 """How well each skill does its task: seeded episodes on instances of its own class.
 
-Per skill, ``episodes`` 10 s episodes run in one batch (episode k uses seed k and an instance
+Per skill, ``episodes`` 10 s episodes, one robot each (episode k uses seed k and an instance
 drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
 
 * ``falls``: episodes ended by a fall;
@@ -40,7 +40,7 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
     task = get_task(skill.meta.task)
     cls = get_env_class(skill.meta.env_class)
     figures = {"id": skill.meta.id, "task": task.name, "env": cls.name, "episodes": episodes}
-    per_episode = [_episode_batch(skill, cls.sample(np.random.default_rng(k)), k, pushes)
+    per_episode = [_episode(skill, cls.sample(np.random.default_rng(k)), k, pushes)
                    for k in range(episodes)]
     falls = np.array([e["fell"] for e in per_episode])
     figures["falls"] = int(falls.sum())
@@ -63,7 +63,7 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
     return figures
 
 
-def _episode_batch(skill: Skill, params, seed: int, pushes: bool) -> dict:
+def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
     """One seeded episode on one instance (the sim stepped directly: no auto-reset)."""
     world = build_world(single_env_course(params), seed=seed)
     sim = QuadrupedSim(world, get_task(skill.meta.task), 1, SimConfig(pushes=pushes))
