@@ -11,6 +11,14 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+FILE_MODE = 0o644  # mkstemp makes files private; a published result is readable
+
+
+def publish(tmp: Path, path: Path) -> None:
+    """Move a finished temporary file into place, readable like any file the user writes."""
+    os.chmod(tmp, FILE_MODE)
+    os.replace(tmp, path)
+
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -22,7 +30,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
-        os.replace(tmp, path)
+        publish(Path(tmp), path)
     finally:
         Path(tmp).unlink(missing_ok=True)
 

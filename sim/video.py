@@ -10,6 +10,8 @@ from types import TracebackType
 import cv2
 import numpy as np
 
+from sim.files import publish
+
 _CODEC = "mp4v"  # MPEG-4 part 2: what opencv's pip wheels can always write
 
 
@@ -51,7 +53,7 @@ class VideoWriter:
         self._writer.release()
         self._writer = None
         if keep and self.frames:
-            os.replace(self._tmp, self.path)
+            publish(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)
 
