@@ -273,15 +273,19 @@ class QuadrupedSim:
         np.subtract(st.base_pos[:, 2], ground[:, 0], out=st.base_height)
         np.subtract(self._foot_pos[:, :, 2], ground[:, 1:], out=st.foot_height)
 
-        obs = self.obs
-        obs[:, 0:3] = st.projected_gravity
-        np.subtract(self._proprio, _PROPRIO_OFFSET, out=obs[:, 3:27])
-        obs[:, 27:39] = st.action  # the previous action, from the next decision's view
-        obs[:, 39:44] = self._imu
+        obs = self._fill_actor_obs(self.obs)
         if self.config.observation_noise:
             for i in range(self.n) if noisy is None else noisy:
                 self.rngs[i].random(out=self._noise[i])
             obs += (self._noise - 0.5) * self._obs_noise_width
+
+    def _fill_actor_obs(self, out: np.ndarray) -> np.ndarray:
+        """Write the noise-free actor observation into ``out`` [N, 44] and return it."""
+        out[:, 0:3] = self.state.projected_gravity
+        np.subtract(self._proprio, _PROPRIO_OFFSET, out=out[:, 3:27])
+        out[:, 27:39] = self.state.action  # the previous action, from the next decision's view
+        out[:, 39:44] = self._imu
+        return out
 
     def privileged_obs(self) -> np.ndarray:
         """[N, PRIVILEGED_OBS_DIM] critic observation of the current step, computed on first
@@ -291,10 +295,7 @@ class QuadrupedSim:
             return self.privileged
         st, p = self.state, self.privileged
         k, k2 = ACTOR_OBS_DIM, ACTOR_OBS_DIM + self._scan.shape[0]
-        np.subtract(self._proprio, _PROPRIO_OFFSET, out=p[:, 3:27])
-        p[:, 0:3] = st.projected_gravity
-        p[:, 27:39] = st.action
-        p[:, 39:44] = self._imu
+        self._fill_actor_obs(p[:, :k])
         heading = self._axes[:, 0:2] / np.hypot(self._axes[:, 0:1], self._axes[:, 1:2])
         rot = self._yaw_rot  # rows (cos, sin), (-sin, cos): body to world for row vectors
         rot[:, 0], rot[:, 1, 0], rot[:, 1, 1] = heading, -heading[:, 1], heading[:, 0]

@@ -39,12 +39,10 @@ from rsg.skills.motion import (
     JumpSkill,
     StandupSkill,
 )
+from rsg.skills.rollout import act, skill_sim
 from rsg.skills.tune import TuneConfig, episode_returns, tune
-from sim.core import QuadrupedSim, SimConfig
-from sim.course import single_env_course
 from sim.tasks import TASKS, Task, get_task
 from sim.terrain import ANCHOR_ENV, ENV_CLASSES, get_env_class
-from sim.world import build_world
 
 REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
                           "joint_power", "joint_power_distribution"})
@@ -132,18 +130,13 @@ def objective(task: Task) -> tuple[str, ...]:
 def task_contexts(skill: Skill, count: int, seed: int) -> np.ndarray:
     """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts on the anchor environment (the
     sim stepped directly, so a robot that falls is recorded falling, not reset)."""
-    world = build_world(single_env_course(get_env_class(ANCHOR_ENV).midpoint()))
-    sim = QuadrupedSim(world, get_task(skill.meta.task), count, SimConfig(pushes=False))
-    sim.reset(np.arange(count), np.random.default_rng(seed))
-    skill.reset(count)
+    sim = skill_sim(skill, get_env_class(ANCHOR_ENV).midpoint(), count, seed)
     lin, yaw = [], []
     for step in range(PROFILE_STEPS[-1] + 1):
         lin.append(sim.state.base_lin_vel.copy())
         yaw.append(sim.state.base_ang_vel[:, 2].copy())
         if step < PROFILE_STEPS[-1]:
-            with torch.no_grad():
-                action, _ = skill(torch.from_numpy(sim.obs.astype(np.float32)))
-            sim.step(action.numpy())
+            act(skill, sim)
     return task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1))
 
 

@@ -21,15 +21,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
-from sim.core import QuadrupedSim, SimConfig
-from sim.course import single_env_course
+from rsg.skills.rollout import act, skill_sim
+from sim.constants import POLICY_DT_S
 from sim.tasks import get_task
 from sim.terrain import get_env_class
-from sim.world import build_world
 
 SETTLE_STEPS = 50
 STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
@@ -65,31 +63,25 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
 
 def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
     """One seeded episode on one instance (the sim stepped directly: no auto-reset)."""
-    world = build_world(single_env_course(params), seed=seed)
-    sim = QuadrupedSim(world, get_task(skill.meta.task), 1, SimConfig(pushes=pushes))
-    sim.reset(np.zeros(1, dtype=np.int64), np.random.default_rng(seed))
-    skill.reset(1)
-    st, obs = sim.state, torch.from_numpy(sim.obs.astype(np.float32))
+    sim = skill_sim(skill, params, 1, seed, pushes)
+    st = sim.state
     start = st.base_pos[0].copy()
     total, fell, stood, velocity = 0.0, False, False, np.zeros(3)
     flight, airborne, steps = 0.0, 0.0, 0
     for step in range(sim.config.max_steps):
-        with torch.no_grad():
-            action, _ = skill(obs)
-        obs_np, reward, terminated, truncated, _ = sim.step(action.numpy())
-        obs = torch.from_numpy(obs_np.astype(np.float32))
+        _, reward, terminated, truncated, _ = act(skill, sim)
         total += float(reward[0])
         if step >= SETTLE_STEPS:
             velocity += np.r_[st.base_lin_vel[0, :2], st.base_ang_vel[0, 2]]
             steps += 1
-        flight = 0.0 if st.foot_contact[0].any() else flight + 0.02
+        flight = 0.0 if st.foot_contact[0].any() else flight + POLICY_DT_S
         airborne = max(airborne, flight)
         stood |= bool(st.base_height[0] > STAND_HEIGHT_M and st.projected_gravity[0, 2] < -0.9)
         if terminated[0] or truncated[0]:
             fell = bool(terminated[0])
             break
     cmd = np.array(get_task(skill.meta.task).command[:2])
-    commanded = np.linalg.norm(cmd) * sim.config.max_steps * 0.02
+    commanded = np.linalg.norm(cmd) * sim.config.max_steps * POLICY_DT_S
     along = float((st.base_pos[0] - start)[:2] @ cmd) / max(np.linalg.norm(cmd), 1e-9)
     return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
             "distance_ratio": along / commanded if commanded > 0 else 0.0,
