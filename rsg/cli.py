@@ -87,6 +87,85 @@ def _library_action(args: argparse.Namespace) -> int:
     return 0
 
 
+def _perceive_frames(args: argparse.Namespace) -> list:
+    """The frame(s) to perceive: an image file, an instance given as JSON (inline or a file)
+    rendered in the sim, or a sampled instance of ``--render CLASS``."""
+    import numpy as np
+
+    from sim.cameras import CameraFrame, render_ego
+    from sim.terrain import EnvParams, get_env_class
+
+    if args.render:
+        params = get_env_class(args.render).sample(np.random.default_rng(args.seed))
+        return [render_ego(params, seed=args.seed)]
+    source = args.source
+    if source is None:
+        raise ValueError("give an image file, an instance as JSON, or --render CLASS")
+    path = Path(source)
+    if path.suffix.lower() in (".png", ".jpg", ".jpeg") :
+        import cv2
+
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"cannot read the image {path}")
+        return [CameraFrame(rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth_m=None,
+                            fovy_deg=70.0, world_from_camera=np.eye(3))]
+    text = path.read_text() if path.is_file() else source
+    return [render_ego(EnvParams.model_validate_json(text), seed=args.seed)]
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from perception.errors import PerceptionError
+    from perception.llm import GeminiConfig
+    from perception.models import make_terrain_model
+
+    try:
+        frames = _perceive_frames(args)
+        model = make_terrain_model(args.model, GeminiConfig(model=args.gemini_model))
+        query = model.perceive(frames)
+    except (ValueError, ValidationError, OSError, PerceptionError) as err:
+        print(f"rsg perceive: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(query.model_dump_json())
+    else:
+        print(json.dumps(query.model_dump(), indent=2))
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    from perception.evaluate import train
+
+    accuracy = train(per_class=args.per_class)
+    print(f"terrain classifier trained on {args.per_class} frames per class: "
+          f"training accuracy {accuracy:.1%}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from perception.evaluate import evaluate, format_confusion, plot_confusion
+    from perception.offline import OfflineTerrainModel
+
+    result = evaluate(OfflineTerrainModel(), per_class=args.per_class, progress=not args.json)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from sim.files import write_json
+
+    write_json(out / "perception.json", result)
+    plot_confusion(result, out / "perception_confusion.png")
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(format_confusion(result))
+        print(f"class accuracy {result['class_accuracy']:.1%}, slope within 0.05 rad "
+              f"{result['slope_within_0_05']:.1%} (raw depth fit "
+              f"{result['raw_depth_slope_within_0_05']:.1%}) over {result['frames']} held-out "
+              f"frames; figures in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rsg", description="Robot Skill Graph for the A1.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -110,6 +189,26 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
     library.add_argument("--plot", help="report: write the return heat map to this file")
     library.set_defaults(func=_library)
+    perceive = sub.add_parser("perceive", help="a camera frame -> environment query (JSON)")
+    perceive.add_argument("source", nargs="?",
+                          help="an image file, or an instance as JSON (inline or a file)")
+    perceive.add_argument("--render", metavar="CLASS", help="render a frame of this class")
+    perceive.add_argument("--seed", type=int, default=0)
+    perceive.add_argument("--model", choices=["auto", "offline", "gemini", "fused"],
+                          default="auto", help="auto: fused Gemini with a key, else offline")
+    perceive.add_argument("--gemini-model", default="gemini-2.5-flash")
+    perceive.add_argument("--json", action="store_true", help="one line of JSON")
+    perceive.set_defaults(func=_perceive)
+    train = sub.add_parser("train", help="train a learned component")
+    train.add_argument("what", choices=["perception"])
+    train.add_argument("--per-class", type=int, default=30, help="frames per class")
+    train.set_defaults(func=_train)
+    evaluate = sub.add_parser("eval", help="measure a component on held-out data")
+    evaluate.add_argument("what", choices=["perception"])
+    evaluate.add_argument("--per-class", type=int, default=20, help="frames per class")
+    evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.set_defaults(func=_eval)
     return parser
 
 

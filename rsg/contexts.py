@@ -1,5 +1,5 @@
-"""Contexts of skills: the task vector of the paper's eq. (3) (environment contexts are
-``sim.terrain.EnvParams`` as (friction, flatness, slope)).
+"""Contexts of skills and queries: the task vector of the paper's eq. (3), and the environment
+query (an ``sim.terrain.EnvParams`` (friction, flatness, slope) with where it came from).
 
 A task instance is a rollout's CoM (trunk) velocity reduced to ``PROFILE_POINTS`` x 7: at
 each time of ``PROFILE_TIMES_S``, ``[vx/|v|, vy/|v|, vz/|v|, |v|, 1(w >= 0), 1(w < 0), |w|]``
@@ -8,9 +8,12 @@ with v the body-frame linear velocity (m/s) and w the yaw rate (rad/s).
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
 from sim.constants import POLICY_DT_S
+from sim.terrain import EnvParams
 
 PROFILE_TIMES_S = tuple(1.0 + 0.2 * k for k in range(11))  # after the first second: 1 to 3 s
 PROFILE_POINTS = len(PROFILE_TIMES_S)
@@ -28,3 +31,15 @@ def task_vector(lin_vel: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
                           where=speed[..., None] > 1e-9)
     return np.concatenate([direction, speed[..., None], (w >= 0)[..., None], (w < 0)[..., None],
                            np.abs(w)[..., None]], axis=-1)
+
+
+QuerySource = Literal["user", "llm", "offline", "fused"]
+
+
+class EnvQuery(EnvParams):
+    """An environment query for the graph: an instance (friction, flatness, slope, the class
+    when known) plus its provenance: ``source`` and the ``corrections`` made to get it into
+    range (a clamped value, a misspelt class name matched), one readable line each."""
+
+    source: QuerySource = "user"
+    corrections: tuple[str, ...] = ()

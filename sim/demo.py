@@ -65,7 +65,7 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
                           "mean_trunk_height_m": round(float(np.mean(heights)), 4)})
     env.close()
     if gallery_frames:
-        frames = {name: render_ego(cls.midpoint(), seed=seed)[0]
+        frames = {name: render_ego(cls.midpoint(), seed=seed).rgb
                   for name, cls in track(ENV_CLASSES.items(), description="terrain views")}
         save_png(Path(out) / "terrains.png", gallery(frames))
     summary = {

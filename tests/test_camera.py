@@ -6,19 +6,19 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.cameras import gallery, render_ego
+from sim.cameras import CameraFrame, gallery, render_ego
 from sim.terrain import ENV_CLASSES, get_env_class
 from sim.video import VideoWriter
 
 
 @pytest.fixture(scope="module")
-def ego_frames() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def ego_frames() -> dict[str, CameraFrame]:
     return {name: render_ego(cls.midpoint(), width=96, height=72)
             for name, cls in ENV_CLASSES.items()}
 
 
 def test_frames_of_different_classes_differ(ego_frames):
-    means = {name: rgb.reshape(-1, 3).mean(axis=0) for name, (rgb, _) in ego_frames.items()}
+    means = {name: f.rgb.reshape(-1, 3).mean(axis=0) for name, f in ego_frames.items()}
     distances = {(a, b): float(np.linalg.norm(means[a] - means[b]))
                  for a, b in itertools.combinations(means, 2)}
     closest = min(distances, key=distances.get)
@@ -26,7 +26,7 @@ def test_frames_of_different_classes_differ(ego_frames):
 
 
 def test_depth_sees_the_ground_ahead_in_metres(ego_frames):
-    _, depth = ego_frames["Indoor Floor"]
+    depth = ego_frames["Indoor Floor"].depth_m
     assert depth.shape == (72, 96) and np.isfinite(depth).all()
     # The bottom row looks 1.21 rad below the horizon from about 0.28 m up: 0.3 m away.
     assert depth[-1].mean() == pytest.approx(0.28 / np.sin(1.21), rel=0.25)
@@ -34,13 +34,13 @@ def test_depth_sees_the_ground_ahead_in_metres(ego_frames):
 
 
 def test_stairs_up_look_nearer_than_stairs_down(ego_frames):
-    up, down = ego_frames["UpStairs"][1], ego_frames["DownStairs"][1]
+    up, down = ego_frames["UpStairs"].depth_m, ego_frames["DownStairs"].depth_m
     assert np.median(up[:36]) < np.median(down[:36])
 
 
 def test_ego_frames_are_seeded():
-    a = render_ego(get_env_class("Grassland").midpoint(), seed=1, width=64, height=48)[0]
-    b = render_ego(get_env_class("Grassland").midpoint(), seed=1, width=64, height=48)[0]
+    a = render_ego(get_env_class("Grassland").midpoint(), seed=1, width=64, height=48).rgb
+    b = render_ego(get_env_class("Grassland").midpoint(), seed=1, width=64, height=48).rgb
     np.testing.assert_array_equal(a, b)
 
 

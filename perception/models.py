@@ -1,0 +1,77 @@
+"""The ``TerrainModel`` contract and how models are combined: a fallback when the LLM fails,
+and fusion of the LLM's class with the depth-measured slope and roughness (an LLM reads a
+class well and a slope badly)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal, Protocol
+
+from perception.errors import PerceptionError
+from perception.ground import measure_ground
+from perception.llm import GeminiConfig, api_key_from_env
+from perception.offline import OfflineTerrainModel, query_from_ground
+from rsg.contexts import EnvQuery
+from sim.cameras import CameraFrame
+from sim.terrain import ENV_CLASSES
+
+ModelKind = Literal["auto", "offline", "gemini", "fused"]
+
+
+class TerrainModel(Protocol):
+    """Frame(s) in, environment query out; raises ``PerceptionError`` when it has no answer."""
+
+    def perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery: ...
+
+
+class FallbackTerrainModel:
+    """``primary``'s answer, or ``fallback``'s when the primary raises ``PerceptionError``
+    (the failure is recorded in the query's corrections)."""
+
+    def __init__(self, primary: TerrainModel, fallback: TerrainModel) -> None:
+        self.primary, self.fallback = primary, fallback
+
+    def perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery:
+        try:
+            return self.primary.perceive(frames)
+        except PerceptionError as err:
+            query = self.fallback.perceive(frames)
+            note = f"{type(self.primary).__name__} failed ({err}); {query.source} estimate used"
+            return query.model_copy(update={"corrections": (note, *query.corrections)})
+
+
+class FusedTerrainModel:
+    """The LLM's class and friction with the slope and flatness measured in the depth frames
+    (clamped into that class's ranges); the LLM's values when no depth can be fitted."""
+
+    def __init__(self, llm: TerrainModel, clamp: bool = True) -> None:
+        self.llm, self.clamp = llm, clamp
+
+    def perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery:
+        answer = self.llm.perceive(frames)
+        ground = measure_ground(list(frames))
+        if ground is None or answer.env_class is None:
+            return answer
+        return query_from_ground(ENV_CLASSES[answer.env_class], ground, "fused", self.clamp,
+                                 friction=answer.friction, corrections=answer.corrections)
+
+
+def make_terrain_model(kind: ModelKind = "auto", config: GeminiConfig = GeminiConfig()
+                       ) -> TerrainModel:
+    """``offline``; ``gemini`` (falling back to offline on any failure); ``fused`` (Gemini's
+    class, measured slope and roughness, offline fallback); ``auto``: ``fused`` when an API
+    key is set, else ``offline``. Asking for Gemini without a key raises
+    ``ModelUnavailable``."""
+    offline = OfflineTerrainModel()
+    if kind == "auto":
+        kind = "fused" if (config.api_key or api_key_from_env()) else "offline"
+    if kind == "offline":
+        return offline
+    from perception.gemini import GeminiTerrainModel
+
+    llm: TerrainModel = GeminiTerrainModel(config)
+    if kind == "fused":
+        llm = FusedTerrainModel(llm)
+    elif kind != "gemini":
+        raise ValueError(f"unknown terrain model {kind!r}; use auto, offline, gemini or fused")
+    return FallbackTerrainModel(llm, offline)

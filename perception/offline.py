@@ -1,0 +1,143 @@
+"""The offline terrain estimator: no network, the default when no API key is set.
+
+* class: a multinomial logistic regression (scikit-learn) on colour and texture features of
+  the RGB frame, trained on rendered frames of the 12 classes (``train_classifier``) and
+  shipped as plain arrays (``perception/data/terrain_classifier.npz``, no pickle);
+* slope and roughness: the plane fit of the depth frame (``perception.ground``), the
+  roughness read as flatness with the class's rule (``sim.terrain.FLATNESS_M_PER_UNIT``);
+* friction: a camera cannot see it, so the middle of the class's range.
+
+Values are clamped into the class's ranges like any model's answer (``clamp=False`` keeps
+the measured slope and flatness, for scenes outside the table).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from perception.ground import GroundFit, measure_ground
+from perception.parsing import fit_to_class
+from rsg.contexts import EnvQuery
+from sim.cameras import CameraFrame
+from sim.files import atomic_path
+from sim.terrain import ENV_CLASSES, FLATNESS_M_PER_UNIT, EnvClass
+
+CLASSIFIER_PATH = Path(__file__).parent / "data" / "terrain_classifier.npz"
+FEATURE_VERSION = 1  # bump when ``rgb_features`` changes: a stale file is refused
+FEATURE_SIZE = (160, 120)  # frames are resized to this (width, height) first
+GROUND_ROWS = 0.25  # the rows below this fraction of the height see the ground
+HSV_BINS = (8, 4, 4)
+
+
+def rgb_features(rgb: np.ndarray) -> np.ndarray:
+    """[F] features of an RGB frame [H, W, 3] uint8: the square root of the normalised
+    joint HSV histogram (8 x 4 x 4 bins) of the ground part, then the mean and spread of
+    the grey level and of its Laplacian (texture), all in [0, 1]-ish units."""
+    small = cv2.resize(np.ascontiguousarray(rgb), FEATURE_SIZE, interpolation=cv2.INTER_AREA)
+    ground = small[int(GROUND_ROWS * small.shape[0]):]
+    hsv = cv2.cvtColor(ground, cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist([hsv], [0, 1, 2], None, list(HSV_BINS), [0, 180, 0, 256, 0, 256])
+    hist = np.sqrt(hist.ravel() / max(hist.sum(), 1.0))
+    grey = cv2.cvtColor(ground, cv2.COLOR_RGB2GRAY).astype(np.float64) / 255.0
+    lap = np.abs(cv2.Laplacian(grey, cv2.CV_64F))
+    return np.concatenate([hist, [grey.mean(), grey.std(), lap.mean(), lap.std()]])
+
+
+def class_probabilities(features: np.ndarray, weights: dict[str, np.ndarray]) -> np.ndarray:
+    """Softmax of the logistic regression: [N, F] features -> [N, C] probabilities,
+    ``softmax(((x - mean) / scale) W^T + b)``."""
+    z = ((features - weights["mean"]) / weights["scale"]) @ weights["coef"].T
+    z = z + weights["intercept"]
+    z -= z.max(axis=1, keepdims=True)
+    p = np.exp(z)
+    return p / p.sum(axis=1, keepdims=True)
+
+
+def flatness_from_roughness(cls: EnvClass, roughness_m: float) -> float:
+    """The flatness figure of a measured peak-to-peak height (the class's rule)."""
+    unit = FLATNESS_M_PER_UNIT["stairs" if cls.surface == "stairs" else "rough"]
+    return roughness_m / unit
+
+
+def train_classifier(frames: Sequence[CameraFrame], labels: Sequence[str], path: Path,
+                     c: float = 1.0) -> float:
+    """Fit the class model on labelled frames and write it to ``path`` atomically; returns
+    the training accuracy."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.preprocessing import StandardScaler
+
+    x = np.stack([rgb_features(f.rgb) for f in frames])
+    scaler = StandardScaler().fit(x)
+    model = LogisticRegression(C=c, max_iter=5000).fit(scaler.transform(x), list(labels))
+    scale = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
+    weights = {"mean": scaler.mean_, "scale": scale, "coef": model.coef_,
+               "intercept": model.intercept_, "classes": np.array(model.classes_, dtype=str),
+               "feature_version": np.array(FEATURE_VERSION)}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **weights)
+    return float(model.score(scaler.transform(x), list(labels)))
+
+
+def load_classifier(path: Path = CLASSIFIER_PATH) -> dict[str, np.ndarray]:
+    """The shipped class model's arrays (no pickle); errors say how to rebuild it."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no terrain classifier at {path}; build it with "
+                                "`rsg train perception`")
+    with np.load(path, allow_pickle=False) as data:
+        weights = {k: data[k] for k in data.files}
+    if int(weights.get("feature_version", -1)) != FEATURE_VERSION:
+        raise ValueError(f"{path} was trained on other features; rebuild it with "
+                         "`rsg train perception`")
+    unknown = set(weights["classes"].tolist()) - set(ENV_CLASSES)
+    if unknown:
+        raise ValueError(f"{path} knows classes the table does not: {sorted(unknown)}")
+    return weights
+
+
+class OfflineTerrainModel:
+    """Frames -> ``EnvQuery`` with no network (see the module docstring)."""
+
+    def __init__(self, path: Path = CLASSIFIER_PATH, clamp: bool = True) -> None:
+        self.weights = load_classifier(path)
+        self.classes = self.weights["classes"].tolist()
+        self.clamp = clamp
+
+    def classify(self, frames: Sequence[CameraFrame]) -> tuple[str, np.ndarray]:
+        """The most likely class over the frames (summed log-probabilities) and the
+        per-class probabilities of the last frame [C]."""
+        probs = class_probabilities(np.stack([rgb_features(f.rgb) for f in frames]),
+                                    self.weights)
+        best = int(np.log(np.maximum(probs, 1e-12)).sum(axis=0).argmax())
+        return self.classes[best], probs[-1]
+
+    def perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery:
+        if not frames:
+            raise ValueError("no frames to perceive")
+        cls = ENV_CLASSES[self.classify(frames)[0]]
+        return query_from_ground(cls, measure_ground(list(frames)), "offline", self.clamp)
+
+
+def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: str,
+                      clamp: bool = True, friction: float | None = None,
+                      corrections: Sequence[str] = ()) -> EnvQuery:
+    """The query of a class with the measured slope and flatness (the class's midpoints when
+    nothing was measured), friction given or the middle of the class's range."""
+    notes = list(corrections)
+    if ground is None:
+        notes.append("no depth to measure: slope and flatness are the class's midpoints")
+        slope, flatness = sum(cls.slope_rad) / 2, sum(cls.flatness) / 2
+    else:
+        slope = ground.slope_rad
+        flatness = flatness_from_roughness(cls, ground.roughness_m)
+    friction = sum(cls.friction) / 2 if friction is None else friction
+    if clamp:
+        friction, flatness, slope = fit_to_class(cls, (friction, flatness, slope), notes)
+    else:  # only into the physical bounds of an instance
+        slope, flatness = min(max(slope, -0.6), 0.6), min(max(flatness, 0.0), 30.0)
+    return EnvQuery(env_class=cls.name, friction=friction, flatness=flatness, slope_rad=slope,
+                    source=source, corrections=tuple(notes))

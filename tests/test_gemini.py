@@ -1,0 +1,97 @@
+"""The real google-genai client against a local server that answers like the Gemini REST API."""
+
+import base64
+import time
+
+import cv2
+import numpy as np
+import pytest
+from fake_gemini import FakeGemini, Reply
+
+from perception.errors import ModelUnavailable
+from perception.gemini import GeminiTerrainModel
+from perception.llm import GeminiClient, GeminiConfig
+from perception.models import FallbackTerrainModel
+from sim.cameras import CameraFrame
+
+FRAME = CameraFrame(rgb=np.full((48, 64, 3), (70, 140, 50), np.uint8), depth_m=None,
+                    fovy_deg=70.0, world_from_camera=np.eye(3))
+
+
+def model(fake: FakeGemini, **kw) -> GeminiTerrainModel:
+    config = GeminiConfig(model="gemini-test", api_key="test-key", base_url=fake.url,
+                          timeout_s=kw.pop("timeout_s", 2.0), attempts=kw.pop("attempts", 3),
+                          initial_backoff_s=0.05)
+    return GeminiTerrainModel(config, **kw)
+
+
+def test_a_structured_request_carries_prompt_image_and_schema():
+    answer = '{"env_class": "Grassland", "friction": 0.6, "flatness": 3, "slope_rad": 0}'
+    with FakeGemini([Reply.text(answer)]) as fake:
+        q = model(fake).perceive([FRAME])
+    assert (q.env_class, q.friction, q.flatness, q.slope_rad, q.source) == (
+        "Grassland", 0.6, 3.0, 0.0, "llm")
+    path, headers, body = fake.requests[0]
+    assert path.endswith("/models/gemini-test:generateContent")
+    assert headers["x-goog-api-key"] == "test-key"
+    system = body["systemInstruction"]["parts"][0]["text"]
+    assert "Indoor Floor: friction: 0.6 to 0.9, flatness: 0.0, slope: 0.0" in system
+    image, text = body["contents"][0]["parts"]
+    assert image["inlineData"]["mime_type"] == "image/jpeg"
+    jpeg = base64.urlsafe_b64decode(image["inlineData"]["data"] + "==")
+    decoded = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    assert decoded.shape == (48, 64, 3)
+    assert np.abs(decoded[..., ::-1].astype(int) - (70, 140, 50)).max() < 8  # RGB, not BGR
+    assert "concrete value" in text["text"]
+    schema = body["generationConfig"]["responseSchema"]
+    assert len(schema["properties"]["env_class"]["enum"]) == 12
+    assert body["generationConfig"]["responseMimeType"] == "application/json"
+
+
+def test_429_is_retried_then_succeeds():
+    with FakeGemini([Reply.error(429, "quota"), Reply.text("[Ice Surface, 0.05, 0, 0]")]) as fake:
+        q = model(fake, structured=False).perceive([FRAME])
+    assert q.env_class == "Ice Surface" and len(fake.requests) == 2
+    assert "responseSchema" not in fake.requests[1][2].get("generationConfig", {})
+
+
+def test_a_timeout_gives_the_typed_error_quickly():
+    with FakeGemini([Reply.text("[Ice Surface, 0.05, 0, 0]")]) as fake:
+        fake.replies[0].delay_s = 3.0
+        start = time.monotonic()
+        with pytest.raises(ModelUnavailable, match="Timeout"):
+            model(fake, timeout_s=0.3, attempts=2).perceive([FRAME])
+    assert time.monotonic() - start < 2.5 and len(fake.requests) == 2  # retried once
+
+
+@pytest.mark.parametrize("reply", [Reply(200, b"<html>not json"), Reply(200, b'{"candidates": []}'),
+                                   Reply.error(500), Reply.error(403, "bad key")])
+def test_malformed_bodies_and_http_errors_give_the_typed_error(reply):
+    with FakeGemini([reply]) as fake, pytest.raises(ModelUnavailable):
+        model(fake, attempts=2).perceive([FRAME])
+
+
+def test_an_out_of_range_answer_is_clamped_and_the_corrections_recorded():
+    with FakeGemini([Reply.text("[Ice Surface, 0.5, 3, 0.2]")]) as fake:
+        q = model(fake, structured=False).perceive([FRAME])
+    assert (q.friction, q.flatness, q.slope_rad) == (0.1, 0.0, 0.0)
+    assert len(q.corrections) == 3
+
+
+def test_a_failing_llm_falls_back_to_the_other_model():
+    class Fixed:
+        def perceive(self, frames):
+            from rsg.contexts import EnvQuery
+            return EnvQuery(env_class="Grassland", friction=0.6, flatness=1.0, slope_rad=0.0,
+                            source="offline")
+
+    with FakeGemini([Reply.error(503)]) as fake:
+        q = FallbackTerrainModel(model(fake, attempts=2), Fixed()).perceive([FRAME])
+    assert q.source == "offline" and "HTTP 503" in q.corrections[0]
+
+
+def test_no_key_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("GEMINI_API_KEY", raising=False)
+    monkeypatch.delenv("GOOGLE_API_KEY", raising=False)
+    with pytest.raises(ModelUnavailable, match="GEMINI_API_KEY or GOOGLE_API_KEY"):
+        GeminiClient(GeminiConfig())

@@ -1,0 +1,138 @@
+"""Perception: the depth geometry against hand-built frames, the offline estimator on held-out
+rendered frames, fusion, and the command line."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from perception.evaluate import HELD_OUT_SEED, evaluate, render_frames
+from perception.fake import ScriptedTerrainModel
+from perception.ground import fit_ground, level_points, measure_ground
+from perception.models import FusedTerrainModel
+from perception.offline import (
+    OfflineTerrainModel,
+    class_probabilities,
+    load_classifier,
+    rgb_features,
+    train_classifier,
+)
+from rsg.cli import main
+from sim.cameras import CameraFrame, save_png
+
+
+def camera_rotation(pitch_rad: float, yaw_rad: float) -> np.ndarray:
+    """World-from-camera of a camera looking along heading ``yaw``, ``pitch`` below the
+    horizon (columns: image right, image up, backwards)."""
+    s, c = math.sin(pitch_rad), math.cos(pitch_rad)
+    level = np.array([[0.0, s, -c], [-1.0, 0.0, 0.0], [0.0, c, s]])
+    sy, cy = math.sin(yaw_rad), math.cos(yaw_rad)
+    return np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ level
+
+
+def plane_frame(height_m: float, slope_rad: float, pitch_rad: float = 0.6,
+                yaw_rad: float = 0.5, size: tuple[int, int] = (60, 80)) -> CameraFrame:
+    """The depth frame of the ground z = -h + tan(slope) x' (x' along the heading) seen from
+    the origin: depth t along the optical axis solves t (R d)_z = -h + tan(slope) t (R d)_x'."""
+    h, w = size
+    f = (h / 2) / math.tan(math.radians(35.0))
+    v, u = np.mgrid[0:h, 0:w]
+    rays = np.stack([(u + 0.5 - w / 2) / f, -(v + 0.5 - h / 2) / f, -np.ones((h, w))], -1)
+    rot = camera_rotation(pitch_rad, yaw_rad)
+    world = rays @ rot.T
+    along = world[..., 0] * math.cos(yaw_rad) + world[..., 1] * math.sin(yaw_rad)
+    denom = world[..., 2] - math.tan(slope_rad) * along
+    depth = np.where(denom < -1e-6, -height_m / np.minimum(denom, -1e-6), np.inf)
+    return CameraFrame(rgb=np.zeros((h, w, 3), np.uint8), depth_m=depth, fovy_deg=70.0,
+                       world_from_camera=rot)
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.2, -0.25])
+def test_a_plane_is_recovered_exactly_whatever_the_heading(slope):
+    frame = plane_frame(0.3, slope)
+    points = level_points(frame)
+    fit = fit_ground(points)
+    assert fit.slope_rad == pytest.approx(slope, abs=1e-9)
+    assert fit.roughness_m == pytest.approx(0.0, abs=1e-9)
+    # every point lies on the ground, tan(slope) x - 0.3 below the camera, in the level frame
+    np.testing.assert_allclose(points[:, 2], math.tan(slope) * points[:, 0] - 0.3, atol=1e-9)
+    assert len(points) == np.isfinite(frame.depth_m).sum() > 1000
+
+
+def test_steps_read_as_their_mean_slope_and_their_height():
+    # a staircase of 5 cm steps every 25 cm: slope atan(0.2), residual peak-to-peak 5 cm
+    x = np.linspace(0.25, 2.0, 4000)
+    y = np.tile(np.linspace(-0.5, 0.5, 10), 400)
+    z = 0.05 * np.floor(x / 0.25)
+    fit = fit_ground(np.stack([x, y, z], 1))
+    assert fit.slope_rad == pytest.approx(math.atan(0.2), abs=0.01)
+    assert fit.roughness_m == pytest.approx(0.05, rel=0.1)
+    assert fit_ground(np.zeros((10, 3))) is None  # too few points ahead
+
+
+def test_class_probabilities_are_a_softmax_of_the_standardised_features():
+    weights = {"mean": np.array([1.0, 0.0]), "scale": np.array([2.0, 1.0]),
+               "coef": np.array([[1.0, 0.0], [0.0, 1.0]]), "intercept": np.array([0.0, 0.5])}
+    p = class_probabilities(np.array([[3.0, 0.5]]), weights)  # logits (1, 1)
+    np.testing.assert_allclose(p, [[0.5, 0.5]])
+
+
+@pytest.fixture(scope="module")
+def held_out():
+    return render_frames(2, HELD_OUT_SEED + 500, progress=False)
+
+
+def test_the_shipped_estimator_reads_held_out_frames(held_out):
+    model = OfflineTerrainModel()
+    right = [model.perceive([f]).env_class == p.env_class for p, f in held_out]
+    slope = [abs(model.perceive([f]).slope_rad - p.slope_rad) <= 0.05 for p, f in held_out]
+    assert np.mean(right) >= 0.9 and np.mean(slope) >= 0.9
+    raw = [abs(measure_ground([f]).slope_rad - p.slope_rad) for p, f in held_out]
+    assert max(raw) < 0.05  # the depth fit alone, before clamping into the class
+
+
+def test_evaluate_counts_every_frame_in_the_confusion_matrix():
+    result = evaluate(OfflineTerrainModel(), per_class=1, seed=HELD_OUT_SEED + 900,
+                      progress=False)
+    assert result["frames"] == 12 == np.sum(result["confusion"])
+    assert result["class_accuracy"] == np.trace(result["confusion"]) / 12
+
+
+def test_a_trained_classifier_is_plain_arrays_and_a_stale_one_is_refused(held_out, tmp_path):
+    path = tmp_path / "clf.npz"
+    frames, labels = [f for _, f in held_out], [p.env_class for p, _ in held_out]
+    assert train_classifier(frames, labels, path) == 1.0  # it can fit its own training set
+    weights = load_classifier(path)
+    assert weights["coef"].shape == (12, rgb_features(frames[0].rgb).size)
+    np.savez(path, **{**weights, "feature_version": np.array(-1)})
+    with pytest.raises(ValueError, match="rebuild"):
+        load_classifier(path)
+
+
+def test_fusion_keeps_the_llm_class_and_measures_the_slope(held_out):
+    params, frame = next((p, f) for p, f in held_out if p.env_class == "Marble Slope Uphill")
+    llm = ScriptedTerrainModel(["[Marble Slope Uphill, 0.9, 2.4, 0.25]"])
+    q = FusedTerrainModel(llm).perceive([frame])
+    assert (q.env_class, q.friction, q.source) == ("Marble Slope Uphill", 0.9, "fused")
+    assert abs(q.slope_rad - params.slope_rad) < 0.02 < abs(0.25 - params.slope_rad)
+    assert llm.calls[0][2] == 1 and "Marble Slope Uphill: friction" in llm.calls[0][0]
+
+
+def test_the_cli_perceives_a_rendered_class_and_an_image(held_out, tmp_path, capsys):
+    assert main(["perceive", "--render", "Grassland", "--model", "offline", "--json"]) == 0
+    q = json.loads(capsys.readouterr().out)
+    assert q["env_class"] == "Grassland" and q["source"] == "offline"
+    params, frame = held_out[0]
+    save_png(tmp_path / "frame.png", frame.rgb)
+    assert main(["perceive", str(tmp_path / "frame.png"), "--model", "offline", "--json"]) == 0
+    q = json.loads(capsys.readouterr().out)
+    assert q["env_class"] == params.env_class
+    assert any("no depth" in c for c in q["corrections"])
+
+
+def test_the_cli_names_the_missing_key(monkeypatch, capsys):
+    monkeypatch.delenv("GEMINI_API_KEY", raising=False)
+    monkeypatch.delenv("GOOGLE_API_KEY", raising=False)
+    assert main(["perceive", "--render", "Grassland", "--model", "gemini"]) == 2
+    assert "GEMINI_API_KEY" in capsys.readouterr().err
