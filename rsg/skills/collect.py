@@ -100,20 +100,22 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
 class BuildConfig:
     """Budgets of a build; ``quick()`` is the tiny one the tests use."""
 
-    # Pushes on while tuning: tuned without them, Forward Walking fell in 4 of 20 pushed
-    # episodes; re-tuned with them, in none.
+    # Budgets sized for a full build of about 2 hours on 2 cores: physics dominates (a 10 s
+    # episode of one robot costs about 0.6 s of a core on a height field), so a skill gets
+    # about 100 episodes. Pushes on while tuning: tuned without them, Forward Walking fell in
+    # 4 of 20 pushed episodes; re-tuned with them, in none.
     anchor: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=30, popsize=12, pushes=True))
+        default_factory=lambda: TuneConfig(generations=16, popsize=10, pushes=True))
     transfer: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1, pushes=True))
-    # Classes far from the anchor need a longer search: Forward Walking on Grass and Pebble
-    # went from 0.40 of its command (4 falls in 6) with the transfer budget to 0.62 (1 in 4)
-    # with 20 generations of 12.
+        default_factory=lambda: TuneConfig(generations=6, popsize=6, sigma0=0.1, pushes=True))
+    # Classes far from the anchor need a longer, wider search: Forward Walking on Grass and
+    # Pebble went from 0.40 of its command (4 falls in 6) with a transfer budget to 0.62 (1 in
+    # 4) with 20 generations of 12.
     hard: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True))
+        default_factory=lambda: TuneConfig(generations=10, popsize=8, sigma0=0.25, pushes=True))
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill")
-    instances: int = 2  # environment instances per CMA-ES evaluation
+    instances: int = 1  # environment instances per CMA-ES evaluation
     contexts: int = 100
     workers: int = 2
 
