@@ -21,10 +21,38 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    if args.what == "graph":
+        return _run("rsg.graph.cli", "bench")(args)
     from sim import bench
 
     bench.main(["--json"] if args.json else [])
     return 0
+
+
+def _run(module: str, name: str):
+    """A handler that imports ``module`` only when called (keeps ``rsg --help`` fast) and
+    turns the errors a user can fix into a message and exit status 2."""
+
+    def handler(args: argparse.Namespace) -> int:
+        from importlib import import_module
+
+        from pydantic import ValidationError
+
+        from perception.errors import PerceptionError
+
+        try:
+            return getattr(import_module(module), name)(args)
+        except (ValueError, ValidationError, OSError, KeyError, PerceptionError) as err:
+            print(f"rsg {args.command}: {err}", file=sys.stderr)
+            return 2
+
+    return handler
+
+
+def _by_what(name: str):
+    """``rsg train|eval perception|graph``: the handler of the named part."""
+    modules = {"perception": "perception.cli", "graph": "rsg.graph.cli"}
+    return lambda args: _run(modules[args.what], name)(args)
 
 
 DEFAULT_LIBRARY = Path(__file__).parent / "data" / "library"
@@ -87,85 +115,6 @@ def _library_action(args: argparse.Namespace) -> int:
     return 0
 
 
-def _perceive_frames(args: argparse.Namespace) -> list:
-    """The frame(s) to perceive: an image file, an instance given as JSON (inline or a file)
-    rendered in the sim, or a sampled instance of ``--render CLASS``."""
-    import numpy as np
-
-    from sim.cameras import CameraFrame, render_ego
-    from sim.terrain import EnvParams, get_env_class
-
-    if args.render:
-        params = get_env_class(args.render).sample(np.random.default_rng(args.seed))
-        return [render_ego(params, seed=args.seed)]
-    source = args.source
-    if source is None:
-        raise ValueError("give an image file, an instance as JSON, or --render CLASS")
-    path = Path(source)
-    if path.suffix.lower() in (".png", ".jpg", ".jpeg") :
-        import cv2
-
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"cannot read the image {path}")
-        return [CameraFrame(rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth_m=None,
-                            fovy_deg=70.0, world_from_camera=np.eye(3))]
-    text = path.read_text() if path.is_file() else source
-    return [render_ego(EnvParams.model_validate_json(text), seed=args.seed)]
-
-
-def _perceive(args: argparse.Namespace) -> int:
-    from pydantic import ValidationError
-
-    from perception.errors import PerceptionError
-    from perception.llm import GeminiConfig
-    from perception.models import make_terrain_model
-
-    try:
-        frames = _perceive_frames(args)
-        model = make_terrain_model(args.model, GeminiConfig(model=args.gemini_model))
-        query = model.perceive(frames)
-    except (ValueError, ValidationError, OSError, PerceptionError) as err:
-        print(f"rsg perceive: {err}", file=sys.stderr)
-        return 2
-    if args.json:
-        print(query.model_dump_json())
-    else:
-        print(json.dumps(query.model_dump(), indent=2))
-    return 0
-
-
-def _train(args: argparse.Namespace) -> int:
-    from perception.evaluate import train
-
-    accuracy = train(per_class=args.per_class)
-    print(f"terrain classifier trained on {args.per_class} frames per class: "
-          f"training accuracy {accuracy:.1%}")
-    return 0
-
-
-def _eval(args: argparse.Namespace) -> int:
-    from perception.evaluate import evaluate, format_confusion, plot_confusion
-    from perception.offline import OfflineTerrainModel
-
-    result = evaluate(OfflineTerrainModel(), per_class=args.per_class, progress=not args.json)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    from sim.files import write_json
-
-    write_json(out / "perception.json", result)
-    plot_confusion(result, out / "perception_confusion.png")
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(format_confusion(result))
-        print(f"class accuracy {result['class_accuracy']:.1%}, slope within 0.05 rad "
-              f"{result['slope_within_0_05']:.1%} (raw depth fit "
-              f"{result['raw_depth_slope_within_0_05']:.1%}) over {result['frames']} held-out "
-              f"frames; figures in {out}")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rsg", description="Robot Skill Graph for the A1.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -175,7 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--no-gallery", action="store_true", help="skip terrains.png")
     demo.set_defaults(func=_demo)
-    bench = sub.add_parser("bench", help="env overhead against bare physics (sim.bench)")
+    bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency (graph)")
+    bench.add_argument("what", nargs="?", choices=["sim", "graph"], default="sim")
+    bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
     library = sub.add_parser("library", help="build, describe or evaluate the skill library")
@@ -198,17 +149,42 @@ def build_parser() -> argparse.ArgumentParser:
                           default="auto", help="auto: fused Gemini with a key, else offline")
     perceive.add_argument("--gemini-model", default="gemini-2.5-flash")
     perceive.add_argument("--json", action="store_true", help="one line of JSON")
-    perceive.set_defaults(func=_perceive)
+    perceive.set_defaults(func=_run("perception.cli", "perceive"))
+    graph = sub.add_parser("graph", help="the skill graph's structure: counts, export")
+    graph.add_argument("action", choices=["info", "export"])
+    graph.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    graph.add_argument("--out", help="export: FILE.graphml or FILE.json")
+    graph.add_argument("--json", action="store_true")
+    graph.set_defaults(func=_run("rsg.graph.cli", "graph_info"))
+    query = sub.add_parser("query", help="rank the skills for an environment and a task")
+    query.add_argument("--env", metavar="CLASS", help="an env class (its midpoint)")
+    query.add_argument("--friction", type=float)
+    query.add_argument("--flatness", type=float)
+    query.add_argument("--slope", type=float, help="rad, uphill positive")
+    query.add_argument("--task", help="a task name (its profile from the library)")
+    query.add_argument("--task-profile", help="JSON: an 11 x 7 list, or a TaskQuery object")
+    query.add_argument("--k", type=int, default=5)
+    query.add_argument("--execute", type=float, default=0.9, help="execute threshold")
+    query.add_argument("--compose", type=float, default=0.7, help="compose threshold")
+    query.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    query.add_argument("--json", action="store_true")
+    query.set_defaults(func=_run("rsg.graph.cli", "query"))
     train = sub.add_parser("train", help="train a learned component")
-    train.add_argument("what", choices=["perception"])
-    train.add_argument("--per-class", type=int, default=30, help="frames per class")
-    train.set_defaults(func=_train)
+    train.add_argument("what", choices=["perception", "graph"])
+    train.add_argument("--per-class", type=int, default=30, help="perception: frames per class")
+    train.add_argument("--method", choices=["transh", "transe"], default="transh",
+                       help="graph: the embedding")
+    train.add_argument("--steps", type=int, help="graph: optimiser steps")
+    train.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
+    train.set_defaults(func=_by_what("train"))
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
-    evaluate.add_argument("what", choices=["perception"])
-    evaluate.add_argument("--per-class", type=int, default=20, help="frames per class")
+    evaluate.add_argument("what", choices=["perception", "graph"])
+    evaluate.add_argument("--per-class", type=int, default=20, help="perception: frames per class")
+    evaluate.add_argument("--steps", type=int, help="graph: optimiser steps")
+    evaluate.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
     evaluate.add_argument("--json", action="store_true")
-    evaluate.set_defaults(func=_eval)
+    evaluate.set_defaults(func=_by_what("evaluate"))
     return parser
 
 

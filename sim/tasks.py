@@ -126,3 +126,15 @@ def get_task(name: str) -> Task:
         if task.name.lower() == name.strip().lower():
             return task
     raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
+
+
+def task_group(name: str) -> str:
+    """The task group of a task: the first task in the table with the same command.
+
+    A CoM-velocity profile cannot tell tasks of one command apart (gait, payload or noise
+    differ, not the motion): Forward Walking, Forward Mass and Forward Noise are the group
+    "Forward Walking"; the 0.3 m/s forward tasks (Crawl, Trot, Pace, Small Steps, Forward
+    Walking Slow) the group "Crawl"; Roll and Standup (no command) the group "Roll".
+    """
+    command = get_task(name).command
+    return next(t.name for t in _TASKS if t.command == command)

@@ -1,0 +1,76 @@
+"""Perception's subcommands (``rsg perceive``, ``rsg train perception``, ``rsg eval
+perception``); ``rsg.cli`` builds the parser and calls these."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def frames_of(args: argparse.Namespace) -> list:
+    """The frame(s) to perceive: an image file, an instance given as JSON (inline or a file)
+    rendered in the sim, or a sampled instance of ``--render CLASS``."""
+    import numpy as np
+
+    from sim.cameras import CameraFrame, render_ego
+    from sim.terrain import EnvParams, get_env_class
+
+    if args.render:
+        params = get_env_class(args.render).sample(np.random.default_rng(args.seed))
+        return [render_ego(params, seed=args.seed)]
+    source = args.source
+    if source is None:
+        raise ValueError("give an image file, an instance as JSON, or --render CLASS")
+    path = Path(source)
+    if path.suffix.lower() in (".png", ".jpg", ".jpeg"):
+        import cv2
+
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"cannot read the image {path}")
+        return [CameraFrame(rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth_m=None,
+                            fovy_deg=70.0, world_from_camera=np.eye(3))]
+    text = path.read_text() if path.is_file() else source
+    return [render_ego(EnvParams.model_validate_json(text), seed=args.seed)]
+
+
+def perceive(args: argparse.Namespace) -> int:
+    from perception.llm import GeminiConfig
+    from perception.models import make_terrain_model
+
+    frames = frames_of(args)
+    query = make_terrain_model(args.model, GeminiConfig(model=args.gemini_model)).perceive(frames)
+    print(query.model_dump_json() if args.json else json.dumps(query.model_dump(), indent=2))
+    return 0
+
+
+def train(args: argparse.Namespace) -> int:
+    from perception.evaluate import train
+
+    accuracy = train(per_class=args.per_class)
+    print(f"terrain classifier trained on {args.per_class} frames per class: "
+          f"training accuracy {accuracy:.1%}")
+    return 0
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    from perception.evaluate import evaluate, format_confusion, plot_confusion
+    from perception.offline import OfflineTerrainModel
+
+    result = evaluate(OfflineTerrainModel(), per_class=args.per_class, progress=not args.json)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from sim.files import write_json
+
+    write_json(out / "perception.json", result)
+    plot_confusion(result, out / "perception_confusion.png")
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(format_confusion(result))
+        print(f"class accuracy {result['class_accuracy']:.1%}, slope within 0.05 rad "
+              f"{result['slope_within_0_05']:.1%} (raw depth fit "
+              f"{result['raw_depth_slope_within_0_05']:.1%}) over {result['frames']} held-out "
+              f"frames; figures in {out}")
+    return 0

@@ -1,0 +1,139 @@
+"""The graph's subcommands (``rsg graph``, ``rsg query``, ``rsg train graph``, ``rsg eval
+graph``, ``rsg bench graph``); ``rsg.cli`` builds the parser and calls these."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from rsg.graph.data import GraphContexts
+from rsg.graph.trained import TrainedGraph
+
+
+def load_contexts(library: Path) -> GraphContexts:
+    from rsg.skills.library import SkillLibrary
+
+    return GraphContexts.from_library(SkillLibrary(library))
+
+
+def load_graph(library: Path) -> TrainedGraph:
+    """The trained graph saved with the library at ``library``."""
+    return TrainedGraph.load(library, load_contexts(library))
+
+
+def graph_info(args: argparse.Namespace) -> int:
+    from rsg.graph.store import SkillGraph
+
+    structure = SkillGraph.from_contexts(load_contexts(args.path))
+    if args.action == "export":
+        if not args.out:
+            print("rsg graph export: give --out FILE.graphml or FILE.json", file=sys.stderr)
+            return 2
+        structure.export(Path(args.out))
+        print(f"wrote {args.out}")
+        return 0
+    counts = structure.counts()
+    if args.json:
+        print(json.dumps(counts))
+        return 0
+    for title, table in counts.items():
+        print(f"{title.replace('_', ' ')}:")
+        for name, n in sorted(table.items()):
+            print(f"  {name:32s} {n}")
+    return 0
+
+
+def query(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from rsg.contexts import EnvQuery, TaskQuery
+    from rsg.graph.data import named_task_profile
+    from rsg.graph.inference import Thresholds
+    from sim.terrain import get_env_class
+
+    graph = load_graph(args.path)
+    if args.env:
+        mid = get_env_class(args.env).midpoint()
+        env = EnvQuery(**mid.model_dump())
+    elif None not in (args.friction, args.flatness, args.slope):
+        env = EnvQuery(friction=args.friction, flatness=args.flatness, slope_rad=args.slope)
+    else:
+        raise ValueError("give --env CLASS, or --friction, --flatness and --slope")
+    if args.task:
+        task = TaskQuery.from_array(named_task_profile(graph.contexts, args.task), args.task)
+    elif args.task_profile:
+        text = Path(args.task_profile).read_text()
+        task = TaskQuery.model_validate_json(text) if text.lstrip().startswith("{") else \
+            TaskQuery.from_array(np.asarray(json.loads(text), dtype=float))
+    else:
+        raise ValueError("give --task NAME or --task-profile FILE")
+    result = graph.infer(env, task, args.k, Thresholds(args.execute, args.compose))
+    if args.json:
+        print(result.model_dump_json())
+        return 0
+    print(f"{'skill':50s} {'S':>6s} {'S_task':>7s} {'S_env':>6s}")
+    for r in result.ranked:
+        print(f"{r.skill:50s} {r.score:6.3f} {r.score_task:7.3f} {r.score_env:6.3f}")
+    print(f"mode: {result.mode}")
+    return 0
+
+
+def train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from rsg.graph.model import EmbeddingConfig
+    from rsg.graph.training import TrainConfig
+
+    config = replace(TrainConfig(), embedding=EmbeddingConfig(transh=args.method == "transh"))
+    if args.steps:
+        config = replace(config, steps=args.steps)
+    graph = TrainedGraph.train(load_contexts(args.path), config)
+    folder = graph.save(args.path)
+    print(f"trained {args.method} on {len(graph.contexts.skills)} skills in "
+          f"{graph.train_seconds:.0f} s; saved to {folder}")
+    return 0
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from rsg.graph.evaluation import evaluate_graph
+    from rsg.graph.training import TrainConfig
+    from sim.files import write_json
+
+    config = replace(TrainConfig(), steps=args.steps) if args.steps else TrainConfig()
+    out = Path(args.out)
+    result = evaluate_graph(load_contexts(args.path), config, out, progress=not args.json)
+    write_json(out / "graph.json", result)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{'method':8s} {'top1':>6s} {'top5':>6s} {'group_top1':>10s} {'self_median':>11s} "
+          f"{'other_median':>12s}")
+    for name in ("rsg", "transe", "sbm"):
+        m = result[name]
+        print(f"{name:8s} {m['top1']:6.3f} {m['top5']:6.3f} {m['group_top1']:10.3f} "
+              f"{m['self_median']:11.3f} {m['other_median']:12.3f}")
+    print(f"{result['held_out_pairs']} held-out pairs; plots in {out}")
+    return 0
+
+
+def bench(args: argparse.Namespace) -> int:
+    from rsg.graph.latency import run
+
+    shipped = None
+    try:
+        shipped = load_graph(args.path).ranker()
+    except (ValueError, OSError) as err:
+        print(f"rsg bench graph: no shipped graph ({err}); synthetic sizes only",
+              file=sys.stderr)
+    figures = run(shipped)
+    if args.json:
+        print(json.dumps(figures))
+        return 0
+    for n, single, batched in zip(figures["n_skills"], figures["ms_per_query"],
+                                  figures["ms_per_query_batched"], strict=True):
+        print(f"{n:>7d} skills: {single:8.3f} ms per query, {batched:8.4f} ms batched")
+    return 0

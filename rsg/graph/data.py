@@ -1,0 +1,97 @@
+"""The graph's facts as arrays: every skill's environment and task contexts from a library,
+and the held-out split the evaluation uses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rsg.contexts import ContextScale
+from rsg.graph.triples import ContextArrays
+from rsg.skills.library import SkillLibrary
+from sim.tasks import task_group
+
+
+@dataclass(frozen=True)
+class SkillInfo:
+    id: str
+    task: str
+    env_class: str
+
+    @property
+    def group(self) -> tuple[str, str]:
+        """(task group, env class): what a task profile and an environment can tell apart."""
+        return task_group(self.task), self.env_class
+
+
+@dataclass(frozen=True)
+class GraphContexts:
+    """Skills and their contexts: ``env`` [K, Me, 3] and ``task`` [K, Mt, 11, 7] per skill."""
+
+    skills: tuple[SkillInfo, ...]
+    env: np.ndarray
+    task: np.ndarray
+
+    @classmethod
+    def from_library(cls, library: SkillLibrary) -> GraphContexts:
+        records = library.manifest.skills
+        if not records:
+            raise ValueError(f"the library in {library.root} has no skills")
+        arrays = [library.arrays(r.meta.id) for r in records]
+        return cls(skills=tuple(SkillInfo(r.meta.id, r.meta.task, r.meta.env_class)
+                                for r in records),
+                   env=np.stack([a["env_contexts"] for a in arrays]).astype(np.float64),
+                   task=np.stack([a["task_contexts"] for a in arrays]).astype(np.float64))
+
+    def split(self, holdout: float = 0.2, seed: int = 0) -> tuple[GraphContexts, GraphContexts]:
+        """(training, held-out): the same random ``holdout`` share of each skill's
+        environment and task contexts; held-out (env, task) rows of a skill form pairs."""
+        rng = np.random.default_rng(seed)
+        n = self.env.shape[1]
+        n_out = max(1, round(holdout * n))
+        perm = np.stack([rng.permutation(n) for _ in self.skills])
+        train_rows, held_rows = perm[:, n_out:], perm[:, :n_out]
+
+        def subset(rows: np.ndarray) -> GraphContexts:
+            return GraphContexts(self.skills,
+                                 np.take_along_axis(self.env, rows[..., None], 1),
+                                 np.take_along_axis(self.task, rows[..., None, None], 1))
+
+        train, held = subset(train_rows), subset(held_rows)
+        return train, held
+
+    def scale(self) -> ContextScale:
+        return ContextScale.fit(self.env.reshape(-1, 3), self.task.reshape(-1, 11, 7))
+
+    def env_arrays(self) -> ContextArrays:
+        """Environment contexts flattened, labelled by their skill's env class."""
+        classes = sorted({s.env_class for s in self.skills})
+        label = np.array([classes.index(s.env_class) for s in self.skills])
+        return _flatten(self.env, label)
+
+    def task_arrays(self) -> ContextArrays:
+        """Task contexts flattened, labelled by their skill's task."""
+        tasks = sorted({s.task for s in self.skills})
+        label = np.array([tasks.index(s.task) for s in self.skills])
+        return _flatten(self.task, label)
+
+
+def _flatten(values: np.ndarray, skill_label: np.ndarray) -> ContextArrays:
+    k, m = values.shape[:2]
+    skill = np.repeat(np.arange(k), m)
+    return ContextArrays(values.reshape(k * m, *values.shape[2:]), skill, skill_label[skill])
+
+
+def named_task_profile(contexts: GraphContexts, task: str) -> np.ndarray:
+    """The [11, 7] profile of a named task: the mean task context of its skill on the anchor
+    environment (where task contexts are recorded), else of all its skills."""
+    from sim.tasks import get_task
+    from sim.terrain import ANCHOR_ENV
+
+    name = get_task(task).name
+    rows = [k for k, s in enumerate(contexts.skills) if s.task == name]
+    if not rows:
+        raise ValueError(f"the graph has no skill for the task {name!r}")
+    anchor = [k for k in rows if contexts.skills[k].env_class == ANCHOR_ENV]
+    return contexts.task[anchor or rows].reshape(-1, *contexts.task.shape[2:]).mean(axis=0)

@@ -1,0 +1,125 @@
+"""Skill inference (section 3.4, appendix algorithm 2): rank every skill for an environment
+and a task query by ``S = S_task * S_env`` and pick the mode of use from the top score.
+
+Rankers share one contract, ``scores(env [B, 3], task [B, 11, 7]) -> (S_env, S_task)`` [B, N]
+on raw contexts, so RSG (TransH), TransE and the similarity-based method (SBM) are compared
+through the same ``infer``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+import torch
+from pydantic import BaseModel
+
+from rsg.contexts import ContextScale, EnvQuery, TaskQuery
+from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.graph.model import GraphEmbedding
+
+Mode = Literal["execute", "compose", "finetune"]
+SBM_TEMPERATURE = 3.0  # tau of appendix F
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Appendix algorithm 2: execute when S >= ``execute``, compose when S >= ``compose``,
+    fine-tune below (the paper's alpha_high = 0.9, alpha_low = 0.7)."""
+
+    execute: float = 0.9
+    compose: float = 0.7
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.compose <= self.execute <= 1.0:
+            raise ValueError("thresholds need 0 <= compose <= execute <= 1")
+
+    def mode(self, score: float) -> Mode:
+        if score >= self.execute:
+            return "execute"
+        return "compose" if score >= self.compose else "finetune"
+
+
+class Ranker(Protocol):
+    skills: tuple[SkillInfo, ...]
+
+    def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(S_env, S_task) [B, N] for raw environment [B, 3] and task [B, 11, 7] contexts."""
+        ...
+
+
+class EmbeddingRanker:
+    """A trained embedding (RSG with TransH, or TransE) with its context scale."""
+
+    def __init__(self, model: GraphEmbedding, scale: ContextScale,
+                 skills: tuple[SkillInfo, ...]) -> None:
+        if model.n_skills != len(skills):
+            raise ValueError(f"{model.n_skills} skill vectors for {len(skills)} skills")
+        self.model, self.scale, self.skills = model.eval(), scale, tuple(skills)
+
+    def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        env_t = torch.as_tensor(self.scale.env(env), dtype=torch.float32)
+        task_t = torch.as_tensor(self.scale.task(task), dtype=torch.float32)
+        s_env, s_task = self.model.scores(env_t, task_t)
+        return s_env.numpy(), s_task.numpy()
+
+
+class SimilarityRanker:
+    """Appendix F's similarity-based method: ``s = exp(-tau kappa)`` with ``kappa`` the
+    distance of the query to the centroid of the skill's contexts, normalised by the largest
+    such distance over the data (``norm_c``). The paper prints ``exp(tau kappa)``; the sign
+    is read as a typo, since the score must fall with the distance."""
+
+    def __init__(self, contexts: GraphContexts, temperature: float = SBM_TEMPERATURE) -> None:
+        self.skills = contexts.skills
+        self.scale = contexts.scale()
+        self.env_centroids = self.scale.env(contexts.env).mean(axis=1)  # [N, 3]
+        self.task_centroids = self.scale.task(contexts.task).mean(axis=1)  # [N, 77]
+        self.env_max = _largest_distance(self.scale.env(contexts.env), self.env_centroids)
+        self.task_max = _largest_distance(self.scale.task(contexts.task), self.task_centroids)
+        self.temperature = temperature
+
+    def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def score(x: np.ndarray, centroids: np.ndarray, x_max: float) -> np.ndarray:
+            dist = np.linalg.norm(x[:, None, :] - centroids[None], axis=-1)
+            return np.exp(-self.temperature * np.minimum(dist / x_max, 1.0))
+
+        return (score(self.scale.env(env), self.env_centroids, self.env_max),
+                score(self.scale.task(task), self.task_centroids, self.task_max))
+
+
+def _largest_distance(values: np.ndarray, centroids: np.ndarray) -> float:
+    """Largest distance of any context [K, M, F] to any centroid [K, F]."""
+    flat = values.reshape(-1, values.shape[-1])
+    return float(max(np.linalg.norm(flat[:, None] - c[None], axis=-1).max()
+                     for c in np.array_split(centroids, max(1, len(centroids) // 64))))
+
+
+class RankedSkill(BaseModel):
+    skill: str
+    task: str
+    env_class: str
+    score: float
+    score_task: float
+    score_env: float
+
+
+class Inference(BaseModel):
+    """The ranked skills for one query and the mode the top score selects."""
+
+    ranked: list[RankedSkill]
+    mode: Mode
+
+
+def infer(ranker: Ranker, env: EnvQuery, task: TaskQuery, k: int = 5,
+          thresholds: Thresholds = Thresholds()) -> Inference:
+    """The top ``k`` skills for one query, with S = S_task * S_env and both factors."""
+    env_x = np.array([[env.friction, env.flatness, env.slope_rad]])
+    s_env, s_task = (s[0] for s in ranker.scores(env_x, task.array()[None]))
+    total = s_env * s_task
+    top = np.argsort(-total, kind="stable")[:k]
+    ranked = [RankedSkill(skill=ranker.skills[i].id, task=ranker.skills[i].task,
+                          env_class=ranker.skills[i].env_class, score=float(total[i]),
+                          score_task=float(s_task[i]), score_env=float(s_env[i])) for i in top]
+    return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score))

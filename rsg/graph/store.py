@@ -1,0 +1,83 @@
+"""The graph's structure in networkx: skill, environment and task nodes with class labels,
+and the facts env -> skill and task -> skill (section 3.2); export to GraphML and node-link
+JSON."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+
+from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.graph.model import RELATIONS
+from sim.files import atomic_path
+
+
+class SkillGraph:
+    """A directed graph: nodes ``skill:<id>``, ``env:<id>:<i>``, ``task:<id>:<j>``; every
+    context node has one edge to its skill, labelled with its relation."""
+
+    def __init__(self) -> None:
+        self.graph = nx.DiGraph()
+
+    @classmethod
+    def from_contexts(cls, contexts: GraphContexts) -> SkillGraph:
+        graph = cls()
+        for k, info in enumerate(contexts.skills):
+            graph.add_skill(info, contexts.env[k], contexts.task[k])
+        return graph
+
+    def add_skill(self, info: SkillInfo, env: np.ndarray, task: np.ndarray) -> None:
+        """A skill node, its environment instances [M, 3] and task instances [M, 11, 7]."""
+        node = f"skill:{info.id}"
+        if node in self.graph:
+            raise ValueError(f"skill {info.id!r} is already in the graph")
+        self.graph.add_node(node, kind="skill", task=info.task, env_class=info.env_class)
+        for i, values in enumerate(np.asarray(env)):
+            self.graph.add_node(f"env:{info.id}:{i}", kind="env", label=info.env_class,
+                                values=[float(v) for v in values])
+            self.graph.add_edge(f"env:{info.id}:{i}", node, relation=RELATIONS[0])
+        for j, values in enumerate(np.asarray(task)):
+            self.graph.add_node(f"task:{info.id}:{j}", kind="task", label=info.task,
+                                values=[float(v) for v in np.ravel(values)])
+            self.graph.add_edge(f"task:{info.id}:{j}", node, relation=RELATIONS[1])
+
+    @property
+    def skills(self) -> list[SkillInfo]:
+        return [SkillInfo(n.removeprefix("skill:"), a["task"], a["env_class"])
+                for n, a in self.graph.nodes(data=True) if a["kind"] == "skill"]
+
+    def counts(self) -> dict[str, dict[str, int]]:
+        """Nodes per kind and class: skills per env class and per task, context nodes per
+        class, facts per relation."""
+        nodes = self.graph.nodes(data=True)
+        return {
+            "skills_per_env_class": dict(Counter(a["env_class"] for _, a in nodes
+                                                 if a["kind"] == "skill")),
+            "skills_per_task": dict(Counter(a["task"] for _, a in nodes if a["kind"] == "skill")),
+            "env_nodes_per_class": dict(Counter(a["label"] for _, a in nodes
+                                                if a["kind"] == "env")),
+            "task_nodes_per_class": dict(Counter(a["label"] for _, a in nodes
+                                                 if a["kind"] == "task")),
+            "facts_per_relation": dict(Counter(r for *_, r in self.graph.edges(data="relation"))),
+        }
+
+    def export(self, path: Path) -> None:
+        """GraphML (``.graphml``) or node-link JSON (``.json``), written atomically; context
+        values become a JSON string attribute in GraphML (it holds scalars only)."""
+        path = Path(path)
+        if path.suffix == ".graphml":
+            flat = self.graph.copy()
+            for _, attrs in flat.nodes(data=True):
+                if "values" in attrs:
+                    attrs["values"] = json.dumps(attrs["values"])
+            with atomic_path(path) as tmp:
+                nx.write_graphml(flat, tmp)
+        elif path.suffix == ".json":
+            with atomic_path(path) as tmp:
+                tmp.write_text(json.dumps(nx.node_link_data(self.graph, edges="edges")))
+        else:
+            raise ValueError(f"export to .graphml or .json, not {path.suffix!r}")

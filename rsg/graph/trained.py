@@ -1,0 +1,179 @@
+"""A trained Robot Skill Graph: the structure, the contexts it was trained on, the embedding
+and its context scale; saving and loading, inference, and growth (a new skill joining
+without retraining from scratch).
+
+On disk (beside the library's manifest, ``<library>/graph/``)::
+
+    graph.json    pydantic-validated: method, configs, scale, skills in vector order,
+                  SHA-256 of the weights
+    weights.npz   the embedding's tensors (no pickle)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict
+
+from rsg.contexts import ContextScale, EnvQuery, TaskQuery
+from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.graph.inference import EmbeddingRanker, Inference, Thresholds, infer
+from rsg.graph.model import EmbeddingConfig, GraphEmbedding
+from rsg.graph.store import SkillGraph
+from rsg.graph.training import Tensors, TrainConfig, optimise, train_embedding
+from sim.files import atomic_path
+
+GRAPH_DIR = "graph"
+VERSION = 1
+Method = Literal["transh", "transe"]
+
+
+class GraphManifest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    version: int = VERSION
+    method: Method
+    embedding: dict
+    train: dict
+    scale: dict
+    skills: list[tuple[str, str, str]]  # (id, task, env class) in vector order
+    weights_sha256: str
+    train_seconds: float | None = None
+
+
+class GraphLoadError(ValueError):
+    """A saved graph that cannot be used: names the file and the problem."""
+
+
+class TrainedGraph:
+    """Structure + embedding; ``infer`` ranks skills, ``grow`` adds one."""
+
+    def __init__(self, contexts: GraphContexts, model: GraphEmbedding, scale: ContextScale,
+                 config: TrainConfig, train_seconds: float | None = None) -> None:
+        self.contexts, self.model, self.scale, self.config = contexts, model, scale, config
+        self.structure = SkillGraph.from_contexts(contexts)
+        self.train_seconds = train_seconds
+
+    @property
+    def method(self) -> Method:
+        return "transh" if self.config.embedding.transh else "transe"
+
+    @classmethod
+    def train(cls, contexts: GraphContexts, config: TrainConfig = TrainConfig(),
+              progress: bool = True) -> TrainedGraph:
+        import time
+
+        start = time.perf_counter()
+        model, scale, _ = train_embedding(contexts, config, progress)
+        return cls(contexts, model, scale, config, time.perf_counter() - start)
+
+    def ranker(self) -> EmbeddingRanker:
+        return EmbeddingRanker(self.model, self.scale, self.contexts.skills)
+
+    def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
+              thresholds: Thresholds = Thresholds()) -> Inference:
+        return infer(self.ranker(), env, task, k, thresholds)
+
+    def grow(self, info: SkillInfo, env: np.ndarray, task: np.ndarray, steps: int = 300,
+             fine_tune_steps: int = 0) -> None:
+        """Add a skill with its contexts ([M, 3], [M, 11, 7]) without retraining from scratch.
+
+        Its vector starts where its contexts land, ``mean(h_perp) + d`` of both relations
+        averaged, and is fitted with the loss of eq. (7) for ``steps`` steps (minibatches half
+        made of its own facts) while every other parameter stays fixed; that suffices when
+        the encoders already tell its contexts apart (a new task on a known class).
+        ``fine_tune_steps`` then trains everything briefly at a third of the learning rate,
+        for contexts unlike any seen (a new class).
+        """
+        if any(s.id == info.id for s in self.contexts.skills):
+            raise ValueError(f"skill {info.id!r} is already in the graph")
+        m = self.contexts.env.shape[1]
+        env, task = np.asarray(env, dtype=np.float64), np.asarray(task, dtype=np.float64)
+        if env.shape != (m, 3) or task.shape != (m, *self.contexts.task.shape[2:]):
+            raise ValueError(f"a new skill needs {m} environment and {m} task contexts")
+        self.contexts = GraphContexts((*self.contexts.skills, info),
+                                      np.concatenate([self.contexts.env, env[None]]),
+                                      np.concatenate([self.contexts.task, task[None]]))
+        self.structure.add_skill(info, env, task)
+        old = self.model.n_skills
+        with torch.no_grad():
+            e = self.model.encode_env(torch.as_tensor(self.scale.env(env), dtype=torch.float32))
+            t = self.model.encode_task(torch.as_tensor(self.scale.task(task),
+                                                       dtype=torch.float32))
+            start = torch.stack([_landing(self.model, e, 0), _landing(self.model, t, 1)]).mean(0)
+            self.model.skills = torch.nn.Parameter(torch.cat([self.model.skills, start[None]]))
+        data = Tensors.of(self.contexts, self.scale)
+        env_max = np.asarray(self.scale.env_max)
+        handle = self.model.skills.register_hook(lambda g: torch.cat(
+            [torch.zeros_like(g[:old]), g[old:]]))
+        try:
+            optimise(self.model, data, self.config, env_max, progress=False,
+                     parameters=[self.model.skills], steps=steps, focus=old)
+        finally:
+            handle.remove()
+        if fine_tune_steps:
+            optimise(self.model, data, replace(self.config, lr=self.config.lr / 3), env_max,
+                     progress=False, steps=fine_tune_steps, focus=old)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, library_root: Path) -> Path:
+        """Write ``<library_root>/graph/`` (weights first, then the manifest; both atomic)."""
+        folder = Path(library_root) / GRAPH_DIR
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k: v.detach().numpy() for k, v in self.model.state_dict().items()})
+        with atomic_path(folder / "weights.npz") as tmp:
+            tmp.write_bytes(buffer.getvalue())
+        manifest = GraphManifest(
+            method=self.method, embedding=self.config.embedding.to_dict(),
+            train={k: v for k, v in self.config.to_dict().items() if k != "embedding"},
+            scale=asdict(self.scale),
+            skills=[(s.id, s.task, s.env_class) for s in self.contexts.skills],
+            weights_sha256=hashlib.sha256(buffer.getvalue()).hexdigest(),
+            train_seconds=self.train_seconds)
+        with atomic_path(folder / "graph.json") as tmp:
+            tmp.write_text(manifest.model_dump_json(indent=1) + "\n")
+        return folder
+
+    @classmethod
+    def load(cls, library_root: Path, contexts: GraphContexts) -> TrainedGraph:
+        """The graph saved beside a library, checked against its checksum and against the
+        library's skills (``contexts``, in the library's order)."""
+        folder = Path(library_root) / GRAPH_DIR
+        try:
+            manifest = GraphManifest.model_validate(
+                json.loads((folder / "graph.json").read_text()))
+        except FileNotFoundError as err:
+            raise GraphLoadError(f"no trained graph in {folder}; train one with "
+                                 "`rsg train graph`") from err
+        except ValueError as err:
+            raise GraphLoadError(f"{folder / 'graph.json'}: not a valid graph: {err}") from err
+        raw = (folder / "weights.npz").read_bytes()
+        if hashlib.sha256(raw).hexdigest() != manifest.weights_sha256:
+            raise GraphLoadError(f"{folder / 'weights.npz'}: checksum mismatch")
+        ids = [s.id for s in contexts.skills]
+        if [s[0] for s in manifest.skills] != ids:
+            raise GraphLoadError(f"{folder}: trained on other skills than the library holds; "
+                                 "retrain with `rsg train graph`")
+        embedding = EmbeddingConfig(**{k: tuple(v) if isinstance(v, list) else v
+                                       for k, v in manifest.embedding.items()})
+        config = TrainConfig(embedding=embedding, **manifest.train)
+        model = GraphEmbedding(len(ids), embedding)
+        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+            model.load_state_dict({k: torch.from_numpy(data[k]) for k in data.files})
+        scale = ContextScale(**{k: tuple(v) if isinstance(v, list) else v
+                                for k, v in manifest.scale.items()})
+        return cls(contexts, model, scale, config, manifest.train_seconds)
+
+
+def _landing(model: GraphEmbedding, heads: torch.Tensor, r: int) -> torch.Tensor:
+    """Where a relation carries its heads on average: ``mean(h_perp) + d_r`` [D]."""
+    w, d = model.relation(r)
+    projected = heads if w is None else heads - (heads @ w)[:, None] * w
+    return projected.mean(0) + d

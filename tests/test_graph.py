@@ -1,0 +1,242 @@
+"""The skill graph: scores, triples, losses and kappa against hand values; training,
+persistence, inference modes, growth and the command line on small synthetic graphs."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from rsg.cli import main
+from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, kappa_env, kappa_task
+from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.graph.evaluation import metrics, score_matrix
+from rsg.graph.inference import SimilarityRanker, Thresholds
+from rsg.graph.model import GraphEmbedding
+from rsg.graph.scoring import all_pairs_score, contrastive_loss, project, triple_score
+from rsg.graph.store import SkillGraph
+from rsg.graph.trained import TrainedGraph
+from rsg.graph.training import TrainConfig
+from rsg.graph.triples import KAPPA_TASK_MAX, ContextArrays, sample_triples
+from rsg.skills.collect import make_skill
+from rsg.skills.library import SkillLibrary
+from sim.tasks import get_task
+from sim.terrain import ENV_CLASSES
+
+ENVS = ("Indoor Floor", "Ice Surface", "Grassland")
+TASKS = ("Forward Walking", "Sidestep Left", "Spin Clockwise")
+
+
+def synthetic(envs=ENVS, tasks=TASKS, m=40, seed=0) -> GraphContexts:
+    """Skills of every (task, env): env contexts drawn from the class, task contexts the
+    task's constant command with noise."""
+    rng = np.random.default_rng(seed)
+    skills, env, task = [], [], []
+    for e in envs:
+        for t in tasks:
+            vx, vy, _, _, _, wz = get_task(t).command
+            skills.append(SkillInfo(f"{t}--{e}".lower().replace(" ", "_"), t, e))
+            env.append([[p.friction, p.flatness, p.slope_rad] for p in
+                        (ENV_CLASSES[e].sample(rng) for _ in range(m))])
+            base = constant_profile(vx, vy, wz)
+            task.append(base + rng.normal(0, 0.03, size=(m, *base.shape)))
+    return GraphContexts(tuple(skills), np.array(env), np.array(task))
+
+
+QUICK = TrainConfig(steps=600, batch=256, lr=5e-3)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    train, held = synthetic().split(0.25, seed=1)
+    return TrainedGraph.train(train, QUICK, progress=False), held
+
+
+def test_the_transh_score_by_hand():
+    w, d = torch.tensor([0.0, 1.0]), torch.tensor([0.5, 0.0])
+    h, t = torch.tensor([[1.0, 2.0]]), torch.tensor([[3.0, 5.0]])
+    # h_perp = (1, 0), t_perp = (3, 0): ||(1.5 - 3, 0)|| = 1.5
+    assert triple_score(h, t, w, d).item() == pytest.approx(math.exp(-4.5))
+    assert triple_score(h, t, None, d).item() == pytest.approx(math.exp(-3 * math.hypot(1.5, 3)))
+    heads, tails, d6 = torch.randn(4, 6), torch.randn(5, 6), torch.randn(6)
+    w6 = torch.nn.functional.normalize(torch.randn(6), dim=0)
+    pairs = all_pairs_score(heads, tails, w6, d6)
+    assert pairs.shape == (4, 5)
+    np.testing.assert_allclose(pairs[2, 4], triple_score(heads[2:3], tails[4:5], w6, d6)[0],
+                               rtol=1e-5)
+    assert torch.allclose(project(heads, w6) @ w6, torch.zeros(4), atol=1e-6)
+
+
+def test_the_loss_terms_by_hand():
+    terms = contrastive_loss(torch.tensor([0.9, 1.0]), torch.tensor([0.1, 0.3]),
+                             torch.tensor([0.5, 0.2]), torch.tensor([0.6, 0.5]))
+    assert terms["positive"].item() == pytest.approx(0.005)
+    assert terms["negative"].item() == pytest.approx(0.05)
+    assert terms["soft"].item() == pytest.approx(0.05)  # relu(0.1) and relu(-0.3), halved
+
+
+def test_kappa_by_hand():
+    o, n = np.array([0.6, 5.0, 0.1]), np.array([0.9, 0.0, -0.1])
+    # slope term 0.2 / 2 = 0.1; ||(-0.3 / 1.5, 5 / 25)|| / sqrt(2) = 0.2
+    assert kappa_env(o, n, np.array([1.5, 25.0, 0.4])) == pytest.approx(0.2)
+    assert kappa_env(o, o, np.array([1.5, 25.0, 0.4])) == 0.0
+    ahead_left, side_right = constant_profile(0.6, 0.0, 0.4), constant_profile(0.0, 0.6, -0.4)
+    assert kappa_task(ahead_left, side_right) == pytest.approx(22.0)  # signs flip at 11 points
+    assert kappa_task(ahead_left, constant_profile(1.0, 0.0, 0.8)) == 0.0  # eq. 6 ignores speed
+    assert kappa_task(constant_profile(0.6, 0, 0), constant_profile(0, 0.6, 0)) == 11.0
+
+
+def test_each_triple_kind_is_drawn_as_specified():
+    ctx = synthetic(m=10)
+    rng = np.random.default_rng(0)
+    env = ctx.env_arrays()
+    batch = sample_triples(env, 500, rng, delta_scale=3.0, env=True, env_max=np.ones(3))
+    assert (env.skill[batch.pos] == batch.skill).all()
+    assert (env.label[batch.soft] != env.label[batch.pos]).all()  # another class's context
+    expected = np.minimum(1.0, 3.0 * kappa_env(env.values[batch.pos], env.values[batch.soft],
+                                               np.ones(3)))
+    np.testing.assert_allclose(batch.delta, expected)
+    task = ctx.task_arrays()
+    tb = sample_triples(task, 500, rng, delta_scale=1.0, env=False)
+    assert (task.label[tb.soft] != task.label[tb.pos]).all()
+    np.testing.assert_allclose(tb.delta, np.minimum(1.0, kappa_task(
+        task.values[tb.pos], task.values[tb.soft]) / KAPPA_TASK_MAX))
+    assert tb.other.min() >= 0 and tb.other.max() < len(task)
+    with pytest.raises(ValueError, match="two classes"):
+        ContextArrays(np.zeros((4, 3)), np.zeros(4, int), np.zeros(4, int)
+                      ).rows_of_other_classes(np.arange(4), rng)
+
+
+def test_training_separates_the_skills_and_keeps_the_normals_unit(trained):
+    graph, held = trained
+    assert torch.allclose(graph.model.normals.norm(dim=-1), torch.ones(2), atol=1e-6)
+    s, truth = score_matrix(graph.ranker(), held)
+    m = metrics(s, truth, [k.group for k in held.skills])
+    assert m["top1"] >= 0.95 and m["self_median"] > 0.8 and m["other_median"] < 0.1
+
+
+def test_save_and_load_give_identical_scores(trained, tmp_path):
+    graph, held = trained
+    graph.save(tmp_path)
+    loaded = TrainedGraph.load(tmp_path, graph.contexts)
+    a = graph.ranker().scores(held.env[:, 0], held.task[:, 0])
+    b = loaded.ranker().scores(held.env[:, 0], held.task[:, 0])
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    weights = tmp_path / "graph" / "weights.npz"
+    weights.write_bytes(weights.read_bytes()[:-1] + b"x")
+    with pytest.raises(ValueError, match="checksum"):
+        TrainedGraph.load(tmp_path, graph.contexts)
+
+
+def test_modes_follow_the_thresholds():
+    t = Thresholds()
+    assert [t.mode(s) for s in (1.0, 0.9, 0.899, 0.7, 0.699, 0.0)] == [
+        "execute", "execute", "compose", "compose", "finetune", "finetune"]
+    assert Thresholds(0.8, 0.5).mode(0.6) == "compose"
+    with pytest.raises(ValueError):
+        Thresholds(0.5, 0.8)
+
+
+def test_infer_ranks_with_both_factors(trained):
+    graph, held = trained
+    k = [s.id for s in held.skills].index("sidestep_left--ice_surface")
+    env = EnvQuery(friction=held.env[k, 0, 0], flatness=held.env[k, 0, 1],
+                   slope_rad=held.env[k, 0, 2])
+    result = graph.infer(env, TaskQuery.from_array(held.task[k, 0]), k=3)
+    top = result.ranked[0]
+    assert top.skill == "sidestep_left--ice_surface"
+    assert top.score == pytest.approx(top.score_task * top.score_env)
+    assert [r.score for r in result.ranked] == sorted([r.score for r in result.ranked],
+                                                      reverse=True)
+
+
+def copy_of(graph: TrainedGraph) -> TrainedGraph:
+    model = GraphEmbedding(graph.model.n_skills, graph.config.embedding)
+    model.load_state_dict(graph.model.state_dict())
+    return TrainedGraph(graph.contexts, model, graph.scale, graph.config)
+
+
+def own_hits(graph: TrainedGraph, held: GraphContexts) -> float:
+    """Share of a skill's held-out pairs for which it is ranked first."""
+    hits = [graph.infer(EnvQuery(friction=e[0], flatness=e[1], slope_rad=e[2]),
+                        TaskQuery.from_array(t), k=1).ranked[0].skill == held.skills[0].id
+            for e, t in zip(held.env[0], held.task[0], strict=True)]
+    return float(np.mean(hits))
+
+
+@pytest.mark.parametrize(("env", "task", "fine_tune_steps", "share"), [
+    ("Grassland", "Backward Walking", 0, 0.9),  # a new task on a known class: the vector
+    # a new class, then a brief fine-tune; its instances of flatness < 0.6 are near-ties
+    # with Grassland and Indoor Floor (2 of the 10 held out)
+    ("Grass and Sand", "Sidestep Left", 300, 0.8),
+])
+def test_a_grown_skill_is_found_first_for_its_own_contexts(trained, env, task,
+                                                           fine_tune_steps, share):
+    graph = copy_of(trained[0])
+    train, held = synthetic(envs=(env,), tasks=(task,), m=40, seed=5).split(0.25, seed=2)
+    before = graph.model.skills.detach().clone()
+    graph.grow(train.skills[0], train.env[0], train.task[0], fine_tune_steps=fine_tune_steps)
+    if not fine_tune_steps:
+        assert torch.equal(graph.model.skills[:-1], before)  # the others are untouched
+    assert graph.model.n_skills == len(graph.contexts.skills) == 10
+    assert own_hits(graph, held) >= share
+    with pytest.raises(ValueError, match="already"):
+        graph.grow(train.skills[0], train.env[0], train.task[0])
+
+
+def test_sbm_scores_one_at_a_skills_centroid():
+    ctx = synthetic(m=10)
+    sbm = SimilarityRanker(ctx)
+    centroid_env = ctx.env[4].mean(0, keepdims=True)
+    centroid_task = ctx.task[4].mean(0, keepdims=True)
+    s_env, s_task = sbm.scores(centroid_env, centroid_task)
+    assert s_env[0, 4] == pytest.approx(1.0) and s_task[0, 4] == pytest.approx(1.0)
+    assert s_env.max() <= 1.0 and s_env.min() >= math.exp(-3.0)
+
+
+def test_context_scale_and_task_query_validation():
+    scale = ContextScale.fit(np.array([[0.5, 10.0, -0.2], [1.0, 5.0, 0.1]]),
+                             constant_profile(0.6, 0.0, 2.0)[None])
+    assert scale.env_max == (1.0, 10.0, 0.2)
+    assert scale.speed_max == pytest.approx(0.6) and scale.yaw_rate_max == 2.0
+    assert scale.task(constant_profile(0.6, 0.0, 2.0)).shape == (77,)
+    with pytest.raises(ValueError, match="11 rows of 7"):
+        TaskQuery(profile=((0.0,) * 7,) * 10)
+    with pytest.raises(ValueError, match="finite"):
+        TaskQuery.from_array(np.full((11, 7), np.nan))
+
+
+def test_structure_counts_and_export(tmp_path):
+    ctx = synthetic(m=5)
+    structure = SkillGraph.from_contexts(ctx)
+    counts = structure.counts()
+    assert counts["skills_per_env_class"] == {e: 3 for e in ENVS}
+    assert counts["env_nodes_per_class"]["Grassland"] == 15
+    assert counts["facts_per_relation"] == {"env_to_skill": 45, "task_to_skill": 45}
+    structure.export(tmp_path / "g.graphml")
+    structure.export(tmp_path / "g.json")
+    assert len(json.loads((tmp_path / "g.json").read_text())["nodes"]) == 9 + 90
+
+
+def test_query_and_train_from_the_command_line(tmp_path, capsys):
+    ctx = synthetic(envs=("Indoor Floor", "Grassland"), tasks=("Forward Walking", "Crawl"),
+                    m=20)
+    library = SkillLibrary(tmp_path)
+    for k, info in enumerate(ctx.skills):
+        skill = make_skill(info.task, info.env_class)
+        library.add(skill, {"env_contexts": ctx.env[k].astype(np.float32),
+                            "task_contexts": ctx.task[k].astype(np.float32)})
+    assert main(["train", "graph", "--path", str(tmp_path), "--steps", "300"]) == 0
+    capsys.readouterr()
+    assert main(["query", "--path", str(tmp_path), "--env", "Grassland", "--task", "Crawl",
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["ranked"][0]["skill"] == "crawl--grassland"
+    assert result["mode"] in ("execute", "compose", "finetune")
+    assert main(["query", "--path", str(tmp_path), "--env", "Lava", "--task", "Crawl"]) == 2
+    assert "unknown environment class" in capsys.readouterr().err
+    assert main(["graph", "info", "--path", str(tmp_path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["skills_per_task"] == {"Forward Walking": 2,
+                                                                       "Crawl": 2}
