@@ -23,7 +23,7 @@ class EmbeddingConfig:
 
     dim: int = 48
     env_hidden: tuple[int, ...] = (64, 64)
-    task_hidden: tuple[int, ...] = (128, 64)
+    task_hidden: tuple[int, ...] = (256, 128)
     transh: bool = True
     lam: float = LAMBDA
 

@@ -26,11 +26,13 @@ class TrainConfig:
     """Optimisation settings (the embedding's sizes are ``embedding``)."""
 
     embedding: EmbeddingConfig = field(default_factory=EmbeddingConfig)
-    steps: int = 3000
+    # Chosen on a partial library (51 skills of Indoor Floor and Ice Surface, held-out
+    # pairs): 4000 steps reached group top-1 0.93, self median 0.89; 8000 steps 0.96, 0.91.
+    steps: int = 8000
     batch: int = 512  # facts per relation per step
     lr: float = 3e-3
     delta_scale_env: float = 3.0  # delta = min(1, scale * kappa / kappa_max)
-    delta_scale_task: float = 3.0
+    delta_scale_task: float = 1.0
     constraint_weight: float = 0.01
     seed: int = 0
 
