@@ -13,7 +13,7 @@ from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, ka
 from rsg.graph.data import GraphContexts, SkillInfo
 from rsg.graph.evaluation import metrics, score_matrix
 from rsg.graph.inference import SimilarityRanker, Thresholds
-from rsg.graph.model import GraphEmbedding
+from rsg.graph.model import EmbeddingConfig, GraphEmbedding
 from rsg.graph.scoring import all_pairs_score, contrastive_loss, project, triple_score
 from rsg.graph.store import SkillGraph
 from rsg.graph.trained import TrainedGraph
@@ -44,7 +44,9 @@ def synthetic(envs=ENVS, tasks=TASKS, m=40, seed=0) -> GraphContexts:
     return GraphContexts(tuple(skills), np.array(env), np.array(task))
 
 
-QUICK = TrainConfig(steps=600, batch=256, lr=5e-3)
+# a small, fast configuration for the synthetic graphs (9 skills)
+QUICK = TrainConfig(steps=600, batch=256, lr=5e-3, delta_scale_task=3.0,
+                    embedding=EmbeddingConfig(task_hidden=(128, 64)))
 
 
 @pytest.fixture(scope="module")
