@@ -10,6 +10,7 @@ CMA-ES's ranking is not noise; generalisation is for a held-out evaluation to sh
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cma
@@ -18,7 +19,9 @@ import torch
 from rich.progress import Progress
 
 from rsg.skills.base import Skill
+from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
+from sim.tasks import Task
 from sim.terrain import EnvParams
 from sim.vec_env import BatchedQuadrupedEnv
 
@@ -39,11 +42,17 @@ class TuneConfig:
 
 def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
                     episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
-                    clip_negative: bool = False, pushes: bool = False) -> np.ndarray:
+                    clip_negative: bool = False, pushes: bool = False,
+                    task: Task | None = None,
+                    command: Callable[[float], np.ndarray] | None = None) -> np.ndarray:
     """Mean episode return per candidate [C] over ``instances``: the task's reward (or the
     terms ``terms`` only), each step floored at zero with ``clip_negative`` (legged_gym's
     ``only_positive_rewards``, so that ending an episode early never pays), summed until the
-    episode ends. Candidates of an instance share its seed (common random numbers)."""
+    episode ends. Candidates of an instance share its seed (common random numbers).
+
+    ``skill`` is anything with the skill's ``params01`` / ``set_params`` / ``reset`` /
+    ``forward`` contract (a composite too); ``task`` replaces its own, and ``command(t_s)``
+    sets a time-varying (vx, vy, vz, wx, wy, wz) command before each step."""
     n_cand = params01.shape[0]
     own_params = skill.params01
     config = SimConfig(episode_length_s=episode_s, pushes=pushes)
@@ -51,12 +60,14 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
     try:
         skill.set_params(torch.from_numpy(params01))
         for k, params in enumerate(instances):
-            venv = BatchedQuadrupedEnv(n_cand, env=params, task=skill.meta.task,
+            venv = BatchedQuadrupedEnv(n_cand, env=params, task=task or skill.meta.task,
                                        config=config, seed=seed + k, terrain_seed=seed + k)
             obs, _ = venv.reset(seeds=np.full(n_cand, seed + k))
             skill.reset(n_cand)
             alive = np.ones(n_cand, dtype=bool)
-            for _ in range(venv.max_episode_length):
+            for step in range(venv.max_episode_length):
+                if command is not None:
+                    venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
                 with torch.no_grad():
                     action, _ = skill(obs)
                 obs, reward, terminated, truncated, info = venv.step(action)

@@ -1,0 +1,106 @@
+"""The composite policy of appendix B: ``a* = sum_i w_i a_i + b`` over the top-n skills.
+
+With Gaussian sub-policies ``a_i ~ N(mu_i, sigma_i^2)`` the combination is Gaussian,
+``N(sum_i w_i mu_i + b, sum_i (w_i sigma_i)^2)``. The weights lie on the simplex
+(``w = softmax(logits)``, so ``sum_i w_i = 1``) and the bias is bounded per joint
+(``|b_j| <= BIAS_MAX``). Both are coded as one vector ``x`` in [0, 1]^(n + 12), the search
+space of BO and CMA-ES: ``logits = LOGIT_RANGE (2 x_w - 1)``, ``b = BIAS_MAX (2 x_b - 1)``.
+``x`` may be one row or one row per robot, so a batched env evaluates many candidates at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from rsg.skills.base import Skill
+
+BIAS_MAX = 0.5  # action units: 0.125 rad of joint target with the 0.25 action scale
+LOGIT_RANGE = 3.0  # weights can differ by up to exp(6) = 403 times
+N_JOINTS = 12
+
+
+def weights_and_bias(x: torch.Tensor, n_skills: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """[..., n + 12] in [0, 1] -> (weights [..., n] on the simplex, bias [..., 12])."""
+    x = x.clamp(0.0, 1.0)
+    logits = LOGIT_RANGE * (2.0 * x[..., :n_skills] - 1.0)
+    return torch.softmax(logits, dim=-1), BIAS_MAX * (2.0 * x[..., n_skills:] - 1.0)
+
+
+def encode(weights: Sequence[float], bias: Sequence[float] | None = None) -> np.ndarray:
+    """The ``x`` of given positive weights (normalised; centred log-weights beyond the logit
+    range are clipped) and bias (zero by default)."""
+    w = np.maximum(np.asarray(weights, dtype=np.float64), 1e-12)
+    logits = np.log(w / w.sum())
+    logits = np.clip(logits - logits.mean(), -LOGIT_RANGE, LOGIT_RANGE)
+    b = np.zeros(N_JOINTS) if bias is None else np.asarray(bias, dtype=np.float64)
+    return np.concatenate([(logits / LOGIT_RANGE + 1.0) / 2.0,
+                           np.clip((b / BIAS_MAX + 1.0) / 2.0, 0.0, 1.0)])
+
+
+def mix(means: torch.Tensor, stds: torch.Tensor, weights: torch.Tensor, bias: torch.Tensor
+        ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Appendix B: sub-policy means and stds [n, N, 12], weights [N, n] (or [n]), bias
+    [N, 12] (or [12]) -> (mean, std) [N, 12] of ``sum_i w_i a_i + b``."""
+    w = weights.T[..., None] if weights.ndim == 2 else weights[:, None, None]
+    mean = (w * means).sum(0) + bias
+    return mean, torch.sqrt(((w * stds) ** 2).sum(0))
+
+
+class CompositePolicy(nn.Module):
+    """The combination of ``skills`` (each keeps its own clock); ``x`` as in the module
+    docstring, starting from ``initial_weights`` (the inference scores) and zero bias."""
+
+    def __init__(self, skills: Sequence[Skill], initial_weights: Sequence[float] | None = None):
+        super().__init__()
+        if not skills:
+            raise ValueError("a composite needs at least one skill")
+        self.skills = nn.ModuleList(skills)
+        start = encode(initial_weights if initial_weights is not None
+                       else [1.0] * len(skills))
+        self.x = nn.Parameter(torch.tensor(start, dtype=torch.float64))
+
+    @property
+    def n_params(self) -> int:
+        return len(self.skills) + N_JOINTS
+
+    @property
+    def params01(self) -> torch.Tensor:
+        """``x`` (the name the skills' tuning contract uses)."""
+        return self.x.detach().clone()
+
+    def set_params(self, x: np.ndarray | torch.Tensor) -> None:
+        """``x`` as [P] or [N, P] (one candidate per robot)."""
+        x = torch.as_tensor(np.asarray(x), dtype=torch.float64)
+        if x.shape[-1] != self.n_params:
+            raise ValueError(f"x has {x.shape[-1]} values, the composite {self.n_params}")
+        self.x = nn.Parameter(x, requires_grad=self.x.requires_grad)
+
+    def weights_and_bias(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return weights_and_bias(self.x, len(self.skills))
+
+    def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
+        for skill in self.skills:
+            skill.reset(n, ids)
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) [N, 12] of the combined action."""
+        outputs = [skill(obs) for skill in self.skills]
+        means = torch.stack([m.to(torch.float64) for m, _ in outputs])
+        stds = torch.stack([s.to(torch.float64) for _, s in outputs])
+        w, b = self.weights_and_bias()
+        mean, std = mix(means, stds, w, b)
+        return mean.to(obs.dtype), std.to(obs.dtype)
+
+
+def uniform_x(n_skills: int) -> np.ndarray:
+    """The start with equal weights and no bias (the paper's warm-boot ablation)."""
+    return encode([1.0] * n_skills)
+
+
+def score_x(scores: Sequence[float]) -> np.ndarray:
+    """The start with weights proportional to the inference scores and no bias."""
+    return encode([max(s, 1e-6) for s in scores])

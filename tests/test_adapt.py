@@ -1,0 +1,117 @@
+"""Composition: the composite policy's maths (appendix B) against hand values, the target
+command from a profile, and BO / CMA-ES on objectives whose optimum is known."""
+
+import numpy as np
+import pytest
+import torch
+
+from rsg.adapt.compose import ComposeConfig, compose, gaussian_process
+from rsg.adapt.composite import BIAS_MAX, CompositePolicy, encode, mix, weights_and_bias
+from rsg.adapt.target import TARGET_REWARD_SCALES, profile_command, target_task
+from rsg.contexts import constant_profile
+from rsg.skills.base import Skill, SkillMeta
+from sim.rewards import REWARD_TERMS
+
+
+class Constant(Skill):
+    """A skill whose mean action is a constant vector."""
+
+    def __init__(self, value: float, std: float):
+        meta = SkillMeta(id=f"c{value}", task="Forward Walking", env_class="Indoor Floor",
+                         family="locomotion", kind="constant", params=[])
+        super().__init__(meta, action_std=std)
+        self.value = value
+
+    def structured(self, obs):
+        return torch.full((obs.shape[0], 12), self.value, dtype=torch.float64)
+
+
+def test_mix_is_appendix_b_by_hand():
+    means = torch.tensor([1.0, 3.0])[:, None, None].expand(2, 1, 12)
+    stds = torch.tensor([0.3, 0.4])[:, None, None].expand(2, 1, 12)
+    mean, std = mix(means, stds, torch.tensor([0.25, 0.75]), torch.full((12,), 0.1))
+    # 0.25 * 1 + 0.75 * 3 + 0.1 = 2.6;  sqrt((0.25 * 0.3)^2 + (0.75 * 0.4)^2) = 0.30923
+    assert torch.allclose(mean, torch.full((1, 12), 2.6))
+    assert torch.allclose(std, torch.full((1, 12), 0.309233), atol=1e-6)
+
+
+def test_weights_stay_on_the_simplex_and_the_bias_bounded():
+    x = torch.rand(64, 3 + 12, generator=torch.Generator().manual_seed(0)) * 1.4 - 0.2
+    w, b = weights_and_bias(x, 3)
+    assert torch.allclose(w.sum(-1), torch.ones(64)) and (w > 0).all()
+    assert b.abs().max() <= BIAS_MAX
+    w0, b0 = weights_and_bias(torch.as_tensor(encode([0.9, 0.6, 0.3])), 3)
+    assert torch.allclose(w0, torch.tensor([0.5, 1 / 3, 1 / 6], dtype=w0.dtype))  # scores
+    assert torch.equal(b0, torch.zeros(12, dtype=b0.dtype))
+
+
+def test_the_composite_combines_its_skills_per_robot():
+    policy = CompositePolicy([Constant(1.0, 0.3), Constant(3.0, 0.4)], [0.25, 0.75])
+    policy.reset(2)
+    mean, std = policy(torch.zeros(2, 44))
+    assert torch.allclose(mean, torch.full((2, 12), 2.5)) and std.shape == (2, 12)
+    policy.set_params(np.stack([encode([1.0, 0.0 + 1e-9]), encode([1e-9, 1.0])]))
+    with torch.no_grad():
+        mean, _ = policy(torch.zeros(2, 44))
+    # the log-weight ratio is clipped at 2 x 3: weights 0.9975 and 0.0025
+    assert mean[0, 0].item() == pytest.approx(1.005, abs=1e-3)
+    assert mean[1, 0].item() == pytest.approx(2.995, abs=1e-3)
+    with pytest.raises(ValueError, match="values"):
+        policy.set_params(np.zeros(5))
+
+
+def test_the_target_reward_and_its_periodic_command():
+    assert set(TARGET_REWARD_SCALES) <= set(REWARD_TERMS)
+    assert target_task().reward_scales["lin_vel_tracking"] == 5.0
+    profile = constant_profile(0.6, 0.0, -0.4)
+    profile[3] = constant_profile(0.0, 0.3, 0.8)[3]  # point 3 sidesteps left and turns left
+    cmd = profile_command(profile, np.array([0.0, 0.61, 0.65, 2.2 + 0.61]))
+    np.testing.assert_allclose(cmd[0], [0.6, 0, 0, 0, 0, -0.4])
+    np.testing.assert_allclose(cmd[1], [0.0, 0.3, 0, 0, 0, 0.8])  # 0.61 s: point 3
+    np.testing.assert_allclose(cmd[3], cmd[1])  # periodic: 2.2 s later the same point
+
+
+def test_the_gp_has_the_tables_fixed_hyperparameters():
+    x, y = np.array([[0.0], [1.0]]), np.array([0.0, 1.0])
+    gp = gaussian_process().fit(x, y)
+    params = gp.kernel_.get_params()
+    assert params["k1__constant_value"] == 4.0 and params["k2__length_scale"] == 1.0
+    assert gp.alpha == pytest.approx(1e-8)
+    # posterior mean at x = 2 by hand: k = 4 exp(-d^2 / 2); y standardised to (-1, 1)
+    # (mean 0.5, sd 0.5): 0.5 + 0.5 k*^T K^-1 (-1, 1), K = [[4, 4e^-.5], [4e^-.5, 4]]
+    k_star = 4 * np.exp(-np.array([4.0, 1.0]) / 2)
+    big_k = 4 * np.array([[1.0, np.exp(-0.5)], [np.exp(-0.5), 1.0]])
+    expected = 0.5 + 0.5 * k_star @ np.linalg.solve(big_k, [-1.0, 1.0])
+    assert gp.predict(np.array([[2.0]]))[0] == pytest.approx(expected, rel=1e-6)
+    assert expected == pytest.approx(1.0987, abs=1e-4)
+
+
+@pytest.mark.parametrize(("method", "budget"), [("bo", 40), ("cmaes", 120)])
+def test_both_searches_climb_a_known_objective(method, budget):
+    optimum = np.full(5, 0.7)
+
+    def objective(xs):
+        return -np.sum((xs - optimum) ** 2, axis=1)
+
+    result = compose(objective, np.full(5, 0.3), method, ComposeConfig(evaluations=budget))
+    assert len(result.returns) == budget
+    assert result.returns[0] == pytest.approx(-0.8)
+    assert result.best_return > -0.1  # from 0.8 to under 0.1 of squared distance
+    assert np.all(np.diff(result.best_so_far) >= 0)
+
+
+def test_the_target_objective_scores_candidates_deterministically():
+    from rsg.adapt.target import target_objective
+    from rsg.skills.collect import make_skill
+    from sim.terrain import get_env_class
+
+    walk = make_skill("Forward Walking", "Indoor Floor")
+    stand = Constant(0.0, 0.1)
+    policy = CompositePolicy([walk, stand], [0.5, 0.5])
+    objective = target_objective(policy, [get_env_class("Indoor Floor").midpoint()],
+                                 constant_profile(0.6, 0.0, 0.0), episode_s=2.0)
+    xs = np.stack([encode([1.0, 1e-9]), encode([1e-9, 1.0])])
+    first, second = objective(xs), objective(xs)
+    np.testing.assert_array_equal(first, second)
+    assert first[0] > first[1]  # walking at 0.6 m/s out-scores standing for a 0.6 m/s command
+    assert torch.equal(policy.params01, torch.as_tensor(encode([0.5, 0.5])))  # restored
