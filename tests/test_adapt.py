@@ -115,3 +115,28 @@ def test_the_target_objective_scores_candidates_deterministically():
     np.testing.assert_array_equal(first, second)
     assert first[0] > first[1]  # walking at 0.6 m/s out-scores standing for a 0.6 m/s command
     assert torch.equal(policy.params01, torch.as_tensor(encode([0.5, 0.5])))  # restored
+
+
+def test_a_named_composite_is_stored_and_rebuilt_by_the_library(tmp_path):
+    from rsg.adapt.target import target_task
+    from rsg.skills.collect import make_skill, task_contexts
+    from rsg.skills.library import SkillLibrary
+
+    library = SkillLibrary(tmp_path)
+    parts = [make_skill("Forward Walking", "Indoor Floor"), make_skill("Sidestep Left",
+                                                                      "Indoor Floor")]
+    for part in parts:
+        library.add(part)
+    composite = CompositePolicy(parts, [0.7, 0.3])
+    composite.set_params(encode([0.6, 0.4], np.linspace(-0.2, 0.2, 12)))
+    composite.named("diagonal--indoor_floor", "Diagonal", "Indoor Floor", train_return=1.5)
+    contexts = task_contexts(composite, 3, seed=0, task=target_task("Diagonal"))
+    assert contexts.shape == (3, 11, 7)
+    library.add(composite, {"task_contexts": contexts.astype(np.float32)})
+    loaded = library.load("diagonal--indoor_floor")
+    assert loaded.meta.parts == [p.meta.id for p in parts] and loaded.meta.family == "composite"
+    obs = torch.zeros(2, 44)
+    for policy in (composite, loaded):
+        policy.reset(2)
+    with torch.no_grad():
+        torch.testing.assert_close(composite(obs), loaded(obs))

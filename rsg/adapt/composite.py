@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rsg.skills.base import Skill
+from rsg.skills.base import Skill, SkillMeta
 
 BIAS_MAX = 0.5  # action units: 0.125 rad of joint target with the 0.25 action scale
 LOGIT_RANGE = 3.0  # weights can differ by up to exp(6) = 403 times
@@ -52,16 +52,39 @@ def mix(means: torch.Tensor, stds: torch.Tensor, weights: torch.Tensor, bias: to
 
 class CompositePolicy(nn.Module):
     """The combination of ``skills`` (each keeps its own clock); ``x`` as in the module
-    docstring, starting from ``initial_weights`` (the inference scores) and zero bias."""
+    docstring, starting from ``initial_weights`` (the inference scores) and zero bias, or
+    from ``meta.params`` when a saved composite is rebuilt. It keeps the skills' contract
+    (``meta``, ``params01``, ``set_params``, ``reset``, ``forward``), so it is tuned,
+    recorded and stored in a library like any skill (family "composite", ``meta.parts``
+    naming its skills)."""
 
-    def __init__(self, skills: Sequence[Skill], initial_weights: Sequence[float] | None = None):
+    def __init__(self, skills: Sequence[Skill], initial_weights: Sequence[float] | None = None,
+                 meta: SkillMeta | None = None):
         super().__init__()
         if not skills:
             raise ValueError("a composite needs at least one skill")
         self.skills = nn.ModuleList(skills)
-        start = encode(initial_weights if initial_weights is not None
-                       else [1.0] * len(skills))
+        if meta is not None:
+            start = np.asarray(meta.params, dtype=np.float64)
+        else:
+            start = encode(initial_weights if initial_weights is not None
+                           else [1.0] * len(skills))
         self.x = nn.Parameter(torch.tensor(start, dtype=torch.float64))
+        first = skills[0].meta
+        self.meta = meta or SkillMeta(id="composite", task=first.task,
+                                      env_class=first.env_class, family="composite",
+                                      kind="composite", params=start.tolist(),
+                                      parts=[s.meta.id for s in skills])
+        if len(self.meta.parts) != len(skills) or self.x.numel() != self.n_params:
+            raise ValueError("the composite's metadata does not match its skills")
+
+    def named(self, skill_id: str, task: str, env_class: str,
+              train_return: float | None = None) -> CompositePolicy:
+        """Name the composite as a new skill, its metadata holding the current ``x``."""
+        self.meta = self.meta.model_copy(update={
+            "id": skill_id, "task": task, "env_class": env_class,
+            "params": self.x.detach().tolist(), "train_return": train_return})
+        return self
 
     @property
     def n_params(self) -> int:

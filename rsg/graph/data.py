@@ -10,7 +10,7 @@ import numpy as np
 from rsg.contexts import ContextScale
 from rsg.graph.triples import ContextArrays
 from rsg.skills.library import SkillLibrary
-from sim.tasks import task_group
+from sim.tasks import TASKS, task_group
 
 
 @dataclass(frozen=True)
@@ -21,8 +21,9 @@ class SkillInfo:
 
     @property
     def group(self) -> tuple[str, str]:
-        """(task group, env class): what a task profile and an environment can tell apart."""
-        return task_group(self.task), self.env_class
+        """(task group, env class): what a task profile and an environment can tell apart
+        (a new skill's own task, not in the table, is its own group)."""
+        return (task_group(self.task) if self.task in TASKS else self.task), self.env_class
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from torch import nn
 
 from sim.core import ACTOR_OBS_DIM
 
-Family = Literal["locomotion", "jump", "roll", "standup"]
+Family = Literal["locomotion", "jump", "roll", "standup", "composite"]
 DEFAULT_ACTION_STD = 0.1
 
 
@@ -35,6 +35,7 @@ class SkillMeta(BaseModel):
     kind: str = Field(description="the structured policy: a gait name or a motion name")
     params: list[float] = Field(description="the structured policy's parameters, in [0, 1]")
     train_return: float | None = None
+    parts: list[str] = Field(default_factory=list, description="a composite's skill ids")
 
 
 class Residual(nn.Module):

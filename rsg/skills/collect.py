@@ -129,10 +129,12 @@ def objective(task: Task) -> tuple[str, ...]:
     return tuple(k for k in task.reward_scales if k not in REGULARISERS)
 
 
-def task_contexts(skill: Skill, count: int, seed: int) -> np.ndarray:
+def task_contexts(skill: Skill, count: int, seed: int, task: Task | None = None
+                  ) -> np.ndarray:
     """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts on the anchor environment (the
-    sim stepped directly, so a robot that falls is recorded falling, not reset)."""
-    sim = skill_sim(skill, get_env_class(ANCHOR_ENV).midpoint(), count, seed)
+    sim stepped directly, so a robot that falls is recorded falling, not reset); ``task``
+    for a skill whose own task is not in the table (a composite)."""
+    sim = skill_sim(skill, get_env_class(ANCHOR_ENV).midpoint(), count, seed, task=task)
     lin, yaw = [], []
     for step in range(PROFILE_STEPS[-1] + 1):
         lin.append(sim.state.base_lin_vel.copy())

@@ -134,6 +134,13 @@ class SkillLibrary:
         state = {k.removeprefix("state/"): torch.from_numpy(v) for k, v in arrays.items()
                  if k.startswith("state/")}
         residual = any(k.startswith("residual.") for k in state)
+        if record.meta.family == "composite":
+            from rsg.adapt.composite import CompositePolicy
+
+            composite = CompositePolicy([self.load(p) for p in record.meta.parts],
+                                        meta=record.meta)
+            composite.load_state_dict(state)
+            return composite
         if record.meta.family == "jump":
             skill: Skill = JumpSkill(record.meta, residual=residual)
         elif record.meta.family == "standup":

@@ -9,17 +9,17 @@ import torch
 from rsg.skills.base import Skill
 from sim.core import QuadrupedSim, SimConfig
 from sim.course import single_env_course
-from sim.tasks import get_task
+from sim.tasks import Task, get_task
 from sim.terrain import EnvParams
 from sim.world import build_world
 
 
-def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool = False
-              ) -> QuadrupedSim:
-    """``n`` robots doing the skill's task on instance ``params`` (terrain and robots seeded
-    with ``seed``), reset, with the skill reset for them."""
+def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool = False,
+              task: Task | None = None) -> QuadrupedSim:
+    """``n`` robots doing the skill's task (or ``task``) on instance ``params`` (terrain and
+    robots seeded with ``seed``), reset, with the skill reset for them."""
     world = build_world(single_env_course(params), seed=seed)
-    sim = QuadrupedSim(world, get_task(skill.meta.task), n, SimConfig(pushes=pushes))
+    sim = QuadrupedSim(world, task or get_task(skill.meta.task), n, SimConfig(pushes=pushes))
     sim.reset(np.arange(n), np.random.default_rng(seed))
     skill.reset(n)
     return sim
