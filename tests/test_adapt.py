@@ -140,3 +140,44 @@ def test_a_named_composite_is_stored_and_rebuilt_by_the_library(tmp_path):
         policy.reset(2)
     with torch.no_grad():
         torch.testing.assert_close(composite(obs), loaded(obs))
+
+
+def test_ppo_fine_tunes_the_composite_through_its_stored_skill_actions():
+    from rsg.adapt.ppo import PPOConfig, SkillVecEnv, _actor_class, train_ppo
+    from rsg.skills.collect import make_skill
+    from sim.terrain import get_env_class
+
+    env = get_env_class("Indoor Floor").midpoint()
+    profile = constant_profile(0.6, 0.0, 0.0)
+    config = PPOConfig(num_envs=4, steps_per_env=8, iterations=3, episode_s=0.3,
+                       num_mini_batches=2)
+    parts = [make_skill("Forward Walking", "Indoor Floor"),
+             make_skill("Sidestep Left", "Indoor Floor")]
+    composite = CompositePolicy(parts, [0.8, 0.2])
+    # the actor's mean from the stored structured actions is the composite's own action
+    reference = CompositePolicy([make_skill("Forward Walking", "Indoor Floor"),
+                                 make_skill("Sidestep Left", "Indoor Floor")], [0.8, 0.2])
+    venv = SkillVecEnv(env, profile, config, parts)
+    obs = venv.get_observations()
+    actor = _actor_class()(obs, {"actor": ["policy", "base_actions"]}, "actor", 12, composite,
+                           0.1)
+    reference.reset(4)
+    with torch.no_grad():
+        expected, _ = reference(obs["policy"])
+        torch.testing.assert_close(actor(obs), expected, atol=1e-5, rtol=1e-5)
+    start = composite.x.detach().clone()
+    result = train_ppo(env, profile, config, composite, progress=False)
+    assert result.steps == [32, 64, 96]
+    assert np.isfinite(result.mean_return[-1])  # 15-step episodes ended and were counted
+    assert not torch.equal(result.actor.mlp.x.detach().double(), start)  # w, b were trained
+
+
+def test_ppo_from_scratch_has_the_tables_actor():
+    from rsg.adapt.ppo import PPOConfig, train_ppo
+    from sim.terrain import get_env_class
+
+    result = train_ppo(get_env_class("Indoor Floor").midpoint(), constant_profile(0.6, 0, 0),
+                       PPOConfig(num_envs=4, steps_per_env=8, iterations=1, num_mini_batches=2),
+                       progress=False)
+    sizes = [m.out_features for m in result.actor.mlp if isinstance(m, torch.nn.Linear)]
+    assert sizes == [512, 256, 128, 12]

@@ -1,0 +1,203 @@
+"""PPO fine-tuning of a composite, and PPO from scratch, with rsl-rl-lib (5.x, the PPO of
+legged_gym), on the target reward of appendix C.
+
+The structured skills keep a clock, so their actions are not a function of the observation
+alone, while PPO re-evaluates its actor on stored observations. So the environment adapter
+(``SkillVecEnv``) steps each sub-skill's structured policy once per env step and hands its
+action to PPO as an observation group (``base_actions``); the actor (``CompositeActor``)
+computes ``mean = sum_i w_i (base_i + residual_i(obs)) + b`` from it, a pure function of what
+is stored, with ``w``, ``b`` and the zero-initialised residual MLPs trainable. The critic is
+an MLP on the actor and privileged observations (asymmetric); the learning rate is
+KL-adaptive. Hyperparameters follow the appendix table (Adam, 5 epochs, clipped value loss,
+gamma 0.99, lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from rich.progress import Progress
+from tensordict import TensorDict
+from torch import nn
+
+from rsg.adapt.composite import CompositePolicy, mix
+from rsg.adapt.target import profile_command, target_task
+from rsg.skills.base import Residual
+from sim.constants import POLICY_DT_S
+from sim.core import SimConfig
+from sim.terrain import EnvParams
+from sim.vec_env import BatchedQuadrupedEnv
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    num_envs: int = 64
+    steps_per_env: int = 24
+    iterations: int = 100
+    learning_rate: float = 1e-3
+    desired_kl: float = 0.01
+    clip_param: float = 0.2
+    entropy_coef: float = 0.005
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4  # 64 x 24 / 4 = 384 transitions per minibatch
+    gamma: float = 0.99
+    lam: float = 0.95
+    max_grad_norm: float = 1.0
+    init_std: float = 0.5  # action std of the fresh policy (from scratch)
+    finetune_std: float = 0.1  # of the composite (the skills' own noise level)
+    critic_hidden: tuple[int, ...] = (512, 256, 128)
+    scratch_hidden: tuple[int, ...] = (512, 256, 128)
+    episode_s: float = 10.0
+    pushes: bool = False
+    seed: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.num_envs * self.steps_per_env
+
+
+class SkillVecEnv:
+    """rsl-rl's ``VecEnv`` contract over ``BatchedQuadrupedEnv``: the target reward with the
+    profile's periodic command (each robot at its own episode time) and, for a composite,
+    the sub-skills' structured actions as the observation group ``base_actions``."""
+
+    def __init__(self, env: EnvParams, profile: np.ndarray, config: PPOConfig,
+                 skills: Sequence = ()) -> None:
+        sim_config = SimConfig(episode_length_s=config.episode_s, pushes=config.pushes)
+        self.venv = BatchedQuadrupedEnv(config.num_envs, env=env, task=target_task(),
+                                        config=sim_config, seed=config.seed,
+                                        terrain_seed=config.seed)
+        self.profile, self.skills = np.asarray(profile), list(skills)
+        self.num_envs, self.num_actions = config.num_envs, 12
+        self.max_episode_length = self.venv.max_episode_length
+        self.device, self.cfg = "cpu", {}
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
+        self.returns: list[float] = []  # completed episodes' returns, in order
+        self._episode_return = np.zeros(self.num_envs)
+        obs, privileged = self.venv.reset(seeds=np.arange(self.num_envs) + config.seed)
+        for skill in self.skills:
+            skill.reset(self.num_envs)
+        self._obs = self._group(obs, privileged)
+
+    def _base_actions(self, obs: torch.Tensor) -> torch.Tensor:
+        if not self.skills:
+            return torch.zeros(self.num_envs, 0)
+        with torch.no_grad():
+            return torch.cat([s.structured(obs).to(torch.float32) for s in self.skills], -1)
+
+    def _group(self, obs: torch.Tensor, privileged: torch.Tensor) -> TensorDict:
+        return TensorDict({"policy": obs, "privileged": privileged,
+                           "base_actions": self._base_actions(obs)}, batch_size=[self.num_envs])
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    def step(self, actions: torch.Tensor):
+        t_s = self.venv.sim.state.step_count * POLICY_DT_S
+        self.venv.sim.set_command(np.arange(self.num_envs), profile_command(self.profile, t_s))
+        obs, reward, terminated, truncated, info = self.venv.step(actions.detach())
+        done = (terminated | truncated).numpy()
+        self._episode_return += reward.numpy()
+        self.returns += self._episode_return[done].tolist()
+        self._episode_return[done] = 0.0
+        ids = torch.from_numpy(np.flatnonzero(done))
+        for skill in self.skills:  # the env reset these robots: restart their clocks
+            if len(ids):
+                skill.reset(self.num_envs, ids)
+        self.episode_length_buf = torch.from_numpy(self.venv.sim.state.step_count.copy())
+        self._obs = self._group(obs, info["privileged_obs"])
+        extras = {"time_outs": truncated.clone()}
+        return self._obs, reward.to(torch.float32), torch.from_numpy(done), extras
+
+
+class CompositeMean(nn.Module):
+    """[N, 44 + 12 n] (observation, the skills' structured actions) -> mean [N, 12]."""
+
+    def __init__(self, composite: CompositePolicy) -> None:
+        super().__init__()
+        self.n = len(composite.skills)
+        self.x = nn.Parameter(composite.x.detach().clone().to(torch.float32))
+        self.residuals = nn.ModuleList(
+            s.residual if s.residual is not None else Residual() for s in composite.skills)
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        from rsg.adapt.composite import weights_and_bias
+
+        obs, base = latent[..., :44], latent[..., 44:]
+        means = torch.stack([base[..., 12 * i: 12 * (i + 1)] + r(obs)
+                             for i, r in enumerate(self.residuals)])
+        w, b = weights_and_bias(self.x, self.n)
+        return mix(means, torch.zeros_like(means), w, b)[0]
+
+
+def _actor_class():
+    from rsl_rl.models import MLPModel
+
+    class CompositeActor(MLPModel):
+        """rsl-rl's MLP model with our composite mean in place of its MLP (Gaussian output
+        with a learned state-independent std)."""
+
+        def __init__(self, obs, obs_groups, obs_set, output_dim, composite, init_std):
+            super().__init__(obs, obs_groups, obs_set, output_dim, hidden_dims=[8],
+                             distribution_cfg={"class_name": "GaussianDistribution",
+                                               "init_std": init_std})
+            self.mlp = CompositeMean(composite)
+
+    return CompositeActor
+
+
+@dataclass
+class PPOResult:
+    steps: list[int]  # env steps at the end of each iteration
+    mean_return: list[float]  # mean return of the last num_envs episodes completed by then
+    actor: nn.Module
+
+
+def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig(),
+              composite: CompositePolicy | None = None, progress: bool = True) -> PPOResult:
+    """PPO on the target reward: fine-tuning ``composite`` or, without one, from scratch
+    with an MLP actor (``scratch_hidden``); returns the learning curve."""
+    from rsl_rl.algorithms import PPO
+    from rsl_rl.models import MLPModel
+    from rsl_rl.storage import RolloutStorage
+
+    torch.manual_seed(config.seed)
+    skills = list(composite.skills) if composite is not None else []
+    venv = SkillVecEnv(env, profile, config, skills)
+    obs = venv.get_observations()
+    critic_groups = {"critic": ["policy", "privileged"]}
+    if composite is not None:
+        groups = {"actor": ["policy", "base_actions"], **critic_groups}
+        actor = _actor_class()(obs, groups, "actor", 12, composite, config.finetune_std)
+    else:
+        groups = {"actor": ["policy"], **critic_groups}
+        actor = MLPModel(obs, groups, "actor", 12, hidden_dims=list(config.scratch_hidden),
+                         distribution_cfg={"class_name": "GaussianDistribution",
+                                           "init_std": config.init_std})
+    critic = MLPModel(obs, groups, "critic", 1, hidden_dims=list(config.critic_hidden))
+    storage = RolloutStorage("rl", config.num_envs, config.steps_per_env, obs, [12], "cpu")
+    ppo = PPO(actor, critic, storage, device="cpu", learning_rate=config.learning_rate,
+              schedule="adaptive", desired_kl=config.desired_kl, clip_param=config.clip_param,
+              entropy_coef=config.entropy_coef, num_learning_epochs=config.num_learning_epochs,
+              num_mini_batches=config.num_mini_batches, gamma=config.gamma, lam=config.lam,
+              max_grad_norm=config.max_grad_norm, use_clipped_value_loss=True)
+    ppo.train_mode()
+    result = PPOResult([], [], actor)
+    with Progress(disable=not progress) as bar:
+        job = bar.add_task("PPO", total=config.iterations)
+        for it in range(config.iterations):
+            with torch.inference_mode():
+                for _ in range(config.steps_per_env):
+                    obs, reward, done, extras = venv.step(ppo.act(obs))
+                    ppo.process_env_step(obs, reward, done, extras)
+                ppo.compute_returns(obs)
+            ppo.update()
+            recent = venv.returns[-config.num_envs:]  # the last num_envs episodes completed
+            result.steps.append((it + 1) * config.steps_per_iteration)
+            result.mean_return.append(float(np.mean(recent)) if recent else float("nan"))
+            bar.update(job, advance=1, description=f"PPO (return {result.mean_return[-1]:.1f})")
+    return result
