@@ -23,6 +23,8 @@ def _demo(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     if args.what == "graph":
         return _run("rsg.graph.cli", "bench")(args)
+    if args.what == "adapt":
+        return _run("rsg.adapt.cli", "bench")(args)
     from sim import bench
 
     bench.main(["--json"] if args.json else [])
@@ -124,9 +126,16 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--no-gallery", action="store_true", help="skip terrains.png")
     demo.set_defaults(func=_demo)
-    bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency (graph)")
-    bench.add_argument("what", nargs="?", choices=["sim", "graph"], default="sim")
-    bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
+    bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency "
+                           "(graph), the adaptation experiments (adapt circle|slope|sketch)")
+    bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt"], default="sim")
+    bench.add_argument("experiment", nargs="?", choices=["circle", "slope", "sketch"])
+    bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    bench.add_argument("--seeds", type=int, default=5, help="adapt: seeds")
+    bench.add_argument("--evaluations", type=int, default=50, help="adapt: BO budget")
+    bench.add_argument("--scratch-steps", type=int, default=2_000_000, help="adapt sketch")
+    bench.add_argument("--finetune-steps", type=int, default=200_000, help="adapt sketch")
+    bench.add_argument("--out", default="out/adapt", help="adapt: folder for JSON and plots")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
     library = sub.add_parser("library", help="build, describe or evaluate the skill library")

@@ -181,3 +181,42 @@ def test_ppo_from_scratch_has_the_tables_actor():
                        progress=False)
     sizes = [m.out_features for m in result.actor.mlp if isinstance(m, torch.nn.Linear)]
     assert sizes == [512, 256, 128, 12]
+
+
+def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
+    from rsg.adapt.experiments import bench_circle, bench_slope
+    from rsg.graph.data import GraphContexts, SkillInfo
+    from rsg.graph.trained import TrainedGraph
+    from rsg.graph.training import TrainConfig
+    from rsg.skills.collect import make_skill
+    from rsg.skills.library import SkillLibrary
+    from sim.tasks import get_task
+    from sim.terrain import ENV_CLASSES
+
+    rng = np.random.default_rng(0)
+    library = SkillLibrary(tmp_path / "lib")
+    infos, env, task = [], [], []
+    for name, env_class in [("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
+                            ("Forward Walking", "Indoor Floor"),
+                            ("Forward Walking", "Marble Slope Uphill")]:
+        skill = make_skill(name, env_class)
+        vx, vy, vz, _, _, wz = get_task(name).command
+        e = [[p.friction, p.flatness, p.slope_rad] for p in
+             (ENV_CLASSES[env_class].sample(rng) for _ in range(8))]
+        t = constant_profile(vx, vy, wz, vz) + rng.normal(0, 0.02, (8, 11, 7))
+        library.add(skill, {"env_contexts": np.float32(e), "task_contexts": np.float32(t)})
+        infos.append(SkillInfo(skill.meta.id, name, env_class))
+        env.append(e)
+        task.append(t)
+    order = np.argsort([i.id for i in infos])  # the library's order
+    contexts = GraphContexts(tuple(infos[k] for k in order), np.array(env)[order],
+                             np.array(task)[order])
+    graph = TrainedGraph.train(contexts, TrainConfig(steps=200, batch=64), progress=False)
+    circle = bench_circle(graph, library, tmp_path, seeds=1, evaluations=3, episode_s=0.4,
+                          ppo_iterations=1)
+    assert circle["inferred"][0]["task"].startswith("Jump")  # a jump for a jumping profile
+    assert len(circle["curves"]["score_init"]) == 3 and (tmp_path / "circle.png").is_file()
+    slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4)
+    row = slope["slopes"][0]
+    assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))
+    assert sum(row["weights"]) == pytest.approx(1.0) and (tmp_path / "slope.png").is_file()

@@ -14,13 +14,20 @@ from sim.terrain import EnvParams
 from sim.world import build_world
 
 
+def task_sim(params: EnvParams, task: Task, n: int, seed: int, pushes: bool = False
+             ) -> QuadrupedSim:
+    """``n`` robots doing ``task`` on instance ``params`` (terrain and robots seeded with
+    ``seed``), reset."""
+    world = build_world(single_env_course(params), seed=seed)
+    sim = QuadrupedSim(world, task, n, SimConfig(pushes=pushes))
+    sim.reset(np.arange(n), np.random.default_rng(seed))
+    return sim
+
+
 def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool = False,
               task: Task | None = None) -> QuadrupedSim:
-    """``n`` robots doing the skill's task (or ``task``) on instance ``params`` (terrain and
-    robots seeded with ``seed``), reset, with the skill reset for them."""
-    world = build_world(single_env_course(params), seed=seed)
-    sim = QuadrupedSim(world, task or get_task(skill.meta.task), n, SimConfig(pushes=pushes))
-    sim.reset(np.arange(n), np.random.default_rng(seed))
+    """``task_sim`` for the skill's task (or ``task``), with the skill reset for them."""
+    sim = task_sim(params, task or get_task(skill.meta.task), n, seed, pushes)
     skill.reset(n)
     return sim
 

@@ -1,0 +1,34 @@
+"""``rsg bench adapt circle|slope|sketch``: the adaptation experiments on the shipped graph;
+figures to stdout and ``<out>/<experiment>.json``, plots beside them."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def bench(args: argparse.Namespace) -> int:
+    from rsg.adapt import experiments
+    from rsg.graph.cli import load_graph
+    from rsg.skills.library import SkillLibrary
+    from sim.files import write_json
+
+    if args.experiment is None:
+        raise ValueError("name the experiment: rsg bench adapt circle|slope|sketch")
+    graph, library = load_graph(args.path), SkillLibrary(args.path)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.experiment == "circle":
+        figures = experiments.bench_circle(graph, library, out, seeds=args.seeds,
+                                           evaluations=args.evaluations)
+    elif args.experiment == "slope":
+        figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations)
+    else:
+        figures = experiments.bench_sketch(graph, library, out, seeds=args.seeds,
+                                           scratch_steps=args.scratch_steps,
+                                           finetune_steps=args.finetune_steps)
+    write_json(out / f"{args.experiment}.json", figures)
+    summary = {k: v for k, v in figures.items() if k != "curves"}
+    print(json.dumps(summary, indent=None if args.json else 2))
+    return 0
