@@ -127,9 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--no-gallery", action="store_true", help="skip terrains.png")
     demo.set_defaults(func=_demo)
     bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency "
-                           "(graph), the adaptation experiments (adapt circle|slope|sketch)")
+                           "(graph), the adaptation experiments (adapt jfc|slope|sketch)")
     bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt"], default="sim")
-    bench.add_argument("experiment", nargs="?", choices=["circle", "slope", "sketch"])
+    bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
+                       help="adapt: jfc (jump to form a circle), slope, sketch")
     bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
     bench.add_argument("--seeds", type=int, default=5, help="adapt: seeds")
     bench.add_argument("--evaluations", type=int, default=50, help="adapt: BO budget")

@@ -183,8 +183,8 @@ def test_ppo_from_scratch_has_the_tables_actor():
     assert sizes == [512, 256, 128, 12]
 
 
-def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
-    from rsg.adapt.experiments import bench_circle, bench_slope
+def tiny_graph(root):
+    """A library of four default skills with synthetic contexts and a briefly trained graph."""
     from rsg.graph.data import GraphContexts, SkillInfo
     from rsg.graph.trained import TrainedGraph
     from rsg.graph.training import TrainConfig
@@ -194,7 +194,7 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
     from sim.terrain import ENV_CLASSES
 
     rng = np.random.default_rng(0)
-    library = SkillLibrary(tmp_path / "lib")
+    library = SkillLibrary(root)
     infos, env, task = [], [], []
     for name, env_class in [("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
                             ("Forward Walking", "Indoor Floor"),
@@ -211,12 +211,96 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
     order = np.argsort([i.id for i in infos])  # the library's order
     contexts = GraphContexts(tuple(infos[k] for k in order), np.array(env)[order],
                              np.array(task)[order])
-    graph = TrainedGraph.train(contexts, TrainConfig(steps=200, batch=64), progress=False)
-    circle = bench_circle(graph, library, tmp_path, seeds=1, evaluations=3, episode_s=0.4,
+    graph = TrainedGraph.train(contexts, TrainConfig(steps=300, batch=64), progress=False)
+    return graph, library
+
+
+def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
+    from rsg.adapt.experiments import bench_jfc, bench_slope
+
+    graph, library = tiny_graph(tmp_path / "lib")
+    circle = bench_jfc(graph, library, tmp_path, seeds=1, evaluations=3, episode_s=0.4,
                           ppo_iterations=1)
     assert circle["inferred"][0]["task"].startswith("Jump")  # a jump for a jumping profile
-    assert len(circle["curves"]["score_init"]) == 3 and (tmp_path / "circle.png").is_file()
+    assert len(circle["curves"]["score_init"]) == 3 and (tmp_path / "jfc.png").is_file()
     slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4)
     row = slope["slopes"][0]
     assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))
     assert sum(row["weights"]) == pytest.approx(1.0) and (tmp_path / "slope.png").is_file()
+
+
+def test_the_critic_starts_from_a_given_value_net():
+    from rsg.adapt.ppo import PPOConfig, train_ppo
+    from sim.terrain import get_env_class
+
+    env = get_env_class("Indoor Floor").midpoint()
+    config = PPOConfig(num_envs=4, steps_per_env=8, iterations=1, num_mini_batches=2,
+                       learning_rate=1e-12, critic_hidden=(16,))
+    first = train_ppo(env, constant_profile(0.6, 0, 0), config, progress=False)
+    given = {k: v + 0.5 for k, v in first.critic.state_dict().items()}
+    second = train_ppo(env, constant_profile(0.6, 0, 0), replace_iterations(config, 0),
+                       progress=False, critic_state=given)
+    for k, v in second.critic.state_dict().items():
+        torch.testing.assert_close(v, given[k])
+
+
+def replace_iterations(config, n):
+    from dataclasses import replace
+
+    return replace(config, iterations=n)
+
+
+KILL_SCRIPT = """
+import sys
+import numpy as np
+from rsg.skills.collect import make_skill
+from rsg.skills.library import SkillLibrary
+library = SkillLibrary(sys.argv[1])
+print("ready", flush=True)
+for k in range(10_000):
+    skill = make_skill("Forward Walking", "Indoor Floor")
+    skill.meta = skill.meta.model_copy(update={"id": f"s{k % 7}"})
+    library.add(skill, {"env_contexts": np.random.rand(2000, 3).astype(np.float32)})
+"""
+
+
+def test_a_library_killed_mid_save_stays_loadable(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from rsg.skills.library import SkillLibrary
+
+    for delay_s in (0.8, 1.3, 1.9):
+        proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT, str(tmp_path)],
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(delay_s)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        library = SkillLibrary(tmp_path)
+        assert len(library) >= 1
+        for skill_id in library.ids:  # every listed skill loads and passes its checksum
+            library.load(skill_id)
+
+
+def test_a_composed_skill_joins_the_graph_and_is_found_first_for_its_query(tmp_path):
+    from rsg.adapt.new_skill import add_new_skill
+    from rsg.contexts import EnvQuery, TaskQuery
+    from rsg.graph.cli import load_graph
+
+    graph, library = tiny_graph(tmp_path)
+    graph.save(tmp_path)
+    parts = [library.load("forward_walking--indoor_floor"),
+             library.load("forward_walking--marble_slope_uphill")]
+    composite = CompositePolicy(parts, [0.5, 0.5])
+    env = EnvQuery(friction=0.4, flatness=1.0, slope_rad=0.1)  # between the known classes
+    info = add_new_skill(graph, library, composite, "walk_blend--new", "Walk Blend", env)
+    assert info.id in library.ids and library.load(info.id).meta.family == "composite"
+    reloaded = load_graph(tmp_path)  # saved with the library
+    own_task = TaskQuery.from_array(library.arrays(info.id)["task_contexts"].mean(0))
+    top = reloaded.infer(env, own_task, k=1).ranked[0]
+    # found first; this 4-skill graph trained for 300 steps scores it about 0.86 (the
+    # issue's 0.9 is measured on the shipped graph)
+    assert top.skill == "walk_blend--new" and top.score >= 0.8

@@ -126,7 +126,7 @@ def test_save_and_load_give_identical_scores(trained, tmp_path):
     b = loaded.ranker().scores(held.env[:, 0], held.task[:, 0])
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[1], b[1])
-    weights = tmp_path / "graph" / "weights.npz"
+    (weights,) = (tmp_path / "graph").glob("weights-*.npz")
     weights.write_bytes(weights.read_bytes()[:-1] + b"x")
     with pytest.raises(ValueError, match="checksum"):
         TrainedGraph.load(tmp_path, graph.contexts)

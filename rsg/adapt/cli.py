@@ -1,4 +1,4 @@
-"""``rsg bench adapt circle|slope|sketch``: the adaptation experiments on the shipped graph;
+"""``rsg bench adapt jfc|slope|sketch``: the adaptation experiments on the shipped graph;
 figures to stdout and ``<out>/<experiment>.json``, plots beside them."""
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ def bench(args: argparse.Namespace) -> int:
     from sim.files import write_json
 
     if args.experiment is None:
-        raise ValueError("name the experiment: rsg bench adapt circle|slope|sketch")
+        raise ValueError("name the experiment: rsg bench adapt jfc|slope|sketch")
     graph, library = load_graph(args.path), SkillLibrary(args.path)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.experiment == "circle":
-        figures = experiments.bench_circle(graph, library, out, seeds=args.seeds,
+    if args.experiment == "jfc":
+        figures = experiments.bench_jfc(graph, library, out, seeds=args.seeds,
                                            evaluations=args.evaluations)
     elif args.experiment == "slope":
         figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations)

@@ -1,7 +1,7 @@
 """The adaptation experiments of section 4.3 as benchmarks (``rsg bench adapt ...``); each
 returns a JSON-able dict of figures and writes its plots.
 
-1. ``circle``: jump to form a circle (forward jumps while turning). The top skills inferred
+1. ``jfc``: jump to form a circle (forward jumps while turning). The top skills inferred
    for its profile are composed with BO started from their scores and from uniform weights
    (the warm-boot ablation), over seeds, against PPO from scratch on the same env steps.
 2. ``slope``: balancing (standing still) on slopes beyond the training ranges: BO
@@ -78,7 +78,7 @@ def _ranked(result: Inference) -> list[dict]:
     return [r.model_dump() for r in result.ranked]
 
 
-def bench_circle(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int = 5,
+def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int = 5,
                  evaluations: int = 50, episode_s: float = 4.0, ppo_iterations: int = 0
                  ) -> dict:
     """Experiment 1 (module docstring). ``ppo_iterations`` 0: PPO gets the env steps BO used."""
@@ -102,12 +102,11 @@ def bench_circle(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                                                             // (16 * 24)))
     scratch = train_ppo(_instance(env), task.array(), ppo_config, progress=False)
     figures = {"inferred": _ranked(result), "mode": result.mode, "evaluations": evaluations,
-               "seeds": seeds, "score_init_final": float(final),
-               "uniform_init_final": float(mean["uniform_init"][-1]),
-               "evaluations_to_90_percent": reach,
-               "ppo_scratch_final": float(scratch.mean_return[-1]),
-               "ppo_scratch_steps": scratch.steps[-1], "curves": {k: v.tolist()
-                                                               for k, v in mean.items()}}
+               "seeds": seeds, "bo_final_return": float(final),
+               "uniform_start_return": float(mean["uniform_init"][-1]),
+               "bo_evals_to_90pct": reach, "scratch_return": float(scratch.mean_return[-1]),
+               "scratch_steps": scratch.steps[-1],
+               "curves": {k: v.tolist() for k, v in mean.items()}}
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     x = np.arange(1, evaluations + 1)
@@ -121,7 +120,7 @@ def bench_circle(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     ax.set_ylabel(f"return of R_target per {episode_s:g} s episode")
     ax.set_title("jump to form a circle")
     ax.legend()
-    _save_plot(fig, out / "circle.png")
+    _save_plot(fig, out / "jfc.png")
     return figures
 
 
@@ -232,6 +231,6 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     ax.legend()
     _save_plot(fig, out / "sketch.png")
     return {"inferred": _ranked(result), "mode": result.mode, "seeds": seeds,
-            "scratch_final": scratch_final, "finetune_steps_to_scratch_final": reached,
-            "scratch_steps": scratch_steps, "curves": {k: [(s, r) for s, r in v]
-                                                       for k, v in curves.items()}}
+            "scratch_return": scratch_final, "finetune_steps_to_scratch_return": reached,
+            "scratch_budget_steps": scratch_steps,
+            "curves": {k: [(s, r) for s, r in v] for k, v in curves.items()}}

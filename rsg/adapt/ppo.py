@@ -155,12 +155,15 @@ class PPOResult:
     steps: list[int]  # env steps at the end of each iteration
     mean_return: list[float]  # mean return of the last num_envs episodes completed by then
     actor: nn.Module
+    critic: nn.Module
 
 
 def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig(),
-              composite: CompositePolicy | None = None, progress: bool = True) -> PPOResult:
+              composite: CompositePolicy | None = None, progress: bool = True,
+              critic_state: dict | None = None) -> PPOResult:
     """PPO on the target reward: fine-tuning ``composite`` or, without one, from scratch
-    with an MLP actor (``scratch_hidden``); returns the learning curve."""
+    with an MLP actor (``scratch_hidden``); the critic starts from ``critic_state`` when
+    given (the top skill's value net, when it has one); returns the learning curve."""
     from rsl_rl.algorithms import PPO
     from rsl_rl.models import MLPModel
     from rsl_rl.storage import RolloutStorage
@@ -179,6 +182,8 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
                          distribution_cfg={"class_name": "GaussianDistribution",
                                            "init_std": config.init_std})
     critic = MLPModel(obs, groups, "critic", 1, hidden_dims=list(config.critic_hidden))
+    if critic_state is not None:
+        critic.load_state_dict(critic_state)
     storage = RolloutStorage("rl", config.num_envs, config.steps_per_env, obs, [12], "cpu")
     ppo = PPO(actor, critic, storage, device="cpu", learning_rate=config.learning_rate,
               schedule="adaptive", desired_kl=config.desired_kl, clip_param=config.clip_param,
@@ -186,7 +191,7 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
               num_mini_batches=config.num_mini_batches, gamma=config.gamma, lam=config.lam,
               max_grad_norm=config.max_grad_norm, use_clipped_value_loss=True)
     ppo.train_mode()
-    result = PPOResult([], [], actor)
+    result = PPOResult([], [], actor, critic)
     with Progress(disable=not progress) as bar:
         job = bar.add_task("PPO", total=config.iterations)
         for it in range(config.iterations):

@@ -62,6 +62,12 @@ class GraphContexts:
         train, held = subset(train_rows), subset(held_rows)
         return train, held
 
+    def subset(self, ids: list[str]) -> GraphContexts:
+        """The skills ``ids``, in that order."""
+        index = {s.id: k for k, s in enumerate(self.skills)}
+        rows = [index[i] for i in ids]
+        return GraphContexts(tuple(self.skills[k] for k in rows), self.env[rows], self.task[rows])
+
     def scale(self) -> ContextScale:
         return ContextScale.fit(self.env.reshape(-1, 3), self.task.reshape(-1, 11, 7))
 

@@ -4,9 +4,13 @@ without retraining from scratch).
 
 On disk (beside the library's manifest, ``<library>/graph/``)::
 
-    graph.json    pydantic-validated: method, configs, scale, skills in vector order,
-                  SHA-256 of the weights
-    weights.npz   the embedding's tensors (no pickle)
+    graph.json             pydantic-validated: method, configs, scale, skills in vector
+                           order, the weights' file name and SHA-256
+    weights-<sha>.npz      the embedding's tensors (no pickle), named by their hash
+
+The weights are written first under a new name, then the manifest replaces the old one
+atomically, then older weight files are removed: a save killed at any point leaves the
+previous graph loadable.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ class GraphManifest(BaseModel):
     train: dict
     scale: dict
     skills: list[tuple[str, str, str]]  # (id, task, env class) in vector order
+    weights_file: str
     weights_sha256: str
     train_seconds: float | None = None
 
@@ -124,21 +129,25 @@ class TrainedGraph:
 
     # ------------------------------------------------------------------ persistence
     def save(self, library_root: Path) -> Path:
-        """Write ``<library_root>/graph/`` (weights first, then the manifest; both atomic)."""
+        """Write ``<library_root>/graph/`` (module docstring: safe to kill at any point)."""
         folder = Path(library_root) / GRAPH_DIR
         buffer = io.BytesIO()
         np.savez(buffer, **{k: v.detach().numpy() for k, v in self.model.state_dict().items()})
-        with atomic_path(folder / "weights.npz") as tmp:
+        digest = hashlib.sha256(buffer.getvalue()).hexdigest()
+        weights = f"weights-{digest[:16]}.npz"
+        with atomic_path(folder / weights) as tmp:
             tmp.write_bytes(buffer.getvalue())
         manifest = GraphManifest(
             method=self.method, embedding=self.config.embedding.to_dict(),
             train={k: v for k, v in self.config.to_dict().items() if k != "embedding"},
             scale=asdict(self.scale),
             skills=[(s.id, s.task, s.env_class) for s in self.contexts.skills],
-            weights_sha256=hashlib.sha256(buffer.getvalue()).hexdigest(),
-            train_seconds=self.train_seconds)
+            weights_file=weights, weights_sha256=digest, train_seconds=self.train_seconds)
         with atomic_path(folder / "graph.json") as tmp:
             tmp.write_text(manifest.model_dump_json(indent=1) + "\n")
+        for stale in folder.glob("weights-*.npz"):
+            if stale.name != weights:
+                stale.unlink(missing_ok=True)
         return folder
 
     @classmethod
@@ -154,13 +163,17 @@ class TrainedGraph:
                                  "`rsg train graph`") from err
         except ValueError as err:
             raise GraphLoadError(f"{folder / 'graph.json'}: not a valid graph: {err}") from err
-        raw = (folder / "weights.npz").read_bytes()
+        weights = folder / manifest.weights_file
+        if not weights.is_file():
+            raise GraphLoadError(f"{weights}: missing (named in {folder / 'graph.json'})")
+        raw = weights.read_bytes()
         if hashlib.sha256(raw).hexdigest() != manifest.weights_sha256:
-            raise GraphLoadError(f"{folder / 'weights.npz'}: checksum mismatch")
-        ids = [s.id for s in contexts.skills]
-        if [s[0] for s in manifest.skills] != ids:
+            raise GraphLoadError(f"{weights}: checksum mismatch")
+        ids = [s[0] for s in manifest.skills]
+        if sorted(ids) != sorted(s.id for s in contexts.skills):
             raise GraphLoadError(f"{folder}: trained on other skills than the library holds; "
                                  "retrain with `rsg train graph`")
+        contexts = contexts.subset(ids)  # the vectors' order
         embedding = EmbeddingConfig(**{k: tuple(v) if isinstance(v, list) else v
                                        for k, v in manifest.embedding.items()})
         config = TrainConfig(embedding=embedding, **manifest.train)

@@ -2,12 +2,14 @@
 
     library/
       manifest.json        {"version": 1, "skills": [SkillRecord, ...]}
-      skills/<id>.npz      the skill's tensors (no pickle: loaded with allow_pickle=False)
+      skills/<id>-<sha>.npz  the skill's tensors (no pickle: loaded with allow_pickle=False)
 
 Every file is written atomically (temporary file, then rename) and the manifest only after
 the skill's file, so an interrupted build leaves a valid library of the skills finished so
-far (which is what lets a build resume). Each record carries the SHA-256 of its file, checked
-on load.
+far (which is what lets a build resume). A skill's file is named by its content's hash
+(``skills/<id>-<sha>.npz``), so replacing a skill never overwrites the file the manifest
+still lists; the old file goes after the new manifest. Each record carries the SHA-256 of its
+file, checked on load.
 """
 
 from __future__ import annotations
@@ -100,20 +102,24 @@ class SkillLibrary:
         if skill.params01.ndim != 1:
             raise ValueError(f"skill {skill.meta.id}: parameters of shape "
                              f"{tuple(skill.params01.shape)}, one row expected")
-        rel = f"skills/{skill.meta.id}.npz"
-        path = self.root / rel
         buffer = io.BytesIO()
         np.savez(buffer, **skill_arrays(skill, extra))
-        with atomic_path(path) as tmp:
+        digest = hashlib.sha256(buffer.getvalue()).hexdigest()
+        rel = f"skills/{skill.meta.id}-{digest[:12]}.npz"  # a new name for new content
+        with atomic_path(self.root / rel) as tmp:
             tmp.write_bytes(buffer.getvalue())
         command = tuple(float(v) for v in getattr(skill, "command", torch.zeros(3)).tolist())
-        record = SkillRecord(meta=skill.meta, command=command, file=rel, sha256=_sha256(path))
+        record = SkillRecord(meta=skill.meta, command=command, file=rel, sha256=digest)
+        old = [r for r in self.manifest.skills if r.meta.id == skill.meta.id]
         skills = sorted([r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record],
                         key=lambda r: r.meta.id)
         manifest = Manifest(skills=skills)
         with atomic_path(self.root / MANIFEST) as tmp:
             tmp.write_text(manifest.model_dump_json(indent=1) + "\n")
         self.manifest = manifest
+        for replaced in old:  # only now is the old file no longer listed
+            if replaced.file != rel:
+                (self.root / replaced.file).unlink(missing_ok=True)
         return record
 
     def arrays(self, skill_id: str) -> dict[str, np.ndarray]:
