@@ -179,6 +179,17 @@ def build_parser() -> argparse.ArgumentParser:
     query.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
     query.add_argument("--json", action="store_true")
     query.set_defaults(func=_run("rsg.graph.cli", "query"))
+    from agent.cli import add_arguments
+
+    run = sub.add_parser("run", help="run a natural-language command on a course")
+    run.add_argument("text", metavar="COMMAND",
+                     help='e.g. "walk forward slowly, then turn left and jump"')
+    add_arguments(run, "out/run")
+    run.set_defaults(func=_run("agent.cli", "run"))
+    parkour = sub.add_parser("parkour", help="cross the parkour course autonomously")
+    add_arguments(parkour, "out/parkour")
+    parkour.add_argument("--knock-at", type=float, help="knock the robot over at this time (s)")
+    parkour.set_defaults(func=_run("agent.cli", "parkour"))
     train = sub.add_parser("train", help="train a learned component")
     train.add_argument("what", choices=["perception", "graph"])
     train.add_argument("--per-class", type=int, default=30, help="perception: frames per class")

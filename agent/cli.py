@@ -1,0 +1,74 @@
+"""``rsg run "COMMAND"`` and ``rsg parkour``: the agent on a course; the summary to stdout,
+the video, decision log and summary to ``--out``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+FLAT_COURSE_M = 30.0
+
+
+def _course(name: str | None, default: str):
+    from sim.course import Course, Segment, load_course
+
+    name = name or default
+    if name == "flat":
+        return Course(name="flat", width_m=6.0, spawn_x_m=1.5,
+                      segments=[Segment(env_class="Indoor Floor", length_m=FLAT_COURSE_M)])
+    return load_course(name)
+
+
+def _agent(args: argparse.Namespace):
+    from agent.loop import Agent, AgentConfig
+    from perception.llm import GeminiConfig
+    from perception.models import make_terrain_model
+    from perception.offline import OfflineTerrainModel
+    from rsg.graph.cli import load_graph
+    from rsg.skills.library import SkillLibrary
+
+    terrain = make_terrain_model("offline" if args.llm == "offline" else "fused",
+                                 GeminiConfig())
+    config = AgentConfig(video=not args.no_video, pushes=not args.no_pushes,
+                         allow_finetune=args.allow_finetune)
+    return Agent(load_graph(args.path), SkillLibrary(args.path), terrain, config,
+                 fallback=OfflineTerrainModel())
+
+
+def _report(summary: dict, args: argparse.Namespace) -> int:
+    print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from agent.intents import parse_command
+
+    parsed = parse_command(args.text)  # IntentError (a ValueError) -> exit 2, nothing run
+    out = Path(args.out)
+    summary = _agent(args).run(parsed.intents, _course(args.course, "flat"), args.seed, out)
+    summary["unknown_words"] = parsed.unknown_words
+    return _report(summary, args)
+
+
+def parkour(args: argparse.Namespace) -> int:
+    from agent.intents import TaskIntent
+
+    intent = TaskIntent(task="Forward Walking", text="cross the course")
+    summary = _agent(args).run([intent], _course(args.course, "default"), args.seed,
+                               Path(args.out), knock_at_s=args.knock_at, until_end=True)
+    return _report(summary, args)
+
+
+def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
+    from rsg.cli import DEFAULT_LIBRARY
+
+    parser.add_argument("--course", help="flat, default, or a course JSON file")
+    parser.add_argument("--llm", choices=["offline", "gemini"], default="offline")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=default_out)
+    parser.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    parser.add_argument("--no-video", action="store_true")
+    parser.add_argument("--no-pushes", action="store_true", help="random pushes off")
+    parser.add_argument("--allow-finetune", action="store_true", help="PPO when S < 0.7")
+    parser.add_argument("--json", action="store_true")

@@ -1,0 +1,336 @@
+"""The agent loop: perceive -> query the skill graph -> execute / compose / fine-tune ->
+monitor and recover (the design card), on a course, one robot, real MuJoCo physics.
+
+Every control step (50 Hz) the robot acts with the active skill. The first-person camera
+is sent to the perception thread at ``perception_hz`` and whenever the robot enters a new
+segment (while it is level: a tipped camera sees the sky); the last answer is the
+environment query. When the query's class or the active
+intent changes the graph is asked, and its top score picks the mode: execute the top skill,
+compose the top skills with BO (cached per query), fine-tune (only when allowed; otherwise
+composition). A new skill is blended in over ``blend_steps``. A walking skill that makes no
+progress for ``stall_s`` is swapped for the next one in the ranking. A fall (trunk contact,
+flipped, or the trunk below ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan
+resumes. Locomotion skills hold the course heading (their yaw command corrected towards the
+centre line). Decisions go to ``decisions.jsonl``; the chase camera, with the active skill,
+mode and score drawn on it, to ``run.mp4``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agent.intents import TaskIntent
+from agent.perception_worker import PerceptionWorker
+from agent.profiles import intent_profile
+from perception.models import TerrainModel
+from rsg.adapt.compose import ComposeConfig, compose
+from rsg.adapt.composite import CompositePolicy, score_x
+from rsg.adapt.target import target_objective
+from rsg.contexts import EnvQuery
+from rsg.graph.inference import Inference, Thresholds
+from rsg.graph.trained import TrainedGraph
+from rsg.skills.library import SkillLibrary
+from sim.cameras import camera_frame
+from sim.constants import POLICY_DT_S
+from sim.core import SimConfig
+from sim.course import Course
+from sim.env import QuadrupedEnv
+from sim.files import atomic_path, write_json
+from sim.terrain import EnvParams
+from sim.video import VideoWriter, overlay
+
+FALL_HEIGHT_M = 0.12
+UPRIGHT_HEIGHT_M = 0.24
+GOAL_MARGIN_M = 0.5
+HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
+KNOCK_ROLL_RAD = 1.7  # knocked onto its side
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    perception_hz: float = 2.0
+    blend_steps: int = 10
+    k: int = 3
+    compose_evaluations: int = 12
+    compose_episode_s: float = 2.0
+    allow_finetune: bool = False
+    stall_s: float = 4.0
+    stall_progress_m: float = 0.15
+    standup_s: float = 5.0
+    max_sim_s: float = 150.0
+    pushes: bool = True
+    video: bool = True
+    video_fps: int = 25
+    video_size: tuple[int, int] = (480, 270)
+    thresholds: Thresholds = field(default_factory=Thresholds)
+
+
+@dataclass
+class _Active:
+    """The skill in control and the one being blended out."""
+
+    policy: torch.nn.Module
+    name: str
+    mode: str
+    score: float
+    previous: torch.nn.Module | None = None
+    blend: int = 0
+
+
+def _knock_over(env: QuadrupedEnv) -> None:
+    """Put the robot on its side (rolled ``KNOCK_ROLL_RAD`` about its heading), a little
+    above the ground, at rest: a large push's outcome, the same every time."""
+    import mujoco
+
+    yaw = _yaw(env.data.qpos[3:7])
+    half_yaw, half_roll = yaw / 2, KNOCK_ROLL_RAD / 2
+    q_yaw = np.array([math.cos(half_yaw), 0.0, 0.0, math.sin(half_yaw)])
+    q_roll = np.array([math.cos(half_roll), math.sin(half_roll), 0.0, 0.0])
+    quat = np.zeros(4)
+    mujoco.mju_mulQuat(quat, q_yaw, q_roll)
+    env.data.qpos[3:7] = quat
+    env.data.qpos[2] += 0.05
+    env.data.qvel[:] = 0.0
+    mujoco.mj_forward(env.sim.models[0], env.data)
+
+
+def _yaw(quat: np.ndarray) -> float:
+    w, x, y, z = quat
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class Agent:
+    """Runs intents on a course (see the module docstring)."""
+
+    def __init__(self, graph: TrainedGraph, library: SkillLibrary, terrain: TerrainModel,
+                 config: AgentConfig = AgentConfig(), fallback: TerrainModel | None = None):
+        self.graph, self.library, self.terrain = graph, library, terrain
+        self.config, self.fallback = config, fallback
+        self._skills: dict[str, torch.nn.Module] = {}
+        self._composed: dict[str, CompositePolicy] = {}
+        self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
+
+    def _skill(self, skill_id: str) -> torch.nn.Module:
+        if skill_id not in self._skills:
+            self._skills[skill_id] = self.library.load(skill_id)
+        return self._skills[skill_id]
+
+    def _standup(self, env_class: str | None) -> torch.nn.Module:
+        ids = self.library.ids
+        for cls in (env_class, "Indoor Floor"):
+            sid = f"standup--{(cls or '').lower().replace(' ', '_')}"
+            if sid in ids:
+                return self._skill(sid)
+        raise ValueError("the library has no stand-up skill to recover with")
+
+    def _choose(self, inference: Inference, env: EnvQuery, intent: TaskIntent, profile,
+                skip: set[str]) -> tuple[torch.nn.Module, str, str, float]:
+        """(policy, name, mode, score) for an inference, skipping stalled skills."""
+        ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
+        top = ranked[0]
+        mode = self.config.thresholds.mode(top.score)
+        if mode == "finetune" and not self.config.allow_finetune:
+            mode = "compose"  # fine-tuning is slow: compose instead unless allowed
+        if mode == "execute" or len(ranked) == 1:
+            return self._skill(top.skill), top.skill, "execute", top.score
+        key = json.dumps([env.env_class, round(env.friction, 1), round(env.flatness),
+                          round(env.slope_rad, 2), intent.task, intent.command,
+                          [r.skill for r in ranked[: self.config.k]]])
+        if key not in self._composed:
+            parts = [self.library.load(r.skill) for r in ranked[: self.config.k]]
+            scores = [r.score for r in ranked[: self.config.k]]
+            policy = CompositePolicy(parts, scores)
+            params = EnvParams(friction=env.friction, flatness=env.flatness,
+                               slope_rad=env.slope_rad, env_class=env.env_class)
+            objective = target_objective(policy, [params], profile.array(),
+                                         self.config.compose_episode_s)
+            result = compose(objective, score_x(scores), "bo",
+                             ComposeConfig(evaluations=self.config.compose_evaluations))
+            policy.set_params(result.best_x)
+            self._composed[key] = policy
+        name = "+".join(r.skill.split("--")[0] for r in ranked[: self.config.k])
+        return self._composed[key], f"composite({name})", mode, top.score
+
+    def run(self, intents: list[TaskIntent], course: Course, seed: int = 0,
+            out: Path | None = None, knock_at_s: float | None = None,
+            until_end: bool = False) -> dict:
+        """Run ``intents`` in order on ``course`` (``until_end``: the last one repeats until
+        the course's end is reached); returns the summary, writing the log and video to
+        ``out``. ``knock_at_s``: at that time the robot is knocked over (a roll-rate and
+        sideways kick), to see it recover."""
+        if not intents:
+            raise ValueError("nothing to run: no intents")
+        cfg = self.config
+        start_wall = time.perf_counter()
+        width, height = cfg.video_size
+        env = QuadrupedEnv(config=SimConfig(pushes=cfg.pushes, episode_length_s=cfg.max_sim_s
+                                            + 10.0), width=width, height=height)
+        env.reset(seed=seed, options={"course": course})
+        terrain = env.world.terrain
+        worker = PerceptionWorker(self.terrain, self.fallback)
+        log: list[dict] = []
+        video = VideoWriter(out / "run.mp4", cfg.video_fps) if out and cfg.video else None
+        frame_every = max(1, round(1.0 / (cfg.video_fps * POLICY_DT_S)))
+        perceive_every = max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
+        falls = recoveries = 0
+        skills_used: list[str] = []
+        modes_used: list[str] = []
+        try:
+            worker.submit([camera_frame(env)])
+            env_query = worker.wait_first()
+            if env_query is None:
+                raise RuntimeError("perception gave no first answer")
+            index, intent_start_t, intent_start_x = 0, 0.0, float(env.data.qpos[0])
+            active: _Active | None = None
+            asked_for: str | None = None
+            skip: set[str] = set()
+            last_segment = int(terrain.segment_index(env.data.qpos[0]))
+            progress = [(0.0, float(env.data.qpos[0]))]
+            recovering_until = -1.0
+            obs = env.sim.obs[0].astype(np.float32)
+            steps = round(cfg.max_sim_s / POLICY_DT_S)
+            for step in range(steps):
+                t = step * POLICY_DT_S
+                x, y = float(env.data.qpos[0]), float(env.data.qpos[1])
+                segment = int(terrain.segment_index(x))
+                level = env.sim.state.projected_gravity[0, 2] < -0.9  # not while tipped over
+                if level and (step % perceive_every == 0 or segment != last_segment):
+                    worker.submit([camera_frame(env)])
+                last_segment = segment
+                env_query = worker.latest() or env_query
+                if x >= course.length_m - GOAL_MARGIN_M:
+                    break
+                intent = intents[index]
+                if not until_end or index < len(intents) - 1:
+                    done = (t - intent_start_t >= intent.seconds()
+                            if intent.distance_m is None and intent.until_env is None else
+                            abs(x - intent_start_x) >= (intent.distance_m or math.inf)
+                            or env_query.env_class == intent.until_env)
+                    if done:
+                        if index == len(intents) - 1:
+                            break
+                        index, intent_start_t, intent_start_x = index + 1, t, x
+                        intent, skip = intents[index], set()
+                fallen = bool(env.sim.fallen()[0]) or env.sim.state.base_height[0] < FALL_HEIGHT_M
+                if fallen and t >= recovering_until:
+                    falls += 1
+                    standup = self._standup(env_query.env_class)
+                    standup.reset(1)
+                    active = _Active(standup, standup.meta.id, "recover", 1.0)
+                    recovering_until = t + cfg.standup_s
+                    asked_for = None
+                    log.append({"t_s": round(t, 2), "event": "fall", "x_m": round(x, 2),
+                                "segment": course.segments[segment].env_class,
+                                "skill": standup.meta.id, "mode": "recover"})
+                upright = (env.sim.state.base_height[0] > UPRIGHT_HEIGHT_M
+                           and env.sim.state.projected_gravity[0, 2] < -0.9)
+                if active is not None and active.mode == "recover" and (
+                        t >= recovering_until or (upright and t > recovering_until - cfg.standup_s
+                                                  + 2.0)):
+                    recoveries += int(upright)
+                    log.append({"t_s": round(t, 2), "x_m": round(x, 2),
+                                "event": "recovered" if upright else "recovery_failed"})
+                    active, asked_for = None, None
+                    recovering_until = t
+                    progress = [(t, x)]
+                if active is None or (active.mode != "recover" and asked_for != self._key(
+                        env_query, index, skip)):
+                    profile = intent_profile(intent, self.graph.contexts)
+                    inference = self.graph.infer(env_query, profile, k=max(cfg.k, 5),
+                                                 thresholds=cfg.thresholds)
+                    policy, name, mode, score = self._choose(inference, env_query, intent,
+                                                             profile, skip)
+                    asked_for = self._key(env_query, index, skip)
+                    if active is None or name != active.name:
+                        policy.reset(1)
+                        active = _Active(policy, name, mode, score,
+                                         previous=active.policy if active else None,
+                                         blend=cfg.blend_steps if active else 0)
+                        skills_used.append(name)
+                        modes_used.append(mode)
+                        progress = [(t, x)]
+                    log.append({"t_s": round(t, 2), "event": "query", "x_m": round(x, 2),
+                                "segment": course.segments[segment].env_class,
+                                "query": env_query.model_dump(mode="json"),
+                                "intent": intent.task or intent.text,
+                                "top3": [r.model_dump() for r in inference.ranked[:3]],
+                                "skill": name, "mode": mode})
+                progress.append((t, x))
+                while progress and progress[0][0] < t - cfg.stall_s:
+                    progress.pop(0)
+                moving = abs(intent.command[0]) + abs(intent.command[1]) > 0.05
+                if (moving and active.mode != "recover" and t - progress[0][0] >= cfg.stall_s - 0.1
+                        and abs(x - progress[0][1]) < cfg.stall_progress_m
+                        and active.name in self.library.ids):
+                    skip.add(active.name)
+                    log.append({"t_s": round(t, 2), "event": "stall", "skill": active.name,
+                                "x_m": round(x, 2)})
+                    asked_for = None
+                self._hold_heading(active.policy, env, y, intent)
+                action = self._act(active, obs)
+                obs, *_ = env.step(action)
+                if knock_at_s is not None and abs(t - knock_at_s) < POLICY_DT_S / 2:
+                    _knock_over(env)
+                    log.append({"t_s": round(t, 2), "event": "knock", "x_m": round(x, 2)})
+                if video is not None and step % frame_every == 0:
+                    video.write(overlay(env.render_camera(), [
+                        f"t {t:5.1f} s  x {x:5.1f}/{course.length_m:.1f} m  "
+                        f"{course.segments[segment].env_class}",
+                        f"{active.mode}: {active.name}  S {active.score:.2f}",
+                        f"perceived {env_query.env_class} ({env_query.source})"]))
+        finally:
+            worker.close()
+            if video is not None:
+                video.close()
+            env.close()
+        x_end = float(env.data.qpos[0])
+        summary = {"completed": x_end >= course.length_m - GOAL_MARGIN_M,
+                   "distance_m": round(x_end - course.spawn_x_m, 2),
+                   "course_length_m": course.length_m, "falls": falls,
+                   "recoveries": recoveries, "wall_s": round(time.perf_counter() - start_wall, 1),
+                   "sim_s": round(step * POLICY_DT_S, 2), "skills_used": skills_used,
+                   "modes_used": sorted(set(modes_used)), "perception_answers": worker.answers,
+                   "perception_failures": len(worker.failures)}
+        if out is not None:
+            with atomic_path(out / "decisions.jsonl") as tmp:
+                tmp.write_text("".join(json.dumps(r) + "\n" for r in log))
+            write_json(out / "summary.json", summary)
+        return summary
+
+    @staticmethod
+    def _key(env: EnvQuery, index: int, skip: set[str]) -> str:
+        return json.dumps([env.env_class, index, sorted(skip)])
+
+    def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
+                      intent: TaskIntent) -> None:
+        """Steer a forward-walking skill back to the course's heading and centre line."""
+        command = getattr(policy, "command", None)
+        if command is None:
+            return
+        base = self._base_commands.setdefault(id(policy), command.clone())
+        if abs(intent.command[2]) > 1e-6 or base[0] <= 0.0:
+            command.copy_(base)
+            return
+        target = float(np.clip(-LATERAL_GAIN * y, -MAX_HEADING_RAD, MAX_HEADING_RAD))
+        error = math.remainder(target - _yaw(env.data.qpos[3:7]), 2 * math.pi)
+        command.copy_(base)
+        command[2] = base[2] + float(np.clip(HEADING_GAIN * error, -MAX_YAW_CORRECTION,
+                                             MAX_YAW_CORRECTION))
+
+    def _act(self, active: _Active, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            o = torch.from_numpy(obs[None])
+            action = active.policy(o)[0]
+            if active.previous is not None and active.blend > 0:
+                old = active.previous(o)[0]
+                alpha = 1.0 - active.blend / (self.config.blend_steps + 1)
+                action = alpha * action + (1 - alpha) * old
+                active.blend -= 1
+        return action[0].numpy().astype(np.float32)

@@ -1,0 +1,82 @@
+"""The agent loop end to end on a short course: a stubbed LLM that fails (offline fallback),
+the skills chosen per segment in the decision log, a knock-over and the recovery attempt."""
+
+import json
+
+import numpy as np
+import pytest
+from test_adapt import tiny_graph
+
+from agent.intents import parse_command
+from agent.loop import Agent, AgentConfig
+from perception.errors import ModelUnavailable
+from perception.fake import ScriptedTerrainModel
+from perception.offline import OfflineTerrainModel
+from rsg.cli import main
+from rsg.graph.inference import Thresholds
+from rsg.skills.collect import make_skill
+from sim.course import Course, Segment
+
+COURSE = Course(name="short", width_m=4.0, spawn_x_m=1.0, segments=[
+    Segment(env_class="Indoor Floor", length_m=3.5),
+    Segment(env_class="Marble Slope Uphill", length_m=4.0, friction=0.9, flatness=2.4,
+            slope_rad=0.18)])
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    root = tmp_path_factory.mktemp("lib")
+    graph, library = tiny_graph(root)
+    library.add(make_skill("Standup", "Indoor Floor"))
+    from rsg.graph.data import GraphContexts
+
+    graph.save(root)
+    return graph, library, GraphContexts
+
+
+def test_the_loop_falls_back_perceives_chooses_and_recovers(small, tmp_path):
+    graph, library, _ = small
+    llm = ScriptedTerrainModel([ModelUnavailable("fake timeout")])
+    config = AgentConfig(max_sim_s=9.0, video=True, pushes=False,
+                         thresholds=Thresholds(execute=0.0, compose=0.0))
+    agent = Agent(graph, library, llm, config, fallback=OfflineTerrainModel())
+    summary = agent.run(parse_command("walk forward").intents, COURSE, seed=0, out=tmp_path,
+                        knock_at_s=3.0, until_end=True)
+    log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    queries = [r for r in log if r["event"] == "query"]
+    assert queries[0]["segment"] == "Indoor Floor"
+    assert queries[0]["query"]["env_class"] == "Indoor Floor"
+    assert queries[0]["query"]["source"] == "offline"  # the failing LLM fell back
+    assert queries[0]["skill"] == "forward_walking--indoor_floor"
+    assert len(queries[0]["top3"]) == 3 and {"score_task", "score_env"} <= set(
+        queries[0]["top3"][0])
+    assert llm.calls and summary["perception_failures"] == len(llm.calls)
+    assert summary["distance_m"] > 1.0  # it walked
+    events = [r["event"] for r in log]
+    assert "knock" in events and "fall" in events
+    fall = next(r for r in log if r["event"] == "fall")
+    assert fall["skill"] == "standup--indoor_floor" and fall["mode"] == "recover"
+    after = events[events.index("fall"):]
+    assert after[1] in ("recovered", "recovery_failed") and "query" in after  # it resumed
+    assert summary["falls"] == 1 and summary["recoveries"] == (after[1] == "recovered")
+    assert (tmp_path / "run.mp4").stat().st_size > 0
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+
+
+def test_a_garbage_command_exits_2_and_writes_nothing(small, tmp_path, capsys):
+    assert main(["run", "zorg blarp", "--path", "/nonexistent", "--out",
+                 str(tmp_path / "out")]) == 2
+    assert "did not understand 'zorg', 'blarp'" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_compose_mode_builds_and_caches_a_composite(small):
+    graph, library, _ = small
+    config = AgentConfig(max_sim_s=1.0, video=False, pushes=False, compose_evaluations=2,
+                         compose_episode_s=0.3, thresholds=Thresholds(execute=1.0,
+                                                                      compose=0.0))
+    agent = Agent(graph, library, OfflineTerrainModel(), config)
+    summary = agent.run(parse_command("walk forward").intents, COURSE, seed=1)
+    assert summary["modes_used"] == ["compose"]
+    assert summary["skills_used"][0].startswith("composite(")
+    assert len(agent._composed) == 1 and np.isfinite(summary["distance_m"])
