@@ -42,12 +42,12 @@ def _report(summary: dict, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agent.intents import parse_command
+    from agent.llm_intents import parse_intents
 
-    parsed = parse_command(args.text)  # IntentError (a ValueError) -> exit 2, nothing run
+    parsed = parse_intents(args.text, args.llm)  # IntentError -> exit 2, nothing run
     out = Path(args.out)
     summary = _agent(args).run(parsed.intents, _course(args.course, "flat"), args.seed, out)
-    summary["unknown_words"] = parsed.unknown_words
+    summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     return _report(summary, args)
 
 

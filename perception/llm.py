@@ -94,7 +94,8 @@ class GeminiClient:
                  schema: type[BaseModel] | None = None) -> str:
         """The model's text answer to ``images`` (RGB frames, sent as JPEG) and ``text``
         under the ``system`` instruction; with ``schema`` the answer is JSON of that model
-        (structured output). Raises ``ModelUnavailable`` on any failure."""
+        (structured output, the model's JSON schema sent as ``response_json_schema``).
+        Raises ``ModelUnavailable`` on any failure."""
         from google.genai import errors
 
         types = self._types
@@ -102,7 +103,8 @@ class GeminiClient:
                  for data, mime in map(encode_image, images)]
         config = types.GenerateContentConfig(
             system_instruction=system, temperature=self.config.temperature,
-            response_mime_type="application/json" if schema else None, response_schema=schema)
+            response_mime_type="application/json" if schema else None,
+            response_json_schema=schema.model_json_schema() if schema else None)
         try:
             response = self._client.models.generate_content(
                 model=self.config.model, contents=[*parts, text], config=config)

@@ -43,7 +43,7 @@ def test_a_structured_request_carries_prompt_image_and_schema():
     assert decoded.shape == (48, 64, 3)
     assert np.abs(decoded[..., ::-1].astype(int) - (70, 140, 50)).max() < 8  # RGB, not BGR
     assert "concrete value" in text["text"]
-    schema = body["generationConfig"]["responseSchema"]
+    schema = body["generationConfig"]["responseJsonSchema"]
     assert len(schema["properties"]["env_class"]["enum"]) == 12
     assert body["generationConfig"]["responseMimeType"] == "application/json"
 
@@ -52,7 +52,7 @@ def test_429_is_retried_then_succeeds():
     with FakeGemini([Reply.error(429, "quota"), Reply.text("[Ice Surface, 0.05, 0, 0]")]) as fake:
         q = model(fake, structured=False).perceive([FRAME])
     assert q.env_class == "Ice Surface" and len(fake.requests) == 2
-    assert "responseSchema" not in fake.requests[1][2].get("generationConfig", {})
+    assert "responseJsonSchema" not in fake.requests[1][2].get("generationConfig", {})
 
 
 def test_a_timeout_gives_the_typed_error_quickly():
@@ -95,3 +95,29 @@ def test_no_key_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("GOOGLE_API_KEY", raising=False)
     with pytest.raises(ModelUnavailable, match="GEMINI_API_KEY or GOOGLE_API_KEY"):
         GeminiClient(GeminiConfig())
+
+
+def test_intents_from_gemini_and_the_offline_fallback():
+    from agent.intents import IntentError
+    from agent.llm_intents import GeminiIntentModel
+
+    answer = ('{"intents": [{"task": "Forward Walking Slow", "text": "walk slowly"}, '
+              '{"vx_mps": 0.2, "vy_mps": 0.2, "yaw_rate_radps": 0, "jump": false, '
+              '"duration_s": 2, "text": "diagonal"}]}')
+    with FakeGemini([Reply.text(answer)]) as fake:
+        client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
+        parsed = GeminiIntentModel(client).parse("walk slowly then diagonally for 2 s")
+    assert parsed.source == "llm"
+    assert [i.task for i in parsed.intents] == ["Forward Walking Slow", None]
+    system = fake.requests[0][2]["systemInstruction"]["parts"][0]["text"]
+    assert "Spin Counter-clockwise Slow: vx 0 m/s, vy 0 m/s, yaw rate 0.8 rad/s" in system
+    bad = [Reply.text('{"intents": [{"task": "Moonwalk"}]}'), Reply.error(500)]
+    for reply in bad:  # an invalid task name, a server error: the offline parser answers
+        with FakeGemini([reply]) as fake:
+            client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
+            parsed = GeminiIntentModel(client).parse("jump forward")
+        assert parsed.source.startswith("offline") and parsed.intents[0].task == "Jump Forward"
+    with FakeGemini([Reply.text('{"intents": []}')]) as fake:
+        client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
+        with pytest.raises(IntentError):
+            GeminiIntentModel(client).parse("sing a song")
