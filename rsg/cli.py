@@ -105,7 +105,8 @@ def _library_action(args: argparse.Namespace) -> int:
         return 0
     from rsg.skills.report import heatmap, report
 
-    rows = report(library, args.skill or None, args.episodes, args.pushes)
+    rows = report(library, args.skill or None, args.episodes, args.pushes, args.workers,
+                  progress=not args.json)
     if args.json:
         print(json.dumps(rows))
     else:
@@ -143,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("action", choices=["build", "info", "report"])
     library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
-    library.add_argument("--workers", type=int, default=2)
+    library.add_argument("--workers", type=int, default=2, help="build, report: processes")
     library.add_argument("--json", action="store_true")
     library.add_argument("--episodes", type=int, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append", help="report: only these skill ids")

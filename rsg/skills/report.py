@@ -18,9 +18,11 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from rich.progress import track
 
 from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
@@ -89,10 +91,25 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
             "stood": stood}
 
 
+def _evaluate_in_worker(root: str, skill_id: str, episodes: int, pushes: bool) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    return evaluate(SkillLibrary(root).load(skill_id), episodes, pushes)
+
+
 def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 20,
-           pushes: bool = False) -> list[dict]:
-    """Figures of every skill (or of ``ids``)."""
-    return [evaluate(library.load(i), episodes, pushes) for i in (ids or library.ids)]
+           pushes: bool = False, workers: int = 1, progress: bool = True) -> list[dict]:
+    """Figures of every skill (or of ``ids``), in order, over ``workers`` processes."""
+    ids = ids or library.ids
+    if workers <= 1:
+        return [evaluate(library.load(i), episodes, pushes) for i in track(
+            ids, description="evaluating skills", transient=True, disable=not progress)]
+    with ProcessPoolExecutor(workers) as pool:
+        jobs = [pool.submit(_evaluate_in_worker, str(library.root), i, episodes, pushes)
+                for i in ids]
+        return [job.result() for job in track(jobs, description="evaluating skills",
+                                              transient=True, disable=not progress)]
 
 
 def heatmap(rows: list[dict], path: Path) -> None:
