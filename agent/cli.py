@@ -72,3 +72,27 @@ def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument("--no-pushes", action="store_true", help="random pushes off")
     parser.add_argument("--allow-finetune", action="store_true", help="PPO when S < 0.7")
     parser.add_argument("--json", action="store_true")
+
+
+def bench(args: argparse.Namespace) -> int:
+    """The control loop's speed (simulated over wall time) on the flat course, perception
+    off (the first frame only) and at 2 Hz with the offline estimator, no video."""
+    from dataclasses import replace
+
+    from agent.intents import TaskIntent
+    from agent.loop import Agent, AgentConfig
+    from perception.offline import OfflineTerrainModel
+    from rsg.graph.cli import load_graph
+    from rsg.skills.library import SkillLibrary
+
+    graph, library = load_graph(args.path), SkillLibrary(args.path)
+    base = AgentConfig(video=False, pushes=False, max_sim_s=args.seconds)
+    intent = TaskIntent(task="Forward Walking", duration_s=args.seconds)
+    figures = {}
+    for name, hz in (("perception_off", 0.0), ("perception_2hz", 2.0)):
+        agent = Agent(graph, library, OfflineTerrainModel(), replace(base, perception_hz=hz))
+        summary = agent.run([intent], _course("flat", "flat"), seed=0)
+        figures[name] = {"sim_s": summary["sim_s"], "wall_s": summary["wall_s"],
+                         "real_time_factor": round(summary["sim_s"] / summary["wall_s"], 2)}
+    print(json.dumps(figures) if args.json else json.dumps(figures, indent=2))
+    return 0

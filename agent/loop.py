@@ -178,7 +178,8 @@ class Agent:
         log: list[dict] = []
         video = VideoWriter(out / "run.mp4", cfg.video_fps) if out and cfg.video else None
         frame_every = max(1, round(1.0 / (cfg.video_fps * POLICY_DT_S)))
-        perceive_every = max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
+        perceive_every = (max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
+                          if cfg.perception_hz > 0 else None)  # None: the first frame only
         falls = recoveries = 0
         skills_used: list[str] = []
         modes_used: list[str] = []
@@ -201,7 +202,9 @@ class Agent:
                 x, y = float(env.data.qpos[0]), float(env.data.qpos[1])
                 segment = int(terrain.segment_index(x))
                 level = env.sim.state.projected_gravity[0, 2] < -0.9  # not while tipped over
-                if level and (step % perceive_every == 0 or segment != last_segment):
+                due = perceive_every is not None and (step % perceive_every == 0
+                                                      or segment != last_segment)
+                if level and due:
                     worker.submit([camera_frame(env)])
                 last_segment = segment
                 env_query = worker.latest() or env_query

@@ -25,6 +25,8 @@ def _bench(args: argparse.Namespace) -> int:
         return _run("rsg.graph.cli", "bench")(args)
     if args.what == "adapt":
         return _run("rsg.adapt.cli", "bench")(args)
+    if args.what == "agent":
+        return _run("agent.cli", "bench")(args)
     from sim import bench
 
     bench.main(["--json"] if args.json else [])
@@ -129,7 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_demo)
     bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency "
                            "(graph), the adaptation experiments (adapt jfc|slope|sketch)")
-    bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt"], default="sim")
+    bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt", "agent"],
+                       default="sim")
     bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
                        help="adapt: jfc (jump to form a circle), slope, sketch")
     bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
@@ -138,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--scratch-steps", type=int, default=2_000_000, help="adapt sketch")
     bench.add_argument("--finetune-steps", type=int, default=200_000, help="adapt sketch")
     bench.add_argument("--out", default="out/adapt", help="adapt: folder for JSON and plots")
+    bench.add_argument("--seconds", type=float, default=20.0, help="agent: simulated seconds")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
     library = sub.add_parser("library", help="build, describe or evaluate the skill library")

@@ -40,6 +40,11 @@ class GraphContexts:
         if not records:
             raise ValueError(f"the library in {library.root} has no skills")
         arrays = [library.arrays(r.meta.id) for r in records]
+        missing = [r.meta.id for r, a in zip(records, arrays, strict=True)
+                   if not {"env_contexts", "task_contexts"} <= set(a)]
+        if missing:
+            raise ValueError(f"skills without recorded contexts cannot join the graph: "
+                             f"{', '.join(missing[:5])}")
         return cls(skills=tuple(SkillInfo(r.meta.id, r.meta.task, r.meta.env_class)
                                 for r in records),
                    env=np.stack([a["env_contexts"] for a in arrays]).astype(np.float64),
