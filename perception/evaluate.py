@@ -67,13 +67,9 @@ def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_O
 
 def plot_confusion(result: dict, path: Path) -> None:
     """The confusion matrix as an image (counts in the cells)."""
-    import matplotlib
+    from rsg.plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from sim.files import atomic_path
-
+    plt = pyplot()
     confusion = np.array(result["confusion"])
     fig, ax = plt.subplots(figsize=(8, 7))
     ax.imshow(confusion, cmap="Blues")
@@ -89,9 +85,7 @@ def plot_confusion(result: dict, path: Path) -> None:
     ax.set_title(f"offline estimator: class accuracy {result['class_accuracy']:.1%}, "
                  f"slope within 0.05 rad {result['slope_within_0_05']:.1%}")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def format_confusion(result: dict) -> str:

@@ -25,6 +25,18 @@ def tasks(command: str) -> list[str | None]:
     ("walk forward turning right", ["Forward Right"]),
     ("roll", ["Roll"]),
     ("step left slowly", ["Sidestep Left Slow"]),
+    ("go forward", ["Forward Walking"]),
+    ("walk backwards slowly", ["Backward Walking Slow"]),
+    ("sidestep left", ["Sidestep Left"]),
+    ("strafe right slowly", ["Sidestep Right Slow"]),
+    ("spin counter-clockwise slowly", ["Spin Counter-clockwise Slow"]),
+    ("rotate clockwise", ["Spin Clockwise Slow"]),
+    ("jump left then jump right", ["Jump Left", "Jump Right"]),
+    ("hop backward", ["Jump Backward"]),
+    ("jump in place twice", ["Jump in Place", "Jump in Place"]),
+    ("gallop", ["Gallop"]),
+    ("back up", ["Backward Walking"]),
+    ("stand up, then walk forward", ["Standup", "Forward Walking"]),
 ])
 def test_phrases_map_to_table_tasks(command, expected):
     assert tasks(command) == expected
@@ -67,20 +79,3 @@ def test_intents_validate_their_names():
     with pytest.raises(ValueError, match="environment class"):
         TaskIntent(task="Crawl", until_env="Lava")
 
-
-@pytest.mark.parametrize(("command", "expected"), [
-    ("go forward", ["Forward Walking"]),
-    ("walk backwards slowly", ["Backward Walking Slow"]),
-    ("sidestep left", ["Sidestep Left"]),
-    ("strafe right slowly", ["Sidestep Right Slow"]),
-    ("spin counter-clockwise slowly", ["Spin Counter-clockwise Slow"]),
-    ("rotate clockwise", ["Spin Clockwise Slow"]),
-    ("jump left then jump right", ["Jump Left", "Jump Right"]),
-    ("hop backward", ["Jump Backward"]),
-    ("jump in place twice", ["Jump in Place", "Jump in Place"]),
-    ("gallop", ["Gallop"]),
-    ("back up", ["Backward Walking"]),
-    ("stand up, then walk forward", ["Standup", "Forward Walking"]),
-])
-def test_more_phrases(command, expected):
-    assert tasks(command) == expected

@@ -26,8 +26,8 @@ from rsg.contexts import EnvQuery, TaskQuery, constant_profile
 from rsg.graph.data import named_task_profile
 from rsg.graph.inference import Inference
 from rsg.graph.trained import TrainedGraph
+from rsg.plots import pyplot, save_figure
 from rsg.skills.library import SkillLibrary
-from sim.files import atomic_path
 from sim.terrain import EnvParams, get_env_class
 
 CIRCLE_YAW_RATE = 1.5  # rad/s while jumping forward: a circle of about 0.5 m radius
@@ -55,23 +55,6 @@ def inferred_composite(graph: TrainedGraph, library: SkillLibrary, env: EnvQuery
 def _instance(env: EnvQuery) -> EnvParams:
     return EnvParams(friction=env.friction, flatness=env.flatness, slope_rad=env.slope_rad,
                      env_class=env.env_class)
-
-
-def _save_plot(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _ranked(result: Inference) -> list[dict]:
@@ -107,7 +90,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
                "bo_evals_to_90pct": reach, "scratch_return": float(scratch.mean_return[-1]),
                "scratch_steps": scratch.steps[-1],
                "curves": {k: v.tolist() for k, v in mean.items()}}
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     x = np.arange(1, evaluations + 1)
     for name, values in curves.items():
@@ -120,7 +103,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     ax.set_ylabel(f"return of R_target per {episode_s:g} s episode")
     ax.set_title("jump to form a circle")
     ax.legend()
-    _save_plot(fig, out / "jfc.png")
+    save_figure(fig, out / "jfc.png")
     return figures
 
 
@@ -149,7 +132,7 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
             "gravity_xy_sd": {"composed": _tilt_spread(policy, env, episode_s, seed)},
             "weights": weights.detach().tolist(),
             "standing_weight": float(weights.detach()[standing].sum()) if standing else None})
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for key, label in (("composed", "BO composition"), ("best_single", "best single skill"),
                        ("standing_pose", "default pose")):
@@ -158,7 +141,7 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
     ax.set_ylabel(f"return per {episode_s:g} s")
     ax.set_title("balancing on slopes beyond the training ranges")
     ax.legend()
-    _save_plot(fig, out / "slope.png")
+    save_figure(fig, out / "slope.png")
     return {"slopes": rows}
 
 
@@ -217,7 +200,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     for steps, returns in curves["finetune"]:
         hit = np.flatnonzero(np.nan_to_num(returns, nan=-np.inf) >= scratch_final)
         reached.append(int(steps[hit[0]]) if len(hit) else None)
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for name, runs in curves.items():
         for k, (steps, returns) in enumerate(runs):
@@ -229,7 +212,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     ax.set_ylabel("mean episode return (R_target)")
     ax.set_title("hand-drawn S trajectory")
     ax.legend()
-    _save_plot(fig, out / "sketch.png")
+    save_figure(fig, out / "sketch.png")
     return {"inferred": _ranked(result), "mode": result.mode, "seeds": seeds,
             "scratch_return": scratch_final, "finetune_steps_to_scratch_return": reached,
             "scratch_budget_steps": scratch_steps,

@@ -21,7 +21,7 @@ from rsg.graph.data import GraphContexts
 from rsg.graph.inference import Ranker, SimilarityRanker
 from rsg.graph.trained import TrainedGraph
 from rsg.graph.training import TrainConfig
-from sim.files import atomic_path
+from rsg.plots import pyplot, save_figure
 
 BOX_SKILL = "forward_walking--grassland"  # the skill of the box plots when the library has it
 TSNE_POINTS_PER_CLASS = 60
@@ -73,28 +73,11 @@ def evaluate_graph(contexts: GraphContexts, config: TrainConfig = TrainConfig(),
     return result
 
 
-def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_score_boxes(rankers: dict[str, Ranker], held: GraphContexts, skill_id: str,
                      path: Path) -> None:
     """Per method, the scores of one skill for the held-out task contexts of every task
     (S_task) and the environment contexts of every env class (S_env)."""
-    plt = _pyplot()
+    plt = pyplot()
     ids = [s.id for s in held.skills]
     col = ids.index(skill_id)
     k, m = held.env.shape[:2]
@@ -115,7 +98,7 @@ def plot_score_boxes(rankers: dict[str, Ranker], held: GraphContexts, skill_id: 
             ax.set_xlim(-0.02, 1.02)
             ax.set_title(f"{name}: {skill_id} across {title}", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_tsne(graph: TrainedGraph, held: GraphContexts, path: Path, seed: int = 0) -> None:
@@ -123,7 +106,7 @@ def plot_tsne(graph: TrainedGraph, held: GraphContexts, path: Path, seed: int = 
     learned skill vectors, coloured by class."""
     from sklearn.manifold import TSNE
 
-    plt = _pyplot()
+    plt = pyplot()
     rng = np.random.default_rng(seed)
     k, m = held.env.shape[:2]
     owner = np.repeat(np.arange(k), m)
@@ -163,4 +146,4 @@ def plot_tsne(graph: TrainedGraph, held: GraphContexts, path: Path, seed: int = 
         if len(classes) <= 12:
             ax.legend(fontsize=5, markerscale=2, loc="best")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)

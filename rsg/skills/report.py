@@ -114,10 +114,9 @@ def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 
 
 def heatmap(rows: list[dict], path: Path) -> None:
     """Return per task x environment class as an image."""
-    import matplotlib
+    from rsg.plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     tasks = sorted({r["task"] for r in rows})
     envs = sorted({r["env"] for r in rows})
@@ -131,5 +130,4 @@ def heatmap(rows: list[dict], path: Path) -> None:
     fig.colorbar(image, ax=ax, label="episode return")
     ax.set_title("skill return per task and environment")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, Path(path), dpi=120)
