@@ -84,6 +84,55 @@ class _Active:
     blend: int = 0
 
 
+@dataclass
+class _Run:
+    """What one run keeps between control steps: the plan, the perceived terrain, the skill
+    in control, recovery and progress bookkeeping, the decision log."""
+
+    intents: list[TaskIntent]
+    until_end: bool
+    env_query: EnvQuery
+    index: int = 0
+    intent_start_t: float = 0.0
+    intent_start_x: float = 0.0
+    active: _Active | None = None
+    asked_for: str | None = None
+    skip: set[str] = field(default_factory=set)  # skills that stalled during this intent
+    progress: list[tuple[float, float]] = field(default_factory=list)  # (t, x) recent
+    recovering_until: float = -1.0
+    falls: int = 0
+    recoveries: int = 0
+    skills_used: list[str] = field(default_factory=list)
+    modes_used: list[str] = field(default_factory=list)
+    log: list[dict] = field(default_factory=list)
+
+    @property
+    def intent(self) -> TaskIntent:
+        return self.intents[self.index]
+
+    def key(self) -> str:
+        """What a graph answer depends on: the perceived class, the intent, the skips."""
+        return json.dumps([self.env_query.env_class, self.index, sorted(self.skip)])
+
+    def advance(self, t: float, x: float) -> bool:
+        """Move to the next intent when this one is done; True when the plan is finished."""
+        if self.until_end and self.index == len(self.intents) - 1:
+            return False
+        intent = self.intent
+        if intent.distance_m is None and intent.until_env is None:
+            done = t - self.intent_start_t >= intent.seconds()
+        else:
+            done = (abs(x - self.intent_start_x) >= (intent.distance_m or math.inf)
+                    or self.env_query.env_class == intent.until_env)
+        if not done:
+            return False
+        if self.index == len(self.intents) - 1:
+            return True
+        self.index, self.intent_start_t, self.intent_start_x = self.index + 1, t, x
+        self.skip = set()
+        return False
+
+
 def _knock_over(env: QuadrupedEnv) -> None:
     """Put the robot on its side (rolled ``KNOCK_ROLL_RAD`` about its heading), a little
     above the ground, at rest: a large push's outcome, the same every time."""
@@ -163,8 +212,7 @@ class Agent:
             until_end: bool = False) -> dict:
         """Run ``intents`` in order on ``course`` (``until_end``: the last one repeats until
         the course's end is reached); returns the summary, writing the log and video to
-        ``out``. ``knock_at_s``: at that time the robot is knocked over (a roll-rate and
-        sideways kick), to see it recover."""
+        ``out``. ``knock_at_s``: at that time the robot is knocked over, to see it recover."""
         if not intents:
             raise ValueError("nothing to run: no intents")
         cfg = self.config
@@ -173,121 +221,47 @@ class Agent:
         env = QuadrupedEnv(config=SimConfig(pushes=cfg.pushes, episode_length_s=cfg.max_sim_s
                                             + 10.0), width=width, height=height)
         env.reset(seed=seed, options={"course": course})
-        terrain = env.world.terrain
         worker = PerceptionWorker(self.terrain, self.fallback)
-        log: list[dict] = []
         video = VideoWriter(out / "run.mp4", cfg.video_fps) if out and cfg.video else None
         frame_every = max(1, round(1.0 / (cfg.video_fps * POLICY_DT_S)))
         perceive_every = (max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
                           if cfg.perception_hz > 0 else None)  # None: the first frame only
-        falls = recoveries = 0
-        skills_used: list[str] = []
-        modes_used: list[str] = []
         try:
             worker.submit([camera_frame(env)])
-            env_query = worker.wait_first()
-            if env_query is None:
+            first = worker.wait_first()
+            if first is None:
                 raise RuntimeError("perception gave no first answer")
-            index, intent_start_t, intent_start_x = 0, 0.0, float(env.data.qpos[0])
-            active: _Active | None = None
-            asked_for: str | None = None
-            skip: set[str] = set()
-            last_segment = int(terrain.segment_index(env.data.qpos[0]))
-            progress = [(0.0, float(env.data.qpos[0]))]
-            recovering_until = -1.0
+            run = _Run(intents, until_end, first, intent_start_x=float(env.data.qpos[0]))
+            last_segment = -1
             obs = env.sim.obs[0].astype(np.float32)
-            steps = round(cfg.max_sim_s / POLICY_DT_S)
-            for step in range(steps):
-                t = step * POLICY_DT_S
-                x, y = float(env.data.qpos[0]), float(env.data.qpos[1])
-                segment = int(terrain.segment_index(x))
+            for step in range(round(cfg.max_sim_s / POLICY_DT_S)):
+                t, x, y = step * POLICY_DT_S, float(env.data.qpos[0]), float(env.data.qpos[1])
+                segment = int(env.world.terrain.segment_index(x))
                 level = env.sim.state.projected_gravity[0, 2] < -0.9  # not while tipped over
                 due = perceive_every is not None and (step % perceive_every == 0
                                                       or segment != last_segment)
                 if level and due:
                     worker.submit([camera_frame(env)])
                 last_segment = segment
-                env_query = worker.latest() or env_query
-                if x >= course.length_m - GOAL_MARGIN_M:
+                run.env_query = worker.latest() or run.env_query
+                if x >= course.length_m - GOAL_MARGIN_M or run.advance(t, x):
                     break
-                intent = intents[index]
-                if not until_end or index < len(intents) - 1:
-                    done = (t - intent_start_t >= intent.seconds()
-                            if intent.distance_m is None and intent.until_env is None else
-                            abs(x - intent_start_x) >= (intent.distance_m or math.inf)
-                            or env_query.env_class == intent.until_env)
-                    if done:
-                        if index == len(intents) - 1:
-                            break
-                        index, intent_start_t, intent_start_x = index + 1, t, x
-                        intent, skip = intents[index], set()
-                fallen = bool(env.sim.fallen()[0]) or env.sim.state.base_height[0] < FALL_HEIGHT_M
-                if fallen and t >= recovering_until:
-                    falls += 1
-                    standup = self._standup(env_query.env_class)
-                    standup.reset(1)
-                    active = _Active(standup, standup.meta.id, "recover", 1.0)
-                    recovering_until = t + cfg.standup_s
-                    asked_for = None
-                    log.append({"t_s": round(t, 2), "event": "fall", "x_m": round(x, 2),
-                                "segment": course.segments[segment].env_class,
-                                "skill": standup.meta.id, "mode": "recover"})
-                upright = (env.sim.state.base_height[0] > UPRIGHT_HEIGHT_M
-                           and env.sim.state.projected_gravity[0, 2] < -0.9)
-                if active is not None and active.mode == "recover" and (
-                        t >= recovering_until or (upright and t > recovering_until - cfg.standup_s
-                                                  + 2.0)):
-                    recoveries += int(upright)
-                    log.append({"t_s": round(t, 2), "x_m": round(x, 2),
-                                "event": "recovered" if upright else "recovery_failed"})
-                    active, asked_for = None, None
-                    recovering_until = t
-                    progress = [(t, x)]
-                if active is None or (active.mode != "recover" and asked_for != self._key(
-                        env_query, index, skip)):
-                    profile = intent_profile(intent, self.graph.contexts)
-                    inference = self.graph.infer(env_query, profile, k=max(cfg.k, 5),
-                                                 thresholds=cfg.thresholds)
-                    policy, name, mode, score = self._choose(inference, env_query, intent,
-                                                             profile, skip)
-                    asked_for = self._key(env_query, index, skip)
-                    if active is None or name != active.name:
-                        policy.reset(1)
-                        active = _Active(policy, name, mode, score,
-                                         previous=active.policy if active else None,
-                                         blend=cfg.blend_steps if active else 0)
-                        skills_used.append(name)
-                        modes_used.append(mode)
-                        progress = [(t, x)]
-                    log.append({"t_s": round(t, 2), "event": "query", "x_m": round(x, 2),
-                                "segment": course.segments[segment].env_class,
-                                "query": env_query.model_dump(mode="json"),
-                                "intent": intent.task or intent.text,
-                                "top3": [r.model_dump() for r in inference.ranked[:3]],
-                                "skill": name, "mode": mode})
-                progress.append((t, x))
-                while progress and progress[0][0] < t - cfg.stall_s:
-                    progress.pop(0)
-                moving = abs(intent.command[0]) + abs(intent.command[1]) > 0.05
-                if (moving and active.mode != "recover" and t - progress[0][0] >= cfg.stall_s - 0.1
-                        and abs(x - progress[0][1]) < cfg.stall_progress_m
-                        and active.name in self.library.ids):
-                    skip.add(active.name)
-                    log.append({"t_s": round(t, 2), "event": "stall", "skill": active.name,
-                                "x_m": round(x, 2)})
-                    asked_for = None
-                self._hold_heading(active.policy, env, y, intent)
-                action = self._act(active, obs)
-                obs, *_ = env.step(action)
+                here = course.segments[segment].env_class
+                self._watch_falls(run, env, t, x, here)
+                if run.active is None or (run.active.mode != "recover"
+                                          and run.asked_for != run.key()):
+                    self._ask(run, t, x, here)
+                self._watch_stall(run, t, x)
+                self._hold_heading(run.active.policy, env, y, run.intent)
+                obs, *_ = env.step(self._act(run.active, obs))
                 if knock_at_s is not None and abs(t - knock_at_s) < POLICY_DT_S / 2:
                     _knock_over(env)
-                    log.append({"t_s": round(t, 2), "event": "knock", "x_m": round(x, 2)})
+                    run.log.append({"t_s": round(t, 2), "event": "knock", "x_m": round(x, 2)})
                 if video is not None and step % frame_every == 0:
                     video.write(overlay(env.render_camera(), [
-                        f"t {t:5.1f} s  x {x:5.1f}/{course.length_m:.1f} m  "
-                        f"{course.segments[segment].env_class}",
-                        f"{active.mode}: {active.name}  S {active.score:.2f}",
-                        f"perceived {env_query.env_class} ({env_query.source})"]))
+                        f"t {t:5.1f} s  x {x:5.1f}/{course.length_m:.1f} m  {here}",
+                        f"{run.active.mode}: {run.active.name}  S {run.active.score:.2f}",
+                        f"perceived {run.env_query.env_class} ({run.env_query.source})"]))
         finally:
             worker.close()
             if video is not None:
@@ -296,20 +270,82 @@ class Agent:
         x_end = float(env.data.qpos[0])
         summary = {"completed": x_end >= course.length_m - GOAL_MARGIN_M,
                    "distance_m": round(x_end - course.spawn_x_m, 2),
-                   "course_length_m": course.length_m, "falls": falls,
-                   "recoveries": recoveries, "wall_s": round(time.perf_counter() - start_wall, 1),
-                   "sim_s": round(step * POLICY_DT_S, 2), "skills_used": skills_used,
-                   "modes_used": sorted(set(modes_used)), "perception_answers": worker.answers,
+                   "course_length_m": course.length_m, "falls": run.falls,
+                   "recoveries": run.recoveries,
+                   "wall_s": round(time.perf_counter() - start_wall, 1),
+                   "sim_s": round(step * POLICY_DT_S, 2), "skills_used": run.skills_used,
+                   "modes_used": sorted(set(run.modes_used)),
+                   "perception_answers": worker.answers,
                    "perception_failures": len(worker.failures)}
         if out is not None:
             with atomic_path(out / "decisions.jsonl") as tmp:
-                tmp.write_text("".join(json.dumps(r) + "\n" for r in log))
+                tmp.write_text("".join(json.dumps(r) + "\n" for r in run.log))
             write_json(out / "summary.json", summary)
         return summary
 
-    @staticmethod
-    def _key(env: EnvQuery, index: int, skip: set[str]) -> str:
-        return json.dumps([env.env_class, index, sorted(skip)])
+    def _watch_falls(self, run: _Run, env: QuadrupedEnv, t: float, x: float,
+                     here: str) -> None:
+        """Start the stand-up skill on a fall; end the recovery once upright (or timed out)."""
+        cfg = self.config
+        state = env.sim.state
+        fallen = bool(env.sim.fallen()[0]) or state.base_height[0] < FALL_HEIGHT_M
+        if fallen and t >= run.recovering_until:
+            run.falls += 1
+            standup = self._standup(run.env_query.env_class)
+            standup.reset(1)
+            run.active = _Active(standup, standup.meta.id, "recover", 1.0)
+            run.recovering_until, run.asked_for = t + cfg.standup_s, None
+            run.log.append({"t_s": round(t, 2), "event": "fall", "x_m": round(x, 2),
+                            "segment": here, "skill": standup.meta.id, "mode": "recover"})
+        upright = (state.base_height[0] > UPRIGHT_HEIGHT_M
+                   and state.projected_gravity[0, 2] < -0.9)
+        started = run.recovering_until - cfg.standup_s
+        if run.active is not None and run.active.mode == "recover" and (
+                t >= run.recovering_until or (upright and t > started + 2.0)):
+            run.recoveries += int(upright)
+            run.log.append({"t_s": round(t, 2), "x_m": round(x, 2),
+                            "event": "recovered" if upright else "recovery_failed"})
+            run.active, run.asked_for, run.recovering_until = None, None, t
+            run.progress = [(t, x)]
+
+    def _ask(self, run: _Run, t: float, x: float, here: str) -> None:
+        """Query the graph for the active intent and the perceived terrain; switch skills."""
+        cfg = self.config
+        profile = intent_profile(run.intent, self.graph.contexts)
+        inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
+                                     thresholds=cfg.thresholds)
+        policy, name, mode, score = self._choose(inference, run.env_query, run.intent,
+                                                 profile, run.skip)
+        run.asked_for = run.key()
+        if run.active is None or name != run.active.name:
+            policy.reset(1)
+            run.active = _Active(policy, name, mode, score,
+                                 previous=run.active.policy if run.active else None,
+                                 blend=cfg.blend_steps if run.active else 0)
+            run.skills_used.append(name)
+            run.modes_used.append(mode)
+            run.progress = [(t, x)]
+        run.log.append({"t_s": round(t, 2), "event": "query", "x_m": round(x, 2),
+                        "segment": here, "query": run.env_query.model_dump(mode="json"),
+                        "intent": run.intent.task or run.intent.text,
+                        "top3": [r.model_dump() for r in inference.ranked[:3]],
+                        "skill": name, "mode": mode})
+
+    def _watch_stall(self, run: _Run, t: float, x: float) -> None:
+        """A library skill that moves less than ``stall_progress_m`` in ``stall_s`` while a
+        moving intent is active is skipped from then on (the next query takes the next)."""
+        cfg = self.config
+        run.progress.append((t, x))
+        while run.progress and run.progress[0][0] < t - cfg.stall_s:
+            run.progress.pop(0)
+        moving = abs(run.intent.command[0]) + abs(run.intent.command[1]) > 0.05
+        t0, x0 = run.progress[0]
+        if (moving and run.active.mode != "recover" and t - t0 >= cfg.stall_s - 0.1
+                and abs(x - x0) < cfg.stall_progress_m and run.active.name in self.library.ids):
+            run.skip.add(run.active.name)
+            run.log.append({"t_s": round(t, 2), "event": "stall", "skill": run.active.name,
+                            "x_m": round(x, 2)})
+            run.asked_for = None
 
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
                       intent: TaskIntent) -> None:
