@@ -1,0 +1,58 @@
+"""The library and graph shipped with the package: complete, checksummed, usable."""
+
+import numpy as np
+import pytest
+import torch
+
+from rsg.cli import DEFAULT_LIBRARY
+from rsg.contexts import EnvQuery, TaskQuery
+from rsg.graph.cli import load_graph
+from rsg.graph.data import named_task_profile
+from rsg.skills.library import LibraryError, SkillLibrary
+from sim.tasks import TASKS
+from sim.terrain import ENV_CLASSES
+
+pytestmark = pytest.mark.skipif(not (DEFAULT_LIBRARY / "manifest.json").is_file(),
+                                reason="no shipped library")
+
+
+def test_the_shipped_library_is_complete_and_every_file_matches_its_checksum():
+    library = SkillLibrary(DEFAULT_LIBRARY)
+    assert 300 <= len(library) <= 340
+    records = library.manifest.skills
+    assert {r.meta.env_class for r in records} == set(ENV_CLASSES)
+    assert {r.meta.task for r in records} == set(TASKS) - {"Roll"}  # roll: not built yet
+    for skill_id in library.ids:
+        arrays = library.arrays(skill_id)  # raises on a checksum mismatch
+        assert arrays["env_contexts"].shape == (100, 3)
+        assert arrays["task_contexts"].shape == (100, 11, 7)
+    skill = library.load("forward_walking--grassland")
+    skill.reset(2)
+    with torch.no_grad():
+        mean, std = skill(torch.zeros(2, 44))
+    assert mean.shape == std.shape == (2, 12) and torch.isfinite(mean).all()
+
+
+def test_a_changed_file_is_refused(tmp_path):
+    import shutil
+
+    shutil.copytree(DEFAULT_LIBRARY, tmp_path / "lib")
+    library = SkillLibrary(tmp_path / "lib")
+    path = tmp_path / "lib" / library.record("crawl--indoor_floor").file
+    data = bytearray(path.read_bytes())
+    data[-10] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(LibraryError, match="checksum"):
+        library.load("crawl--indoor_floor")
+
+
+def test_the_shipped_graph_answers_a_query():
+    graph = load_graph(DEFAULT_LIBRARY)
+    assert len(graph.contexts.skills) == len(SkillLibrary(DEFAULT_LIBRARY))
+    env = EnvQuery(**ENV_CLASSES["Ice Surface"].midpoint().model_dump())
+    task = TaskQuery.from_array(named_task_profile(graph.contexts, "Sidestep Left"))
+    result = graph.infer(env, task, k=5)
+    assert result.ranked[0].env_class == "Ice Surface"
+    assert result.ranked[0].task.startswith("Sidestep Left")
+    scores = [r.score for r in result.ranked]
+    assert scores == sorted(scores, reverse=True) and np.isfinite(scores).all()
