@@ -4,15 +4,16 @@ monitor and recover (the design card), on a course, one robot, real MuJoCo physi
 Every control step (50 Hz) the robot acts with the active skill. The first-person camera
 is sent to the perception thread at ``perception_hz`` and whenever the robot enters a new
 segment (while it is level: a tipped camera sees the sky); the last answer is the
-environment query. When the query's class or the active
-intent changes the graph is asked, and its top score picks the mode: execute the top skill,
-compose the top skills with BO (cached per query), fine-tune (only when allowed; otherwise
-composition). A new skill is blended in over ``blend_steps``. A walking skill that makes no
-progress for ``stall_s`` is swapped for the next one in the ranking. A fall (trunk contact,
-flipped, or the trunk below ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan
-resumes. Locomotion skills hold the course heading (their yaw command corrected towards the
-centre line). Decisions go to ``decisions.jsonl``; the chase camera, with the active skill,
-mode and score drawn on it, to ``run.mp4``.
+environment query, a change of class believed once two answers in a row agree. When the
+query's class or the active intent changes the graph is asked, and its top score picks the
+mode: execute the top skill, compose the top skills with BO (cached per query), fine-tune
+(only when allowed; otherwise composition). A new skill is blended in over
+``blend_steps``. A walking skill that makes no progress for ``stall_s`` is swapped for the
+next one in the ranking. A fall (trunk contact, flipped, or the trunk below
+``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Locomotion skills hold
+the course heading (their yaw command corrected towards the centre line). Decisions go to
+``decisions.jsonl``; the chase camera, with the active skill, mode and score drawn on it, to
+``run.mp4``.
 """
 
 from __future__ import annotations
@@ -106,9 +107,24 @@ class _Run:
     modes_used: list[str] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)
 
+    candidate: EnvQuery | None = None  # a new class seen once, waiting for a second look
+    answers_seen: int = 0
+
     @property
     def intent(self) -> TaskIntent:
         return self.intents[self.index]
+
+    def perceived(self, answer: EnvQuery | None, count: int) -> None:
+        """Take a new perception answer; a change of class is believed only when two answers
+        in a row agree on it (one odd frame, e.g. of the course's edge, is ignored)."""
+        if answer is None or count == self.answers_seen:
+            return
+        self.answers_seen = count
+        confirmed = self.candidate is not None and self.candidate.env_class == answer.env_class
+        if answer.env_class == self.env_query.env_class or confirmed:
+            self.env_query, self.candidate = answer, None
+        else:
+            self.candidate = answer
 
     def key(self) -> str:
         """What a graph answer depends on: the perceived class, the intent, the skips."""
@@ -243,7 +259,7 @@ class Agent:
                 if level and due:
                     worker.submit([camera_frame(env)])
                 last_segment = segment
-                run.env_query = worker.latest() or run.env_query
+                run.perceived(worker.latest(), worker.answers)
                 if x >= course.length_m - GOAL_MARGIN_M or run.advance(t, x):
                     break
                 here = course.segments[segment].env_class
