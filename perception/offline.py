@@ -21,7 +21,7 @@ import numpy as np
 
 from perception.ground import GroundFit, measure_ground
 from perception.parsing import fit_to_class
-from rsg.contexts import EnvQuery
+from rsg.contexts import EnvQuery, QuerySource
 from sim.cameras import CameraFrame
 from sim.files import atomic_path
 from sim.terrain import ENV_CLASSES, FLATNESS_M_PER_UNIT, EnvClass
@@ -122,7 +122,7 @@ class OfflineTerrainModel:
         return query_from_ground(cls, measure_ground(list(frames)), "offline", self.clamp)
 
 
-def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: str,
+def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySource,
                       clamp: bool = True, friction: float | None = None,
                       corrections: Sequence[str] = ()) -> EnvQuery:
     """The query of a class with the measured slope and flatness (the class's midpoints when
