@@ -44,7 +44,6 @@ from sim.core import SimConfig
 from sim.course import Course
 from sim.env import QuadrupedEnv
 from sim.files import atomic_path, write_json
-from sim.terrain import EnvParams
 from sim.video import VideoWriter, overlay
 
 FALL_HEIGHT_M = 0.12
@@ -212,9 +211,7 @@ class Agent:
             parts = [self.library.load(r.skill) for r in ranked[: self.config.k]]
             scores = [r.score for r in ranked[: self.config.k]]
             policy = CompositePolicy(parts, scores)
-            params = EnvParams(friction=env.friction, flatness=env.flatness,
-                               slope_rad=env.slope_rad, env_class=env.env_class)
-            objective = target_objective(policy, [params], profile.array(),
+            objective = target_objective(policy, [env.instance()], profile.array(),
                                          self.config.compose_episode_s)
             result = compose(objective, score_x(scores), "bo",
                              ComposeConfig(evaluations=self.config.compose_evaluations))

@@ -57,6 +57,11 @@ class EnvQuery(EnvParams):
     source: QuerySource = "user"
     corrections: tuple[str, ...] = ()
 
+    def instance(self) -> EnvParams:
+        """The environment instance the query describes (without its provenance)."""
+        return EnvParams(env_class=self.env_class, friction=self.friction,
+                         flatness=self.flatness, slope_rad=self.slope_rad)
+
 
 class TaskQuery(BaseModel):
     """A task query: the 11 x 7 CoM profile of eq. (3) (rows at ``PROFILE_TIMES_S``)."""

@@ -28,7 +28,7 @@ from rsg.graph.inference import Inference
 from rsg.graph.trained import TrainedGraph
 from rsg.plots import pyplot, save_figure
 from rsg.skills.library import SkillLibrary
-from sim.terrain import EnvParams, get_env_class
+from sim.terrain import get_env_class
 
 CIRCLE_YAW_RATE = 1.5  # rad/s while jumping forward: a circle of about 0.5 m radius
 SKETCH_SPEED_MPS = 0.4
@@ -52,11 +52,6 @@ def inferred_composite(graph: TrainedGraph, library: SkillLibrary, env: EnvQuery
     return CompositePolicy(skills, [r.score for r in result.ranked]), result
 
 
-def _instance(env: EnvQuery) -> EnvParams:
-    return EnvParams(friction=env.friction, flatness=env.flatness, slope_rad=env.slope_rad,
-                     env_class=env.env_class)
-
-
 def _ranked(result: Inference) -> list[dict]:
     return [r.model_dump() for r in result.ranked]
 
@@ -68,7 +63,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     env = EnvQuery(**get_env_class("Indoor Floor").midpoint().model_dump())
     task = circle_profile(graph)
     policy, result = inferred_composite(graph, library, env, task)
-    objective = target_objective(policy, [_instance(env)], task.array(), episode_s)
+    objective = target_objective(policy, [env.instance()], task.array(), episode_s)
     curves = {"score_init": [], "uniform_init": []}
     for seed in range(seeds):
         config = ComposeConfig(evaluations=evaluations, seed=seed)
@@ -83,7 +78,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     ppo_config = PPOConfig(num_envs=16, steps_per_env=24, episode_s=episode_s,
                            iterations=ppo_iterations or max(1, evaluations * steps_per_eval
                                                             // (16 * 24)))
-    scratch = train_ppo(_instance(env), task.array(), ppo_config, progress=False)
+    scratch = train_ppo(env.instance(), task.array(), ppo_config, progress=False)
     figures = {"inferred": _ranked(result), "mode": result.mode, "evaluations": evaluations,
                "seeds": seeds, "bo_final_return": float(final),
                "uniform_start_return": float(mean["uniform_init"][-1]),
@@ -116,7 +111,7 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
     for slope in slopes:
         env = EnvQuery(friction=0.9, flatness=2.4, slope_rad=slope)
         policy, result = inferred_composite(graph, library, env, stand)
-        objective = target_objective(policy, [_instance(env)], stand.array(), episode_s, seed)
+        objective = target_objective(policy, [env.instance()], stand.array(), episode_s, seed)
         n = len(result.ranked)
         singles = objective(np.stack([encode(np.eye(n)[i] + 1e-9) for i in range(n)]))
         composed = compose(objective, score_x([r.score for r in result.ranked]), "bo",
@@ -151,7 +146,7 @@ def _standing_return(env: EnvQuery, profile: np.ndarray, episode_s: float, seed:
     from rsg.skills.rollout import task_sim
     from sim.constants import POLICY_DT_S
 
-    sim = task_sim(_instance(env), target_task(), 1, seed)
+    sim = task_sim(env.instance(), target_task(), 1, seed)
     total = 0.0
     for step in range(round(episode_s / POLICY_DT_S)):
         sim.set_command(np.arange(1), profile_command(profile, step * POLICY_DT_S))
@@ -168,7 +163,7 @@ def _tilt_spread(policy: CompositePolicy, env: EnvQuery, episode_s: float, seed:
     from rsg.skills.rollout import act, skill_sim
     from sim.constants import POLICY_DT_S
 
-    sim = skill_sim(policy, _instance(env), 1, seed, task=target_task())
+    sim = skill_sim(policy, env.instance(), 1, seed, task=target_task())
     tilt = []
     for _ in range(round(episode_s / POLICY_DT_S)):
         act(policy, sim)
@@ -193,7 +188,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                                        ("scratch", scratch_steps, None)):
             run = replace(config, seed=seed,
                           iterations=max(1, steps // config.steps_per_iteration))
-            curve = train_ppo(_instance(env), task.array(), run, composite, progress=False)
+            curve = train_ppo(env.instance(), task.array(), run, composite, progress=False)
             curves[name].append((curve.steps, curve.mean_return))
     scratch_final = float(np.nanmean([c[1][-1] for c in curves["scratch"]]))
     reached = []

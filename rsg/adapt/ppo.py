@@ -15,7 +15,7 @@ gamma 0.99, lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -23,7 +23,7 @@ from rich.progress import Progress
 from tensordict import TensorDict
 from torch import nn
 
-from rsg.adapt.composite import CompositePolicy, mix
+from rsg.adapt.composite import CompositePolicy, mix, weights_and_bias
 from rsg.adapt.target import profile_command, target_task
 from rsg.skills.base import Residual
 from sim.constants import POLICY_DT_S
@@ -53,7 +53,6 @@ class PPOConfig:
     episode_s: float = 10.0
     pushes: bool = False
     seed: int = 0
-    extra: dict = field(default_factory=dict)
 
     @property
     def steps_per_iteration(self) -> int:
@@ -125,8 +124,6 @@ class CompositeMean(nn.Module):
             s.residual if s.residual is not None else Residual() for s in composite.skills)
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
-        from rsg.adapt.composite import weights_and_bias
-
         obs, base = latent[..., :44], latent[..., 44:]
         means = torch.stack([base[..., 12 * i: 12 * (i + 1)] + r(obs)
                              for i, r in enumerate(self.residuals)])

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import time
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Literal
@@ -73,8 +74,6 @@ class TrainedGraph:
     @classmethod
     def train(cls, contexts: GraphContexts, config: TrainConfig = TrainConfig(),
               progress: bool = True) -> TrainedGraph:
-        import time
-
         start = time.perf_counter()
         model, scale, _ = train_embedding(contexts, config, progress)
         return cls(contexts, model, scale, config, time.perf_counter() - start)
