@@ -56,6 +56,11 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     # (with the default pyramidal cones the standing A1 splays 1 cm in 10 s); same cost.
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 100.0
+    # Height-field contacts through libccd rather than MuJoCo's native CCD: on a flat height
+    # field the native one gives about 12 contacts per stance foot, several with tilted
+    # normals, which hold the feet back (the shipped Forward Walking skill covered 0.03-1.0 m
+    # in 4 s on it, 2.2-2.3 m on a box); with libccd it covers 2.1-2.3 m, at half the cost.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_NATIVECCD
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
     spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
     spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]

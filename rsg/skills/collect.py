@@ -42,7 +42,7 @@ from rsg.skills.motion import (
 from rsg.skills.rollout import act, skill_sim
 from rsg.skills.tune import TuneConfig, episode_returns, tune
 from sim.tasks import TASKS, Task, get_task
-from sim.terrain import ANCHOR_ENV, ENV_CLASSES, get_env_class
+from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvParams, get_env_class
 
 REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
                           "joint_power", "joint_power_distribution"})
@@ -52,6 +52,7 @@ SLIPPERY = ("Ice Surface", "Grass and Pebble")  # friction at most 0.1
 # in 2 of 6 held-out episodes, a fast trot (4 Hz) 1.96 m/s with no fall.
 GAIT_OF_TASK = {"Pace": "pace", "Crawl": "walk"}
 UNBUILT_KINDS = ("roll",)  # its controller is not written yet
+HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
 
 
 def excluded(task: Task, env_class: str) -> str | None:
@@ -114,8 +115,13 @@ class BuildConfig:
     hard: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=10, popsize=8, sigma0=0.25, pushes=True))
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
-                                     "Grassland Slope Downhill", "Marble Slope Downhill")
-    instances: int = 1  # environment instances per CMA-ES evaluation
+                                     "Grassland Slope Downhill", "Marble Slope Downhill",
+                                     "Grass and Sand")
+    # Environment instances per CMA-ES evaluation, and as many held-out ones on which a
+    # transferred skill keeps its anchor's parameters if those do better. Tuned on one
+    # instance, Forward Walking on Grassland travelled 0.31 of its command on new instances
+    # (3 falls in 6), its untuned anchor 0.60 (none).
+    instances: int = 2
     contexts: int = 100
     workers: int = 2
 
@@ -144,6 +150,18 @@ def task_contexts(skill: Skill, count: int, seed: int, task: Task | None = None
     return task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1))
 
 
+def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams],
+                  config: TuneConfig) -> np.ndarray:
+    """The candidate [P] of ``candidates`` [C, P] with the best tuning objective on the
+    ``held_out`` instances (seeded apart from the tuning's); the skill is set to it."""
+    scores = episode_returns(skill, candidates, held_out, config.episode_s,
+                             config.seed + HELD_OUT_SEED, config.terms, config.clip_negative,
+                             config.pushes)
+    best = candidates[int(np.argmax(scores))]
+    skill.set_params(torch.from_numpy(best))
+    return best
+
+
 def build_skill(task_name: str, env_class: str, start: list[float] | None, config: BuildConfig,
                 seed: int) -> tuple[Skill, dict[str, np.ndarray]]:
     """Tune one skill from ``start`` and record its contexts (runs in a worker)."""
@@ -159,6 +177,10 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
         best, history = skill.params01.numpy().copy(), []  # the default tuned on standing
     else:
         best, _, history = tune(skill, instances, tune_config, progress=False)
+        if start is not None:
+            best = held_out_best(skill, np.stack([np.asarray(start), best]),
+                                 [cls.sample(rng) for _ in range(config.instances)],
+                                 tune_config)
     full_return = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})

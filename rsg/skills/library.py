@@ -113,14 +113,22 @@ class SkillLibrary:
         old = [r for r in self.manifest.skills if r.meta.id == skill.meta.id]
         skills = sorted([r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record],
                         key=lambda r: r.meta.id)
+        self._write_manifest(skills, dropped=[r for r in old if r.file != rel])
+        return record
+
+    def remove(self, skill_ids: list[str]) -> None:
+        """Drop skills from the manifest, then their files."""
+        drop = set(skill_ids)
+        self._write_manifest([r for r in self.manifest.skills if r.meta.id not in drop],
+                             dropped=[r for r in self.manifest.skills if r.meta.id in drop])
+
+    def _write_manifest(self, skills: list[SkillRecord], dropped: list[SkillRecord]) -> None:
         manifest = Manifest(skills=skills)
         with atomic_path(self.root / MANIFEST) as tmp:
             tmp.write_text(manifest.model_dump_json(indent=1) + "\n")
         self.manifest = manifest
-        for replaced in old:  # only now is the old file no longer listed
-            if replaced.file != rel:
-                (self.root / replaced.file).unlink(missing_ok=True)
-        return record
+        for record in dropped:  # only now is the file no longer listed
+            (self.root / record.file).unlink(missing_ok=True)
 
     def arrays(self, skill_id: str) -> dict[str, np.ndarray]:
         """A skill's arrays, after checking its file against the manifest's checksum."""
