@@ -150,25 +150,100 @@ def test_library_round_trip_and_checksum(tmp_path):
         SkillLibrary(tmp_path / "lib")
 
 
-def test_standup_rises_when_level_and_rights_itself_when_not():
-    from rsg.skills.motion import STANDUP_RANGES, StandupSkill
+def gravity_at_roll(roll: float) -> torch.Tensor:
+    """A [1, 44] observation with only the projected gravity of a trunk rolled ``roll``."""
+    obs = torch.zeros(1, 44)
+    obs[:, 1], obs[:, 2] = -np.sin(roll), -np.cos(roll)
+    return obs
 
-    params = [0.0] * len(STANDUP_RANGES)  # fold 0.1 s, rise 0.3 s, level below 0.3 rad
-    meta = SkillMeta(id="up", task="Standup", env_class="Indoor Floor", family="standup",
-                     kind="standup", params=params)
-    skill = StandupSkill(meta)
-    level = torch.zeros(1, 44)
-    level[:, 2] = -1.0
-    skill.reset(1)
-    for _ in range(25):  # 0.5 s > fold + rise
-        action = skill(level)[0]
-    torch.testing.assert_close(action, torch.zeros(1, 12))  # the default pose
-    on_side = torch.zeros(1, 44)
-    on_side[:, 1], on_side[:, 2] = -np.sin(1.2), -np.cos(1.2)  # roll +1.2: right side down
-    q = skill(on_side)[0].double() * c.ACTION_SCALE + torch.as_tensor(c.DEFAULT_JOINT_POS)
-    lo = {name: low for name, (low, _) in STANDUP_RANGES.items()}
-    fr = q.reshape(4, 3)[1]  # front right: a lower leg; its hip is mirrored
-    torch.testing.assert_close(fr, torch.tensor([-lo["hip_lower"], lo["thigh_lower"],
-                                                 lo["calf_lower"]], dtype=torch.float64),
+
+def joint_targets(action: torch.Tensor) -> torch.Tensor:
+    return (action.double() * c.ACTION_SCALE + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(4, 3)
+
+
+def test_roll_targets_blend_the_quarter_poses_of_the_leading_and_trailing_legs():
+    from rsg.skills.motion import ROLL_RANGES, roll_targets
+
+    names = list(ROLL_RANGES)
+    params = torch.full((1, len(names)), 0.5, dtype=torch.float64)
+    for k, name in enumerate(names):
+        if name.startswith("belly_lead"):
+            params[0, k] = 0.0
+        if name.startswith("belly_trail"):
+            params[0, k] = 1.0
+    lo = torch.tensor([ROLL_RANGES[f"belly_lead_{j}"][0] for j in c.LEG_JOINTS])
+    hi = torch.tensor([ROLL_RANGES[f"belly_lead_{j}"][1] for j in c.LEG_JOINTS])
+    mid = (lo + hi) / 2
+    left_leads = torch.tensor([-1.0], dtype=torch.float64)  # left side goes down first
+    q = roll_targets(params, torch.zeros(1, dtype=torch.float64), left_leads).reshape(4, 3)
+    mirror = torch.tensor([-1.0, 1.0, 1.0], dtype=torch.float64)  # right hips mirrored
+    torch.testing.assert_close(q[0], lo.double())  # front left: leading, belly pose
+    torch.testing.assert_close(q[1], hi.double() * mirror)  # front right: trailing
+    # An eighth of a turn on (roll -pi/4 for the left side going down): halfway to the
+    # lead-down pose, whose parameters are all 0.5.
+    q = roll_targets(params, torch.tensor([-np.pi / 4], dtype=torch.float64), left_leads)
+    torch.testing.assert_close(q.reshape(4, 3)[0], ((lo + mid) / 2).double())
+
+
+def test_roll_leads_with_the_side_it_lies_on_and_standup_rolls_until_level():
+    from rsg.skills.motion import (
+        ROLL_DEFAULT_PARAMS,
+        STANDUP_DEFAULT_PARAMS,
+        STANDUP_RANGES,
+        RollSkill,
+        StandupSkill,
+        roll_targets,
+    )
+
+    roll = RollSkill(SkillMeta(id="r", task="Roll", env_class="Indoor Floor", family="roll",
+                               kind="roll", params=list(ROLL_DEFAULT_PARAMS)))
+    roll.reset(1)
+    right_down = gravity_at_roll(1.2)
+    expected = roll_targets(torch.tensor([ROLL_DEFAULT_PARAMS], dtype=torch.float64),
+                            torch.tensor([1.2], dtype=torch.float64),
+                            torch.tensor([1.0], dtype=torch.float64))
+    torch.testing.assert_close(joint_targets(roll(right_down)[0]), expected.reshape(4, 3),
                                atol=1e-6, rtol=0)
-    assert skill.rise.item() == 0.0  # rising starts over once level again
+    assert roll.direction.item() == 1.0  # right side down: the right side leads
+    roll(gravity_at_roll(-0.5))
+    assert roll.direction.item() == 1.0  # kept for the episode
+
+    params = [0.0] * 3 + list(STANDUP_DEFAULT_PARAMS[3:])  # fold 0.1 s, rise 0.3 s, level 0.3
+    assert len(params) == len(STANDUP_RANGES)
+    up = StandupSkill(SkillMeta(id="up", task="Standup", env_class="Indoor Floor",
+                                family="standup", kind="standup", params=params))
+    up.reset(1)
+    for _ in range(25):  # 0.5 s > fold + rise
+        action = up(gravity_at_roll(0.0))[0]
+    torch.testing.assert_close(action, torch.zeros(1, 12))  # the default pose
+    torch.testing.assert_close(joint_targets(up(right_down)[0]), expected.reshape(4, 3),
+                               atol=1e-6, rtol=0)
+    assert up.rise.item() == 0.0  # rising starts over once level again
+
+
+@pytest.mark.parametrize("task, pose", [("Roll", "belly"), ("Roll", "back"),
+                                        ("Standup", "back"), ("Standup", "side")])
+def test_roll_turns_and_standup_stands_in_mujoco(task, pose):
+    from rsg.skills.collect import make_skill
+    from rsg.skills.report import STAND_HEIGHT_M
+    from rsg.skills.rollout import act, skill_sim
+    from sim.state import roll_pitch
+    from sim.terrain import get_env_class
+
+    skill = make_skill(task, "Indoor Floor")
+    sim = skill_sim(skill, get_env_class("Indoor Floor").midpoint(), 1, seed=3)
+    sim.reset(np.arange(1), np.random.default_rng(3), init_pose=pose)
+    skill.reset(1)
+    prev = turned = float(roll_pitch(sim.state.projected_gravity)[0, 0])
+    start, stood = turned, False
+    for _ in range(150):  # 3 s
+        act(skill, sim)
+        now = float(roll_pitch(sim.state.projected_gravity)[0, 0])
+        turned += (now - prev + np.pi) % (2 * np.pi) - np.pi
+        prev = now
+        stood |= bool(sim.state.base_height[0] > STAND_HEIGHT_M
+                      and sim.state.projected_gravity[0, 2] < -0.9)
+    if task == "Roll":
+        assert abs(turned - start) > 2 * np.pi  # at least one full turn in 3 s
+    else:
+        assert stood

@@ -1,5 +1,6 @@
 """The embedding model: environment and task encoders (MLPs) into a shared space, a learned
-vector per skill, and a TransH hyperplane (unit normal w_r, translation d_r) per relation."""
+vector per skill, and a TransH hyperplane per relation (orthonormal normals W_r [K, D], K = 1
+in TransH, and a translation d_r)."""
 
 from __future__ import annotations
 
@@ -19,12 +20,14 @@ ENV_TO_SKILL, TASK_TO_SKILL = 0, 1
 
 @dataclass(frozen=True)
 class EmbeddingConfig:
-    """Sizes of the model; 48-d as the paper's table; ``transh=False`` is TransE."""
+    """Sizes of the model; 48-d as the paper's table; ``transh=False`` is TransE, ``normals``
+    the directions each relation's projection removes (1: TransH; see ``rsg.graph.scoring``)."""
 
     dim: int = 48
     env_hidden: tuple[int, ...] = (64, 64)
     task_hidden: tuple[int, ...] = (256, 128)
     transh: bool = True
+    normals: int = 1
     lam: float = LAMBDA
 
     def to_dict(self) -> dict:
@@ -39,6 +42,15 @@ def mlp(sizes: list[int]) -> nn.Sequential:
         if i < len(sizes) - 2:
             layers.append(nn.ELU())
     return nn.Sequential(*layers)
+
+
+def orthonormal(w: torch.Tensor) -> torch.Tensor:
+    """[..., K, D] rows made orthonormal (Gram-Schmidt order; one row: normalised)."""
+    if w.shape[-2] == 1:
+        return F.normalize(w, dim=-1)
+    q, r = torch.linalg.qr(w.transpose(-1, -2))
+    signs = torch.sign(torch.diagonal(r, dim1=-2, dim2=-1)).unsqueeze(-2)
+    return (q * signs).transpose(-1, -2)
 
 
 class GraphEmbedding(nn.Module):
@@ -56,8 +68,9 @@ class GraphEmbedding(nn.Module):
             self.task_encoder = mlp([PROFILE_POINTS * TASK_FEATURES, *config.task_hidden,
                                      config.dim])
         self.skills = nn.Parameter(0.1 * torch.randn(n_skills, config.dim, generator=generator))
-        self.normals = nn.Parameter(F.normalize(torch.randn(2, config.dim, generator=generator),
-                                                dim=-1))
+        self.normals = nn.Parameter(torch.randn(2, config.normals, config.dim,
+                                                generator=generator))
+        self.normalise_()
         self.translations = nn.Parameter(0.1 * torch.randn(2, config.dim, generator=generator))
 
     @property
@@ -65,14 +78,15 @@ class GraphEmbedding(nn.Module):
         return self.skills.shape[0]
 
     def relation(self, r: int) -> tuple[torch.Tensor | None, torch.Tensor]:
-        """(w_r, d_r) of a relation; w_r is None for TransE."""
-        w = F.normalize(self.normals[r], dim=-1) if self.config.transh else None
-        return w, self.translations[r]
+        """(W_r [K, D], d_r [D]) of a relation; W_r is None for TransE."""
+        return (orthonormal(self.normals[r]) if self.config.transh else None,
+                self.translations[r])
 
     @torch.no_grad()
     def normalise_(self) -> None:
-        """Project the normals back onto the unit sphere (after each optimiser step)."""
-        self.normals.copy_(F.normalize(self.normals, dim=-1))
+        """Make each relation's normals orthonormal again (after each optimiser step)."""
+        self.normals.copy_(orthonormal(self.normals))
+
 
     def encode_env(self, env: torch.Tensor) -> torch.Tensor:
         return self.env_encoder(env)

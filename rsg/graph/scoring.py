@@ -5,6 +5,12 @@ on its hyperplane; entities are projected on the hyperplane, ``x_perp = x - (w_r
 and a triple (h, r, t) is plausible when ``h_perp + d_r ~ t_perp``. The score is
 ``S = exp(-lambda ||h_perp + d_r - t_perp||)`` with lambda = 3 (the paper's value). TransE is
 the same without the projection.
+
+A relation may also have K orthonormal normals ``W_r`` [K, D] (K = 1 is TransH): the
+projection ``x_perp = x - W_r^T W_r x`` then removes K directions instead of one. With one
+normal per relation, a skill vector that scores high with its task's contexts and with its
+environment's must hold its task on the environment relation's normal and its environment
+on the task relation's: one axis for 31 tasks and one for 12 classes.
 """
 
 from __future__ import annotations
@@ -16,8 +22,10 @@ LAMBDA = 3.0
 
 
 def project(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """[..., D] entities on the hyperplane of unit normal ``w`` [..., D] (broadcast)."""
-    return x - (x * w).sum(-1, keepdim=True) * w
+    """[..., D] entities on the hyperplane of unit normal ``w`` [D], or on the subspace
+    orthogonal to the orthonormal rows of ``w`` [K, D]."""
+    w = w.reshape(-1, w.shape[-1])
+    return x - (x @ w.T) @ w
 
 
 def translate(x: torch.Tensor, w: torch.Tensor | None, d: torch.Tensor) -> torch.Tensor:
@@ -52,8 +60,10 @@ def transh_constraints(entities: torch.Tensor, w: torch.Tensor, d: torch.Tensor,
                        epsilon: float = 1e-3) -> dict[str, torch.Tensor]:
     """TransH's soft constraints (its eq. 4): entity norms at most 1,
     ``sum [||e||^2 - 1]_+`` (mean here), and translations on the hyperplanes,
-    ``sum_r [(w_r^T d_r)^2 / ||d_r||^2 - eps^2]_+`` for ``w``, ``d`` [R, D]."""
+    ``sum_r [||W_r d_r||^2 / ||d_r||^2 - eps^2]_+`` for ``w`` [R, K, D] (or [R, D]) and
+    ``d`` [R, D]."""
     scale = F.relu((entities ** 2).sum(-1) - 1.0).mean()
-    orthogonal = F.relu((w * d).sum(-1) ** 2 / (d ** 2).sum(-1).clamp_min(1e-12)
-                        - epsilon ** 2).sum()
+    w = w.reshape(d.shape[0], -1, d.shape[-1])
+    along = (torch.einsum("rkd,rd->rk", w, d) ** 2).sum(-1)
+    orthogonal = F.relu(along / (d ** 2).sum(-1).clamp_min(1e-12) - epsilon ** 2).sum()
     return {"scale": scale, "orthogonal": orthogonal}

@@ -31,6 +31,7 @@ from rsg.contexts import ContextScale, EnvQuery, TaskQuery
 from rsg.graph.data import GraphContexts, SkillInfo
 from rsg.graph.inference import EmbeddingRanker, Inference, Thresholds, infer
 from rsg.graph.model import EmbeddingConfig, GraphEmbedding
+from rsg.graph.scoring import project
 from rsg.graph.store import SkillGraph
 from rsg.graph.training import Tensors, TrainConfig, optimise, train_embedding
 from sim.files import atomic_path
@@ -187,5 +188,4 @@ class TrainedGraph:
 def _landing(model: GraphEmbedding, heads: torch.Tensor, r: int) -> torch.Tensor:
     """Where a relation carries its heads on average: ``mean(h_perp) + d_r`` [D]."""
     w, d = model.relation(r)
-    projected = heads if w is None else heads - (heads @ w)[:, None] * w
-    return projected.mean(0) + d
+    return (heads if w is None else project(heads, w)).mean(0) + d

@@ -16,7 +16,13 @@ from rich.progress import Progress
 
 from rsg.contexts import ContextScale
 from rsg.graph.data import GraphContexts
-from rsg.graph.model import ENV_TO_SKILL, TASK_TO_SKILL, EmbeddingConfig, GraphEmbedding
+from rsg.graph.model import (
+    ENV_TO_SKILL,
+    TASK_TO_SKILL,
+    EmbeddingConfig,
+    GraphEmbedding,
+    orthonormal,
+)
 from rsg.graph.scoring import contrastive_loss, transh_constraints
 from rsg.graph.triples import ContextArrays, sample_triples
 
@@ -33,6 +39,8 @@ class TrainConfig:
     lr: float = 3e-3
     delta_scale_env: float = 3.0  # delta = min(1, scale * kappa / kappa_max)
     delta_scale_task: float = 1.0
+    delta_floor_env: float = 0.0  # least delta between env classes
+    delta_floor_task: float = 0.0  # least delta between task groups
     constraint_weight: float = 0.01
     seed: int = 0
 
@@ -62,9 +70,9 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
               ) -> dict[str, torch.Tensor]:
     """The loss terms of one minibatch (half of it the ``focus`` skill's facts if given)."""
     be = sample_triples(data.env_arrays, config.batch, rng, config.delta_scale_env, True,
-                        env_max, focus)
+                        env_max, focus, config.delta_floor_env)
     bt = sample_triples(data.task_arrays, config.batch, rng, config.delta_scale_task, False,
-                        focus=focus)
+                        focus=focus, delta_floor=config.delta_floor_task)
     e_pos, e_soft, e_other = (model.encode_env(data.env[torch.as_tensor(i)])
                               for i in (be.pos, be.soft, be.other))
     t_pos, t_soft, t_other = (model.encode_task(data.task[torch.as_tensor(i)])
@@ -81,8 +89,7 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
                        model.score(t_pos, ENV_TO_SKILL, s_t)])
     terms = contrastive_loss(s_pos, s_neg, s_soft, delta)
     entities = torch.cat([model.skills, e_pos, t_pos])
-    aux = transh_constraints(entities, torch.nn.functional.normalize(model.normals, dim=-1),
-                             model.translations)
+    aux = transh_constraints(entities, orthonormal(model.normals), model.translations)
     return {**terms, **{k: config.constraint_weight * v for k, v in aux.items()}}
 
 

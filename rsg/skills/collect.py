@@ -35,8 +35,10 @@ from rsg.skills.gait import DEFAULT_PARAMS, GaitSkill
 from rsg.skills.library import SkillLibrary
 from rsg.skills.motion import (
     JUMP_DEFAULT_PARAMS,
+    ROLL_DEFAULT_PARAMS,
     STANDUP_DEFAULT_PARAMS,
     JumpSkill,
+    RollSkill,
     StandupSkill,
 )
 from rsg.skills.rollout import act, skill_sim
@@ -51,18 +53,15 @@ SLIPPERY = ("Ice Surface", "Grass and Pebble")  # friction at most 0.1
 # Others trot. Gallop too: tuned for 2 m/s on Indoor Floor, the bound reached 1.25 m/s and fell
 # in 2 of 6 held-out episodes, a fast trot (4 Hz) 1.96 m/s with no fall.
 GAIT_OF_TASK = {"Pace": "pace", "Crawl": "walk"}
-UNBUILT_KINDS = ("roll",)  # its controller is not written yet
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
 
 
 def excluded(task: Task, env_class: str) -> str | None:
     """Why a (task, class) pair has no skill, or None when it is reasonable."""
-    if task.kind in UNBUILT_KINDS:
-        return f"no {task.kind} controller yet"
     if task.kind in ("jump", "roll") and env_class in STAIRS:
         return "no jumping or rolling on stairs"
-    if task.kind == "jump" and env_class in SLIPPERY:
-        return "no jumping where friction is at most 0.1"
+    if task.kind in ("jump", "roll") and env_class in SLIPPERY:
+        return "no jumping or rolling where friction is at most 0.1"
     if task.name == "Gallop" and (env_class in STAIRS + SLIPPERY + ("Uneven Terrains",)):
         return "no gallop on stairs, rough blocks or friction at most 0.1"
     if env_class == "Ice Surface" and task.name in ("Forward Walking Fast", "Spin Clockwise",
@@ -88,6 +87,9 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
     if task.kind == "jump":
         return JumpSkill(SkillMeta(**meta, family="jump", kind="jump",
                                    params=list(params or JUMP_DEFAULT_PARAMS)))
+    if task.kind == "roll":
+        return RollSkill(SkillMeta(**meta, family="roll", kind="roll",
+                                   params=list(params or ROLL_DEFAULT_PARAMS)))
     if task.kind == "standup":
         return StandupSkill(SkillMeta(**meta, family="standup", kind="standup",
                                       params=list(params or STANDUP_DEFAULT_PARAMS)))
@@ -101,34 +103,35 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
 class BuildConfig:
     """Budgets of a build; ``quick()`` is the tiny one the tests use."""
 
-    # Budgets sized for a full build of about 2 hours on 2 cores: physics dominates (a 10 s
-    # episode of one robot costs about 0.6 s of a core on a height field), so a skill gets
-    # about 100 episodes. Pushes on while tuning: tuned without them, Forward Walking fell in
-    # 4 of 20 pushed episodes; re-tuned with them, in none.
+    # Budgets sized for a full build of about 1 hour on 2 cores: physics dominates (a 10 s
+    # episode of one robot costs about 0.3 s of a core on a height field), so a transferred
+    # skill gets about 30 episodes. Pushes on while tuning: tuned without them, Forward
+    # Walking fell in 4 of 20 pushed episodes; re-tuned with them, in none.
     anchor: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=16, popsize=10, pushes=True))
     transfer: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=6, popsize=6, sigma0=0.1, pushes=True))
-    # Classes far from the anchor need a longer, wider search: Forward Walking on Grass and
+        default_factory=lambda: TuneConfig(generations=4, popsize=6, sigma0=0.1, pushes=True))
+    # Classes far from the anchor get a longer, wider search: Forward Walking on Grass and
     # Pebble went from 0.40 of its command (4 falls in 6) with a transfer budget to 0.62 (1 in
     # 4) with 20 generations of 12.
     hard: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=10, popsize=8, sigma0=0.25, pushes=True))
+        default_factory=lambda: TuneConfig(generations=6, popsize=8, sigma0=0.25, pushes=True))
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
-    # Environment instances per CMA-ES evaluation, and as many held-out ones on which a
-    # transferred skill keeps its anchor's parameters if those do better. Tuned on one
-    # instance, Forward Walking on Grassland travelled 0.31 of its command on new instances
-    # (3 falls in 6), its untuned anchor 0.60 (none).
-    instances: int = 2
+    instances: int = 1  # environment instances per CMA-ES evaluation
+    # Held-out instances on which a transferred skill keeps its anchor's parameters if those
+    # do better than the tuned ones: tuned on one instance, Forward Walking on Grassland
+    # travelled 0.31 of its command on new instances (3 falls in 6), its anchor 0.60 (none).
+    held_out: int = 2
     contexts: int = 100
     workers: int = 2
 
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        return cls(anchor=small, transfer=small, hard=small, instances=1, contexts=8, workers=1)
+        return cls(anchor=small, transfer=small, hard=small, held_out=1, contexts=8,
+                   workers=1)
 
 
 def objective(task: Task) -> tuple[str, ...]:
@@ -173,13 +176,14 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     budget = (config.anchor if start is None
               else config.hard if env_class in config.hard_classes else config.transfer)
     tune_config = replace(budget, terms=objective(get_task(task_name)), seed=seed)
-    if skill.meta.family == "standup":  # its reward cannot tell lying from standing: keep
-        best, history = skill.params01.numpy().copy(), []  # the default tuned on standing
+    if skill.meta.family in ("standup", "roll"):  # their rewards cannot tell lying still
+        best, history = skill.params01.numpy().copy(), []  # from rising or rolling: keep
+        # the defaults, tuned on the time spent standing and on the roll made
     else:
         best, _, history = tune(skill, instances, tune_config, progress=False)
         if start is not None:
             best = held_out_best(skill, np.stack([np.asarray(start), best]),
-                                 [cls.sample(rng) for _ in range(config.instances)],
+                                 [cls.sample(rng) for _ in range(config.held_out)],
                                  tune_config)
     full_return = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),

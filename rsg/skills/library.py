@@ -25,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import GaitSkill
-from rsg.skills.motion import JumpSkill, StandupSkill
+from rsg.skills.motion import JumpSkill, RollSkill, StandupSkill
 from sim.files import atomic_path
 
 MANIFEST = "manifest.json"
@@ -157,6 +157,8 @@ class SkillLibrary:
             return composite
         if record.meta.family == "jump":
             skill: Skill = JumpSkill(record.meta, residual=residual)
+        elif record.meta.family == "roll":
+            skill = RollSkill(record.meta, residual=residual)
         elif record.meta.family == "standup":
             skill = StandupSkill(record.meta, residual=residual)
         else:

@@ -80,56 +80,107 @@ class JumpSkill(Skill):
         return ((target - default) / c.ACTION_SCALE).to(torch.float32)
 
 
+ROLL_QUARTERS = ("belly", "lead_down", "back", "trail_down")
+ROLL_RANGES: dict[str, tuple[float, float]] = {
+    f"{quarter}_{legs}_{joint}": c.JOINT_RANGE_RAD[joint]  # hip: + is outward
+    for quarter in ROLL_QUARTERS for legs in ("lead", "trail") for joint in c.LEG_JOINTS}
+# From hand-set poses (belly: the trailing legs push out; back: the leading legs reach over
+# the trunk to lever it off the ground), 12 CMA-ES generations (popsize 8) on the roll made in
+# 5 s from lying on the belly, a side or the back (6 robots each): 4 turns in 5 s.
+ROLL_DEFAULT_PARAMS = (  # per quarter: lead hip, thigh, calf; trail hip, thigh, calf
+    0.0159, 0.9808, 0.1433, 0.4743, 0.1857, 0.9954,
+    0.4485, 0.0463, 0.1116, 0.7167, 0.7952, 0.9600,
+    0.9665, 0.8909, 0.9965, 0.5303, 0.4603, 0.0381,
+    0.4804, 0.9925, 0.6611, 0.4977, 0.8357, 0.1289,
+)
+
+
+def roll_angle(obs: torch.Tensor) -> torch.Tensor:
+    """Roll about the trunk's long axis (rad, (-pi, pi], 0 upright, + right side down) from the
+    projected gravity (the first three observations)."""
+    return torch.atan2(-obs[:, 1], -obs[:, 2])
+
+
+def roll_targets(params01: torch.Tensor, roll: torch.Tensor, direction: torch.Tensor
+                 ) -> torch.Tensor:
+    """[N, 12] joint targets of the roll controller: a pose per quarter turn (on the belly,
+    the leading side down, on the back, the trailing side down) for the leading and the
+    trailing legs, blended linearly by the progress ``direction * roll`` of each robot
+    (``direction`` -1: the left side goes down first and leads).
+
+    ``params01`` [N, 24] in ``ROLL_RANGES`` order."""
+    n = roll.shape[0]
+    p = decode_params(ROLL_RANGES, params01)
+    poses = torch.stack(list(p.values()), dim=-1).reshape(n, 4, 2, len(c.LEG_JOINTS))
+    quarter = torch.remainder(direction * roll, 2 * torch.pi) / (torch.pi / 2)
+    i0 = quarter.floor().long().clamp(0, 3)
+    w = (quarter - i0)[:, None, None]
+    rows = torch.arange(n)
+    pose = poses[rows, i0] * (1 - w) + poses[rows, (i0 + 1) % 4] * w  # [N, 2 (lead, trail), 3]
+    side = torch.as_tensor(c.LEG_SIDE, dtype=pose.dtype)
+    legs = []
+    for leg in range(4):
+        lead = side[leg] == -direction  # [N]
+        q = torch.where(lead[:, None], pose[:, 0], pose[:, 1])
+        legs.append(torch.cat([q[:, :1] * side[leg], q[:, 1:]], dim=-1))
+    return torch.stack(legs, dim=1).reshape(n, 12)
+
+
+def _roll_direction(direction: torch.Tensor, roll: torch.Tensor) -> torch.Tensor:
+    """The roll's direction, chosen at the first step (0: not yet) so that a robot lying on a
+    side rolls over that side: the side that is down leads."""
+    first = torch.where(roll >= 0, 1.0, -1.0).to(direction.dtype)
+    return torch.where(direction == 0, first, direction)
+
+
+class RollSkill(Skill):
+    """Roll over and over about the long axis (see ``roll_targets``)."""
+
+    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
+        "direction": ((), 0.0)}
+
+    def structured(self, obs: torch.Tensor) -> torch.Tensor:
+        obs = obs.to(torch.float64)
+        roll = roll_angle(obs)
+        self.direction = _roll_direction(self.direction, roll)
+        target = roll_targets(self.params01.expand(obs.shape[0], -1).to(torch.float64), roll,
+                              self.direction)
+        return ((target - torch.as_tensor(c.DEFAULT_JOINT_POS)) / c.ACTION_SCALE).to(
+            torch.float32)
+
+
 STANDUP_RANGES: dict[str, tuple[float, float]] = {
     "fold_s": (0.1, 0.6),  # legs folded (the lying pose) before rising
     "rise_s": (0.3, 1.5),  # from the folded pose to the default pose
     "level_rad": (0.3, 0.9),  # |roll| below which the robot counts as on its belly
-    "hip_lower": (-0.8, 0.8),  # righting: the legs on the lower side (+ = outward)
-    "thigh_lower": (-0.5, 2.5),
-    "calf_lower": (-2.7, -0.9),
-    "hip_upper": (-0.8, 0.8),  # righting: the legs on the upper side
-    "thigh_upper": (-0.5, 2.5),
-    "calf_upper": (-2.7, -0.9),
+    **ROLL_RANGES,  # righting: rolling on until on the belly
 }
-# After 20 CMA-ES generations (popsize 12) on the time spent standing, from lying on the
-# belly, a side and the back (2 each): stands in 4 of 6 held-out starts (not from the back).
-BACK_RAD = 2.4  # |roll| above this is lying on the back
-STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, 0.1503, 1.0, 0.3261, 0.3845, 0.8875, 0.3151)
+STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, *ROLL_DEFAULT_PARAMS)
 
 
 class StandupSkill(Skill):
     """Stand up from lying: on the belly, fold the legs and rise into the default pose; on a
-    side or the back, first right the body (the legs of the lower and of the upper side take
-    the righting poses, mirrored by the side that is down). Feedback from the measured roll
-    switches between the two, so a robot knocked back over starts again."""
+    side or the back, roll on (``roll_targets``) until on the belly. Feedback from the measured
+    roll switches between the two, so a robot knocked back over starts again."""
 
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "rise": ((), 0.0),  # seconds spent rising while level
-        "down": ((), 1.0),  # sign of the roll when last seen on a side
+        "direction": ((), 0.0),  # of the righting roll
     }
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.to(torch.float64)
         n = obs.shape[0]
-        p = decode_params(STANDUP_RANGES, self.params01.expand(n, -1))
-        roll = torch.atan2(-obs[:, 1], -obs[:, 2])
+        params = self.params01.expand(n, -1).to(torch.float64)
+        p = decode_params(STANDUP_RANGES, params)
+        roll = roll_angle(obs)
         level = roll.abs() < p["level_rad"]
         self.rise = torch.where(level, self.rise + c.POLICY_DT_S, torch.zeros_like(self.rise))
         lie = torch.as_tensor(c.LIE_JOINT_POS).expand(n, -1)
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         s = smoothstep(((self.rise - p["fold_s"]) / p["rise_s"]).clamp(0.0, 1.0))[:, None]
         stand = lie + (default - lie) * s
-        # Which side is down, kept while on the back (where the roll's sign flips with noise).
-        on_side = roll.abs() < BACK_RAD
-        self.down = torch.where(on_side, torch.where(roll >= 0, 1.0, -1.0), self.down)
-        side = torch.tensor(c.LEG_SIDE, dtype=obs.dtype)
-        lower = (side * self.down[:, None]) < 0  # roll > 0 puts the right side down
-        right = []
-        for leg in range(4):
-            hip = torch.where(lower[:, leg], p["hip_lower"], p["hip_upper"]) * side[leg]
-            thigh = torch.where(lower[:, leg], p["thigh_lower"], p["thigh_upper"])
-            calf = torch.where(lower[:, leg], p["calf_lower"], p["calf_upper"])
-            right.append(torch.stack([hip, thigh, calf], dim=-1))
-        righting = torch.stack(right, dim=1).reshape(n, 12)
+        self.direction = _roll_direction(self.direction, roll)
+        righting = roll_targets(params[:, 3:], roll, self.direction)
         target = torch.where(level[:, None], stand, righting)
         return ((target - default) / c.ACTION_SCALE).to(torch.float32)

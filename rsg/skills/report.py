@@ -11,6 +11,8 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
   over the commanded distance, mean over episodes;
 * ``airborne_s`` (jumps): longest time with no foot on the ground, mean over episodes;
   ``landed_upright``: episodes that end upright;
+* ``full_turns`` (roll): episodes in which the trunk turns at least once all the way round its
+  long axis;
 * ``reached_stand`` (stand-up): episodes in which the trunk reaches ``STAND_HEIGHT_M``,
   upright;
 * ``return``: the mean episode return of the task's full reward.
@@ -28,6 +30,7 @@ from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
 from rsg.skills.rollout import act, skill_sim
 from sim.constants import POLICY_DT_S
+from sim.state import roll_pitch
 from sim.tasks import get_task
 from sim.terrain import get_env_class
 
@@ -58,6 +61,8 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
     if skill.meta.family == "jump":
         figures["airborne_s"] = float(np.mean([e["airborne_s"] for e in per_episode]))
         figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
+    if skill.meta.family == "roll":
+        figures["full_turns"] = int(sum(abs(e["roll_rad"]) >= 2 * np.pi for e in per_episode))
     if skill.meta.family == "standup":
         figures["reached_stand"] = int(sum(e["stood"] for e in per_episode))
     return figures
@@ -70,6 +75,7 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
     start = st.base_pos[0].copy()
     total, fell, stood, velocity = 0.0, False, False, np.zeros(3)
     flight, airborne, steps = 0.0, 0.0, 0
+    roll = prev_roll = start_roll = float(roll_pitch(st.projected_gravity)[0, 0])
     for step in range(sim.config.max_steps):
         _, reward, terminated, truncated, _ = act(skill, sim)
         total += float(reward[0])
@@ -78,6 +84,9 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
             steps += 1
         flight = 0.0 if st.foot_contact[0].any() else flight + POLICY_DT_S
         airborne = max(airborne, flight)
+        now = float(roll_pitch(st.projected_gravity)[0, 0])
+        roll += (now - prev_roll + np.pi) % (2 * np.pi) - np.pi  # unwrapped
+        prev_roll = now
         stood |= bool(st.base_height[0] > STAND_HEIGHT_M and st.projected_gravity[0, 2] < -0.9)
         if terminated[0] or truncated[0]:
             fell = bool(terminated[0])
@@ -88,7 +97,7 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
     return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
             "distance_ratio": along / commanded if commanded > 0 else 0.0,
             "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8),
-            "stood": stood}
+            "stood": stood, "roll_rad": roll - start_roll}
 
 
 def _evaluate_in_worker(root: str, skill_id: str, episodes: int, pushes: bool) -> dict:
