@@ -71,7 +71,7 @@ def _library(args: argparse.Namespace) -> int:
         return 2
     try:
         return _library_action(args)
-    except (LibraryError, KeyError) as err:
+    except (LibraryError, KeyError, ValueError) as err:
         print(f"rsg: {err}", file=sys.stderr)
         return 2
 
@@ -81,6 +81,7 @@ def _library_action(args: argparse.Namespace) -> int:
 
     if args.action == "build":
         from rsg.skills.collect import BuildConfig, build_library
+        from sim.tasks import TASKS, get_task
         from sim.terrain import get_env_class
 
         config = BuildConfig.quick() if args.quick else BuildConfig(workers=args.workers)
@@ -89,10 +90,12 @@ def _library_action(args: argparse.Namespace) -> int:
             only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
                     ("Forward Walking", "Grassland")]
         if args.rebuild:
-            classes = {get_env_class(name).name for name in args.rebuild}
+            tasks = {t.lower() for t in TASKS}
+            names = {get_task(n).name if n.strip().lower() in tasks else get_env_class(n).name
+                     for n in args.rebuild}
             stale = SkillLibrary(args.path)
             stale.remove([r.meta.id for r in stale.manifest.skills
-                          if r.meta.env_class in classes])
+                          if {r.meta.env_class, r.meta.task} & names])
         library = build_library(str(args.path), config, only=only)
         print(f"{len(library)} skills in {args.path}")
         return 0
@@ -155,8 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=int, default=2, help="build, report: processes")
-    library.add_argument("--rebuild", action="append", default=[], metavar="ENV_CLASS",
-                         help="build: drop this class's skills first (repeatable)")
+    library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
+                         help="build: drop the skills of this env class or task first "
+                              "(repeatable)")
     library.add_argument("--json", action="store_true")
     library.add_argument("--episodes", type=int, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append", help="report: only these skill ids")

@@ -13,8 +13,14 @@ from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, ka
 from rsg.graph.data import GraphContexts, SkillInfo
 from rsg.graph.evaluation import metrics, score_matrix
 from rsg.graph.inference import SimilarityRanker, Thresholds
-from rsg.graph.model import EmbeddingConfig, GraphEmbedding
-from rsg.graph.scoring import all_pairs_score, contrastive_loss, project, triple_score
+from rsg.graph.model import EmbeddingConfig, GraphEmbedding, orthonormal
+from rsg.graph.scoring import (
+    all_pairs_score,
+    contrastive_loss,
+    project,
+    transh_constraints,
+    triple_score,
+)
 from rsg.graph.store import SkillGraph
 from rsg.graph.trained import TrainedGraph
 from rsg.graph.training import TrainConfig
@@ -68,6 +74,18 @@ def test_the_transh_score_by_hand():
     np.testing.assert_allclose(pairs[2, 4], triple_score(heads[2:3], tails[4:5], w6, d6)[0],
                                rtol=1e-5)
     assert torch.allclose(project(heads, w6) @ w6, torch.zeros(4), atol=1e-6)
+    # Two normals remove two directions: (1, 2, 3) keeps only its z.
+    w2 = torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    torch.testing.assert_close(project(torch.tensor([[1.0, 2.0, 3.0]]), w2),
+                               torch.tensor([[0.0, 0.0, 3.0]]))
+    # h = (1, 1, 0), t = (0, 0, 1), d = (0, 0, 0.5): ||(0, 0, 0.5) - (0, 0, 1)|| = 0.5
+    assert triple_score(torch.tensor([[1.0, 1.0, 0.0]]), torch.tensor([[0.0, 0.0, 1.0]]), w2,
+                        torch.tensor([0.0, 0.0, 0.5])).item() == pytest.approx(math.exp(-1.5))
+    rows = orthonormal(torch.tensor([[2.0, 0.0, 0.0], [1.0, 1.0, 0.0]]))
+    torch.testing.assert_close(rows, w2)  # Gram-Schmidt: same span, first row kept in line
+    # TransH's constraint with two normals: d = (1, 0, 1) lies half along the normals.
+    aux = transh_constraints(torch.zeros(1, 3), w2[None], torch.tensor([[1.0, 0.0, 1.0]]))
+    assert aux["orthogonal"].item() == pytest.approx(0.5 - 1e-6)
 
 
 def test_the_loss_terms_by_hand():
@@ -112,7 +130,9 @@ def test_each_triple_kind_is_drawn_as_specified():
 
 def test_training_separates_the_skills_and_keeps_the_normals_unit(trained):
     graph, held = trained
-    assert torch.allclose(graph.model.normals.norm(dim=-1), torch.ones(2), atol=1e-6)
+    w = graph.model.normals  # [2 relations, K, D], orthonormal rows per relation
+    eye = torch.eye(w.shape[1]).expand(2, -1, -1)
+    assert torch.allclose(w @ w.transpose(1, 2), eye, atol=1e-5)
     s, truth = score_matrix(graph.ranker(), held)
     m = metrics(s, truth, [k.group for k in held.skills])
     assert m["top1"] >= 0.95 and m["self_median"] > 0.8 and m["other_median"] < 0.1

@@ -112,7 +112,7 @@ def evaluate(args: argparse.Namespace) -> int:
         return 0
     print(f"{'method':8s} {'top1':>6s} {'top5':>6s} {'group_top1':>10s} {'self_median':>11s} "
           f"{'other_median':>12s}")
-    for name in ("rsg", "transe", "sbm"):
+    for name in ("rsg", "transh_1", "transe", "sbm"):
         m = result[name]
         print(f"{name:8s} {m['top1']:6.3f} {m['top5']:6.3f} {m['group_top1']:10.3f} "
               f"{m['self_median']:11.3f} {m['other_median']:12.3f}")

@@ -1,4 +1,5 @@
-"""``rsg eval graph``: RSG (TransH), TransE and SBM on the held-out contexts of every skill.
+"""``rsg eval graph``: RSG, its one-normal TransH form, TransE and SBM on the held-out
+contexts of every skill.
 
 A held-out pair is an environment instance and a task instance of the same skill (20 % of
 each skill's contexts, never trained on). Figures per method: exact top-1 and top-5 accuracy
@@ -50,26 +51,28 @@ def metrics(scores: np.ndarray, truth: np.ndarray, groups: list[tuple[str, str]]
 
 def evaluate_graph(contexts: GraphContexts, config: TrainConfig = TrainConfig(),
                    out: Path | None = None, seed: int = 0, progress: bool = True) -> dict:
-    """Train RSG and TransE on 80 % of the contexts, fit SBM on the same, measure all three
-    on the rest; with ``out``, write the box plots and t-SNE maps there."""
+    """Train RSG, its one-normal TransH form and TransE on 80 % of the contexts, fit SBM on
+    the same, measure all four on the rest; with ``out``, write the box plots and t-SNE maps
+    there."""
     train, held = contexts.split(0.2, seed)
-    rsg = TrainedGraph.train(train, config, progress)
-    transe = TrainedGraph.train(train, replace(config, embedding=replace(config.embedding,
-                                                                          transh=False)),
-                                progress)
-    rankers: dict[str, Ranker] = {"rsg": rsg.ranker(), "transe": transe.ranker(),
-                                  "sbm": SimilarityRanker(train)}
+    variants = {"rsg": config.embedding,
+                "transh_1": replace(config.embedding, normals=1),
+                "transe": replace(config.embedding, transh=False)}
+    graphs = {name: TrainedGraph.train(train, replace(config, embedding=embedding), progress)
+              for name, embedding in variants.items()}
+    rankers: dict[str, Ranker] = {name: g.ranker() for name, g in graphs.items()}
+    rankers["sbm"] = SimilarityRanker(train)
     groups = [s.group for s in contexts.skills]
     result = {name: metrics(*score_matrix(r, held), groups) for name, r in rankers.items()}
-    result["rsg"]["train_seconds"] = rsg.train_seconds
-    result["transe"]["train_seconds"] = transe.train_seconds
+    for name, graph in graphs.items():
+        result[name]["train_seconds"] = graph.train_seconds
     result["held_out_pairs"] = int(held.env.shape[0] * held.env.shape[1])
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         ids = [s.id for s in contexts.skills]
         box_skill = BOX_SKILL if BOX_SKILL in ids else ids[0]
         plot_score_boxes(rankers, held, box_skill, out / "score_boxes.png")
-        plot_tsne(rsg, held, out / "tsne.png", seed)
+        plot_tsne(graphs["rsg"], held, out / "tsne.png", seed)
     return result
 
 

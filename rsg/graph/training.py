@@ -42,6 +42,7 @@ class TrainConfig:
     delta_floor_env: float = 0.0  # least delta between env classes
     delta_floor_task: float = 0.0  # least delta between task groups
     constraint_weight: float = 0.01
+    positive_weight: float = 1.0  # of eq. (7)'s positive term
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -88,6 +89,7 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
                        model.score(e_pos, TASK_TO_SKILL, s_e),
                        model.score(t_pos, ENV_TO_SKILL, s_t)])
     terms = contrastive_loss(s_pos, s_neg, s_soft, delta)
+    terms["positive"] = config.positive_weight * terms["positive"]
     entities = torch.cat([model.skills, e_pos, t_pos])
     aux = transh_constraints(entities, orthonormal(model.normals), model.translations)
     return {**terms, **{k: config.constraint_weight * v for k, v in aux.items()}}
