@@ -83,20 +83,16 @@ class GraphContexts:
         return _flatten(self.env, label)
 
     def task_arrays(self) -> ContextArrays:
-        """Task contexts flattened, labelled by their skill's task and task group."""
+        """Task contexts flattened, labelled by their skill's task."""
         tasks = sorted({s.task for s in self.skills})
         label = np.array([tasks.index(s.task) for s in self.skills])
-        groups = sorted({s.group[0] for s in self.skills})
-        group = np.array([groups.index(s.group[0]) for s in self.skills])
-        return _flatten(self.task, label, group)
+        return _flatten(self.task, label)
 
 
-def _flatten(values: np.ndarray, skill_label: np.ndarray,
-             skill_group: np.ndarray | None = None) -> ContextArrays:
+def _flatten(values: np.ndarray, skill_label: np.ndarray) -> ContextArrays:
     k, m = values.shape[:2]
     skill = np.repeat(np.arange(k), m)
-    return ContextArrays(values.reshape(k * m, *values.shape[2:]), skill, skill_label[skill],
-                         None if skill_group is None else skill_group[skill])
+    return ContextArrays(values.reshape(k * m, *values.shape[2:]), skill, skill_label[skill])
 
 
 def named_task_profile(contexts: GraphContexts, task: str) -> np.ndarray:

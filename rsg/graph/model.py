@@ -24,10 +24,12 @@ class EmbeddingConfig:
     the directions each relation's projection removes (1: TransH; see ``rsg.graph.scoring``)."""
 
     dim: int = 48
-    env_hidden: tuple[int, ...] = (64, 64)
+    env_hidden: tuple[int, ...] = (128, 128)
     task_hidden: tuple[int, ...] = (256, 128)
     transh: bool = True
-    normals: int = 1
+    # 16 normals: group top-1 0.90 on held-out pairs of the 332-skill library, against 0.64
+    # with one (TransH proper) and 0.87 for SBM; 24 normals did no better.
+    normals: int = 16
     lam: float = LAMBDA
 
     def to_dict(self) -> dict:

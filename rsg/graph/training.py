@@ -32,17 +32,17 @@ class TrainConfig:
     """Optimisation settings (the embedding's sizes are ``embedding``)."""
 
     embedding: EmbeddingConfig = field(default_factory=EmbeddingConfig)
-    # Chosen on a partial library (51 skills of Indoor Floor and Ice Surface, held-out
-    # pairs): 4000 steps reached group top-1 0.93, self median 0.89; 8000 steps 0.96, 0.91.
+    # Chosen on held-out pairs of the 332-skill library (3000 steps, 16 normals): lr 1e-2
+    # over 3e-3 and delta_scale_env 15 over 3 (group top-1 0.54 -> 0.64 with one normal);
+    # positive_weight trades self score for accuracy (1: group top-1 0.90, self median
+    # 0.73; 5: 0.87, 0.86; 20: 0.79, 0.90); 8000 steps over 3000 (+0.015 group top-1).
     steps: int = 8000
     batch: int = 512  # facts per relation per step
-    lr: float = 3e-3
-    delta_scale_env: float = 3.0  # delta = min(1, scale * kappa / kappa_max)
+    lr: float = 1e-2
+    delta_scale_env: float = 15.0  # delta = min(1, scale * kappa / kappa_max)
     delta_scale_task: float = 1.0
-    delta_floor_env: float = 0.0  # least delta between env classes
-    delta_floor_task: float = 0.0  # least delta between task groups
     constraint_weight: float = 0.01
-    positive_weight: float = 1.0  # of eq. (7)'s positive term
+    positive_weight: float = 5.0  # of eq. (7)'s positive term
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -71,9 +71,9 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
               ) -> dict[str, torch.Tensor]:
     """The loss terms of one minibatch (half of it the ``focus`` skill's facts if given)."""
     be = sample_triples(data.env_arrays, config.batch, rng, config.delta_scale_env, True,
-                        env_max, focus, config.delta_floor_env)
+                        env_max, focus)
     bt = sample_triples(data.task_arrays, config.batch, rng, config.delta_scale_task, False,
-                        focus=focus, delta_floor=config.delta_floor_task)
+                        focus=focus)
     e_pos, e_soft, e_other = (model.encode_env(data.env[torch.as_tensor(i)])
                               for i in (be.pos, be.soft, be.other))
     t_pos, t_soft, t_other = (model.encode_task(data.task[torch.as_tensor(i)])

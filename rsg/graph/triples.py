@@ -5,8 +5,7 @@ Per positive fact (c, r, s) of a minibatch:
 * positive: the fact itself, ``(e, r_es, s)`` or ``(t, r_ts, s)``;
 * soft: the head replaced by a context of another class (another environment class for
   r_es, another task for r_ts), ``(c_new, r, s)``, with margin ``delta = min(1, scale *
-  kappa(c_o, c_new) / kappa_max)`` (eqs. 5-6; kappa_max is 1 for environments, 22 for tasks),
-  at least ``delta_floor`` between groups (env classes; task groups);
+  kappa(c_o, c_new) / kappa_max)`` (eqs. 5-6; kappa_max is 1 for environments, 22 for tasks);
 * negative, the four wrong-form triples: ``(e, r_es, e')``, ``(t, r_ts, t')``,
   ``(e, r_ts, s)``, ``(t, r_es, s)`` with e', t' random contexts.
 """
@@ -30,11 +29,6 @@ class ContextArrays:
     values: np.ndarray  # [M, ...] raw contexts
     skill: np.ndarray  # [M] skill index
     label: np.ndarray  # [M] class index (env class or task) of the skill
-    group: np.ndarray | None = None  # [M] what a context can tell apart (task group); label
-
-    @cached_property
-    def groups(self) -> np.ndarray:
-        return self.label if self.group is None else self.group
 
     def __len__(self) -> int:
         return len(self.skill)
@@ -71,13 +65,9 @@ class TripleBatch:
 
 def sample_triples(contexts: ContextArrays, batch: int, rng: np.random.Generator,
                    delta_scale: float, env: bool, env_max: np.ndarray | None = None,
-                   focus: int | None = None, delta_floor: float = 0.0) -> TripleBatch:
+                   focus: int | None = None) -> TripleBatch:
     """One minibatch of ``batch`` facts of a relation and their soft and negative partners;
-    with ``focus`` (a skill index) half the facts are that skill's (growth).
-
-    ``delta_floor`` is the least margin of a soft head from another group: eq. (6) compares
-    directions only, so it puts Forward Walking, its fast and slow variants and Gallop at
-    kappa 0, and without a floor nothing tells their skills apart."""
+    with ``focus`` (a skill index) half the facts are that skill's (growth)."""
     pos = rng.integers(0, len(contexts), size=batch)
     if focus is not None:
         own = np.flatnonzero(contexts.skill == focus)
@@ -88,8 +78,6 @@ def sample_triples(contexts: ContextArrays, batch: int, rng: np.random.Generator
         kappa = kappa_env(contexts.values[pos], contexts.values[soft], env_max)
     else:
         kappa = kappa_task(contexts.values[pos], contexts.values[soft]) / KAPPA_TASK_MAX
-    delta = np.minimum(1.0, delta_scale * kappa)
-    apart = contexts.groups[pos] != contexts.groups[soft]
-    delta[apart] = np.maximum(delta[apart], delta_floor)
-    return TripleBatch(pos=pos, skill=contexts.skill[pos], soft=soft, delta=delta,
+    return TripleBatch(pos=pos, skill=contexts.skill[pos], soft=soft,
+                       delta=np.minimum(1.0, delta_scale * kappa),
                        other=rng.integers(0, len(contexts), size=batch))
