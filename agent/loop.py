@@ -259,6 +259,10 @@ class Agent:
                 run.perceived(worker.latest(), worker.answers)
                 if x >= course.length_m - GOAL_MARGIN_M or run.advance(t, x):
                     break
+                if abs(y) > course.width_m / 2:  # off the side: it falls, with no ground
+                    run.log.append({"t_s": round(t, 2), "event": "off_course", "x_m": round(x, 2),
+                                    "y_m": round(y, 2)})
+                    break
                 here = course.segments[segment].env_class
                 self._watch_falls(run, env, t, x, here)
                 if run.active is None or (run.active.mode != "recover"
@@ -362,19 +366,20 @@ class Agent:
 
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
                       intent: TaskIntent) -> None:
-        """Steer a forward-walking skill back to the course's heading and centre line."""
-        command = getattr(policy, "command", None)
-        if command is None:
-            return
-        base = self._base_commands.setdefault(id(policy), command.clone())
-        if abs(intent.command[2]) > 1e-6 or base[0] <= 0.0:
-            command.copy_(base)
-            return
+        """Steer forward-walking skills (a composite's parts too) back to the course's heading
+        and centre line."""
         target = float(np.clip(-LATERAL_GAIN * y, -MAX_HEADING_RAD, MAX_HEADING_RAD))
         error = math.remainder(target - _yaw(env.data.qpos[3:7]), 2 * math.pi)
-        command.copy_(base)
-        command[2] = base[2] + float(np.clip(HEADING_GAIN * error, -MAX_YAW_CORRECTION,
-                                             MAX_YAW_CORRECTION))
+        correction = float(np.clip(HEADING_GAIN * error, -MAX_YAW_CORRECTION,
+                                   MAX_YAW_CORRECTION))
+        for part in getattr(policy, "skills", [policy]):
+            command = getattr(part, "command", None)
+            if command is None:
+                continue
+            base = self._base_commands.setdefault(id(part), command.clone())
+            command.copy_(base)
+            if abs(intent.command[2]) < 1e-6 and base[0] > 0.0:
+                command[2] = base[2] + correction
 
     def _act(self, active: _Active, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():

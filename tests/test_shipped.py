@@ -21,7 +21,7 @@ def test_the_shipped_library_is_complete_and_every_file_matches_its_checksum():
     assert 300 <= len(library) <= 340
     records = library.manifest.skills
     assert {r.meta.env_class for r in records} == set(ENV_CLASSES)
-    assert {r.meta.task for r in records} == set(TASKS) - {"Roll"}  # roll: not built yet
+    assert {r.meta.task for r in records} == set(TASKS)
     for skill_id in library.ids:
         arrays = library.arrays(skill_id)  # raises on a checksum mismatch
         assert arrays["env_contexts"].shape == (100, 3)
