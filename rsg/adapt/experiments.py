@@ -30,7 +30,7 @@ from rsg.plots import pyplot, save_figure
 from rsg.skills.library import SkillLibrary
 from sim.terrain import get_env_class
 
-CIRCLE_YAW_RATE = 1.5  # rad/s while jumping forward: a circle of about 0.5 m radius
+CIRCLE_YAW_RATE = 0.8  # rad/s while jumping forward (at 1.5 rad/s the spins outrank the jumps)
 SKETCH_SPEED_MPS = 0.4
 SKETCH_METRES_PER_PIXEL = 0.005
 COMPOSE_TOP_N = 3
