@@ -184,7 +184,8 @@ def test_ppo_from_scratch_has_the_tables_actor():
 
 
 def tiny_graph(root):
-    """A library of four default skills with synthetic contexts and a briefly trained graph."""
+    """A library of five default skills with synthetic contexts and a briefly trained graph
+    (a spin among them, so that yaw rates are normalised by a real range)."""
     from rsg.graph.data import GraphContexts, SkillInfo
     from rsg.graph.trained import TrainedGraph
     from rsg.graph.training import TrainConfig
@@ -198,7 +199,8 @@ def tiny_graph(root):
     infos, env, task = [], [], []
     for name, env_class in [("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
                             ("Forward Walking", "Indoor Floor"),
-                            ("Forward Walking", "Marble Slope Uphill")]:
+                            ("Forward Walking", "Marble Slope Uphill"),
+                            ("Spin Counter-clockwise", "Indoor Floor")]:
         skill = make_skill(name, env_class)
         vx, vy, vz, _, _, wz = get_task(name).command
         e = [[p.friction, p.flatness, p.slope_rad] for p in
@@ -301,6 +303,6 @@ def test_a_composed_skill_joins_the_graph_and_is_found_first_for_its_query(tmp_p
     reloaded = load_graph(tmp_path)  # saved with the library
     own_task = TaskQuery.from_array(library.arrays(info.id)["task_contexts"].mean(0))
     top = reloaded.infer(env, own_task, k=1).ranked[0]
-    # found first; this 4-skill graph trained for 300 steps scores it about 0.86 (the
+    # found first; this 5-skill graph trained for 300 steps scores it about 0.86 (the
     # issue's 0.9 is measured on the shipped graph)
     assert top.skill == "walk_blend--new" and top.score >= 0.8
