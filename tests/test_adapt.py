@@ -303,6 +303,6 @@ def test_a_composed_skill_joins_the_graph_and_is_found_first_for_its_query(tmp_p
     reloaded = load_graph(tmp_path)  # saved with the library
     own_task = TaskQuery.from_array(library.arrays(info.id)["task_contexts"].mean(0))
     top = reloaded.infer(env, own_task, k=1).ranked[0]
-    # found first; this 5-skill graph trained for 300 steps scores it about 0.86 (the
-    # issue's 0.9 is measured on the shipped graph)
+    # found first (a 5-skill graph trained for 300 steps: the 0.9 is measured on
+    # the shipped graph)
     assert top.skill == "walk_blend--new" and top.score >= 0.8
