@@ -1,12 +1,13 @@
-"""Phase-based motion skills: jumps (joint-space keyframes) and stand-up (righting, rising).
+"""Motion skills: jumps (joint-space keyframes), roll and stand-up (poses by the measured roll).
 
-A motion is a cycle of keyframes, each a pose of the front and the rear legs (hip, thigh,
+A jump is a cycle of keyframes, each a pose of the front and the rear legs (hip, thigh,
 calf; left and right mirrored in the hip) reached by smooth interpolation over the
 keyframe's duration; a pose past what the soft PD can reach is how a keyframe asks for full
 torque. A jump cycles: stand, crouch, push (the legs extend towards the push pose, leaning
 for a directed jump), tuck in the air, then ease back into the default pose until the next
-crouch. Parameters in [0, 1]
-map onto ``JUMP_RANGES``.
+crouch. The roll is state feedback instead: joint targets blended from a pose per quarter
+turn by the measured roll (``roll_targets``); stand-up rolls on until level, then rises.
+Parameters in [0, 1] map onto ``JUMP_RANGES``, ``ROLL_RANGES`` and ``STANDUP_RANGES``.
 """
 
 from __future__ import annotations
