@@ -24,7 +24,7 @@ class EmbeddingConfig:
     the directions each relation's projection removes (1: TransH; see ``rsg.graph.scoring``)."""
 
     dim: int = 48
-    env_hidden: tuple[int, ...] = (128, 128)
+    env_hidden: tuple[int, ...] = (128, 128, 128)
     task_hidden: tuple[int, ...] = (256, 128)
     transh: bool = True
     # 16 normals: group top-1 0.90 on held-out pairs of the 332-skill library, against 0.64
