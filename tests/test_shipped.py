@@ -49,7 +49,9 @@ def test_a_changed_file_is_refused(tmp_path):
 def test_the_shipped_graph_answers_a_query():
     graph = load_graph(DEFAULT_LIBRARY)
     assert len(graph.contexts.skills) == len(SkillLibrary(DEFAULT_LIBRARY))
-    env = EnvQuery(**ENV_CLASSES["Ice Surface"].midpoint().model_dump())
+    # Ice's own friction (its midpoint, 0.055, is also Grass and Pebble's friction at its
+    # lowest roughness: the two classes overlap there)
+    env = EnvQuery(env_class="Ice Surface", friction=0.03, flatness=0.0, slope_rad=0.0)
     task = TaskQuery.from_array(named_task_profile(graph.contexts, "Sidestep Left"))
     result = graph.infer(env, task, k=5)
     assert result.ranked[0].env_class == "Ice Surface"
