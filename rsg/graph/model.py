@@ -8,7 +8,6 @@ import itertools
 from dataclasses import asdict, dataclass
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from rsg.contexts import ENV_FEATURES, PROFILE_POINTS, TASK_FEATURES
@@ -27,8 +26,8 @@ class EmbeddingConfig:
     env_hidden: tuple[int, ...] = (128, 128, 128)
     task_hidden: tuple[int, ...] = (256, 128)
     transh: bool = True
-    # 16 normals: group top-1 0.90 on held-out pairs of the 332-skill library, against 0.64
-    # with one (TransH proper) and 0.87 for SBM; 24 normals did no better.
+    # 16 normals: group top-1 0.901 on held-out pairs of the shipped library, against 0.642
+    # with one (TransH proper) and 0.869 for SBM; 24 normals did no better.
     normals: int = 16
     lam: float = LAMBDA
 
@@ -47,9 +46,7 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 
 
 def orthonormal(w: torch.Tensor) -> torch.Tensor:
-    """[..., K, D] rows made orthonormal (Gram-Schmidt order; one row: normalised)."""
-    if w.shape[-2] == 1:
-        return F.normalize(w, dim=-1)
+    """[..., K, D] rows made orthonormal, in Gram-Schmidt order (one row: normalised)."""
     q, r = torch.linalg.qr(w.transpose(-1, -2))
     signs = torch.sign(torch.diagonal(r, dim1=-2, dim2=-1)).unsqueeze(-2)
     return (q * signs).transpose(-1, -2)
