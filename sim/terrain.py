@@ -46,7 +46,9 @@ class EnvClass:
     colors: tuple[tuple[int, int, int], tuple[int, int, int]]  # RGB base and accent
     pattern: Literal["planks", "ice", "bricks", "concrete", "marble", "grass", "pebbles",
                      "rocks", "sand"]
-    solref_timeconst_s: float = 0.02  # MuJoCo contact stiffness; larger is softer
+    # MuJoCo contact stiffness; larger is softer. Grass and sand 0.03: at 0.05 the feet sank
+    # 14 cm into the sand within 3 s and the robot fell through (0.04 sank them 5 cm as well).
+    solref_timeconst_s: float = 0.02
     feature_size_m: float = 0.3  # horizontal scale of the roughness
 
     def midpoint(self) -> EnvParams:
@@ -95,7 +97,7 @@ _CLASSES: tuple[EnvClass, ...] = (
     EnvClass("Uneven Terrains", (0.6, 1.2), (0.0, 12.75), (0.0, 0.0), "blocks",
              ((110, 85, 65), (60, 55, 50)), "rocks", feature_size_m=0.4),
     EnvClass("Grass and Sand", (0.3, 0.4), (0.25, 5.625), (0.0, 0.0), "noise",
-             ((215, 190, 130), (95, 140, 60)), "sand", solref_timeconst_s=0.05),
+             ((215, 190, 130), (95, 140, 60)), "sand", solref_timeconst_s=0.03),
 )
 
 ENV_CLASSES: dict[str, EnvClass] = {c.name: c for c in _CLASSES}

@@ -1,5 +1,7 @@
 """Skills: leg kinematics against MuJoCo, and the common skill interface."""
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -90,6 +92,22 @@ def test_standing_targets_are_near_the_default_pose():
     q = skill(obs)[0].double() * c.ACTION_SCALE + torch.as_tensor(c.DEFAULT_JOINT_POS)
     assert torch.isfinite(q).all()
     assert (q.reshape(4, 3)[:, 2] < -0.9).all()  # knees bent
+
+
+def test_stance_forces_share_the_weight_along_gravity():
+    from rsg.skills.gait import WEIGHT_N, stance_forces
+
+    slope = 0.3  # nose up on an incline: gravity has a backward component in the trunk frame
+    gravity = torch.tensor([[-math.sin(slope), 0.0, -math.cos(slope)]], dtype=torch.float64)
+    in_stance = torch.tensor([[True, False, False, True]])
+    forces = stance_forces(torch.tensor([1.0], dtype=torch.float64), in_stance, gravity)
+    half = WEIGHT_N / 2  # two legs carry the weight
+    torch.testing.assert_close(forces[0, 0], half * gravity[0])
+    torch.testing.assert_close(forces[0, 3], half * gravity[0])
+    assert forces[0, 1].abs().max() == 0 and forces[0, 2].abs().max() == 0
+    level = stance_forces(torch.tensor([0.5], dtype=torch.float64), in_stance.logical_not(),
+                          torch.tensor([[0.0, 0.0, -1.0]], dtype=torch.float64))
+    assert level[0, 1].tolist() == pytest.approx([0.0, 0.0, -0.5 * half])
 
 
 def test_residual_changes_nothing_until_trained():

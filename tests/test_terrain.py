@@ -88,7 +88,8 @@ def test_contacts_softer_on_sand_and_grass_than_floor():
         model = build_world(single_env_course(get_env_class(name).midpoint())).model
         ground = [g for g in range(model.ngeom) if model.geom_group[g] == TERRAIN_GROUP]
         timeconst[name] = float(model.geom_solref[ground[0], 0])
-    assert timeconst["Grass and Sand"] > timeconst["Grassland"] > timeconst["Indoor Floor"]
+    # sand as soft as grass: at 0.05 s the feet sank 14 cm into it and went through
+    assert timeconst["Grass and Sand"] == timeconst["Grassland"] > timeconst["Indoor Floor"]
     assert timeconst["Indoor Floor"] == pytest.approx(0.02)
 
 

@@ -2,7 +2,8 @@
 
 For each pair the skill's parameters are optimised with CMA-ES (``rsg.skills.tune``) on the
 task's reward over instances of the class, warm-started from the same task's skill on the
-anchor environment (Indoor Floor, built first), then its contexts are recorded:
+anchor environment (Indoor Floor, built first; where trots fail, from a walk), then its
+contexts are recorded:
 ``env_contexts`` [K, 3] instances (friction, flatness, slope) sampled from the class and
 ``task_contexts`` [K, 11, 7] eq.-(3) vectors of K rollouts on the anchor environment.
 
@@ -31,7 +32,7 @@ from rich.progress import Progress
 
 from rsg.contexts import PROFILE_STEPS, task_vector
 from rsg.skills.base import Skill, SkillMeta
-from rsg.skills.gait import DEFAULT_PARAMS, GaitSkill
+from rsg.skills.gait import DEFAULT_PARAMS, WALK_DOWN_PARAMS, WALK_UP_PARAMS, GaitSkill
 from rsg.skills.library import SkillLibrary
 from rsg.skills.motion import (
     JUMP_DEFAULT_PARAMS,
@@ -53,6 +54,12 @@ SLIPPERY = ("Ice Surface", "Grass and Pebble")  # friction at most 0.1
 # Others trot. Gallop too: tuned for 2 m/s on Indoor Floor, the bound reached 1.25 m/s and fell
 # in 2 of 6 held-out episodes, a fast trot (4 Hz) 1.96 m/s with no fall.
 GAIT_OF_TASK = {"Pace": "pace", "Crawl": "walk"}
+# Where the anchor's trot does not carry over, every gait skill walks (three feet down at any
+# time), warm-started from the walk for its direction rather than from its anchor: no trot
+# tuned on the task reward climbed a step, and on Marble Slope Uphill Forward Walking's
+# anchor travelled 0.16 of its command, the up walk 1.02 (4 instances x 2, no fall).
+WALK_CLASSES = {"UpStairs": WALK_UP_PARAMS, "Marble Slope Uphill": WALK_UP_PARAMS,
+                "DownStairs": WALK_DOWN_PARAMS}
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
 
 
@@ -93,10 +100,24 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
     if task.kind == "standup":
         return StandupSkill(SkillMeta(**meta, family="standup", kind="standup",
                                       params=list(params or STANDUP_DEFAULT_PARAMS)))
-    gait = GAIT_OF_TASK.get(task.name, "trot")
     vx, vy, _, _, _, wz = task.command
+    if env_class in WALK_CLASSES:
+        gait, default = "walk", WALK_CLASSES[env_class]
+    else:
+        gait, default = GAIT_OF_TASK.get(task.name, "trot"), DEFAULT_PARAMS
     return GaitSkill(SkillMeta(**meta, family="locomotion", kind=gait,
-                               params=list(params or DEFAULT_PARAMS)), (vx, vy, wz))
+                               params=list(params or default)), (vx, vy, wz))
+
+
+def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[float] | None:
+    """The parameters a skill's tuning starts from: its task's anchor skill, or the walk of
+    ``WALK_CLASSES``; None for an anchor skill (tuned from the family's defaults)."""
+    if env_class == ANCHOR_ENV:
+        return None
+    if env_class in WALK_CLASSES and make_skill(task_name, env_class).meta.family == "locomotion":
+        return list(WALK_CLASSES[env_class])
+    anchor_id = skill_id(task_name, ANCHOR_ENV)
+    return library.record(anchor_id).meta.params if anchor_id in library.ids else None
 
 
 @dataclass(frozen=True)
@@ -208,9 +229,7 @@ def build_library(root: str, config: BuildConfig = BuildConfig(),
         for stage in (anchors, others):
             futures = {}
             for task, env in stage:
-                anchor_id = skill_id(task, ANCHOR_ENV)
-                start = (library.record(anchor_id).meta.params
-                         if env != ANCHOR_ENV and anchor_id in library.ids else None)
+                start = warm_start(task, env, library)
                 job_seed = (seed + zlib.crc32(skill_id(task, env).encode())) % 2**31
                 futures[pool.submit(build_skill, task, env, start, config, job_seed)] = task
             for future in as_completed(futures):

@@ -21,8 +21,11 @@ Feet are placed in the trunk frame and turned into joint targets by ``leg_angles
 
 The PD loop is soft (Kp 28): a stance leg holding its share of the weight ``W`` sags by
 ``tau / Kp``, several centimetres. Stance targets therefore carry the load feedforward
-``dq = J^T (0, 0, -load_comp W) / Kp`` (statics: the joint torques that push the foot down
-with ``W``, with J the foot Jacobian), ``W = m g / (legs in stance)``. And a moving joint is
+``dq = J^T (load_comp W g_s) / Kp`` (statics: the joint torques that push the foot against
+gravity with ``W``, with J the foot Jacobian), ``W = m g / (legs in stance)`` and ``g_s``
+the projected gravity low-passed over about 0.4 s: on a slope the feet must push downhill as
+well as down, and the low-pass keeps a pitching trunk from feeding its own pitch (on stairs,
+an unfiltered ``g`` tips the robot onto its hind legs). And a moving joint is
 held back by the PD's damping and the joint's own, ``(Kd + b) qd``: targets lead by
 ``lead (Kd + b) qd* / Kp``, qd* the planned joint velocity. Last, a virtual stiffness
 sends ``q + stiffness (q* - q)`` (q measured) for a stiffer PD than the actuators have.
@@ -74,15 +77,37 @@ PARAM_NAMES = tuple(PARAM_RANGES)
 # warm start of every gait skill.
 DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864, 0.892,
                   0.5557, 0.5087, 0.7152, 0.5959, 0.0, 0.0008, 0.0915)
+# Four-beat walks for climbing and descending (stairs, steep marble), found by CMA-ES (16 per
+# generation, about 50 generations from DEFAULT_PARAMS with a taller body and higher swing) on
+# the distance walked in 10 s over floor-then-stairs worlds of 8-13 cm steps, a fall costing
+# 1-2 m: the up walk climbs 14-17 steps of 8 cm in 10 s (6 of 6, no fall), the down walk
+# descends 16-24 of 8-10 cm (no fall). The warm starts of gait skills on those classes.
+WALK_UP_PARAMS = (0.309, 0.306, 0.0036, 0.3172, 0.1607, 0.9392, 0.0517, 0.0097, 0.5474,
+                  0.5656, 0.577, 0.6381, 0.873, 0.1808, 0.0242, 0.1738)
+WALK_DOWN_PARAMS = (0.4635, 0.5704, 0.2574, 0.6126, 0.0099, 0.996, 0.0456, 0.1662, 0.2121,
+                    0.2364, 0.3865, 0.7247, 0.7356, 0.0117, 0.0268, 0.3824)
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
+SLOPE_FILTER = 0.05  # weight of a new gravity reading in the slope's low-pass (about 0.4 s)
 MAX_PLANNED = torch.tensor([2.5, 2.5, 6.0], dtype=torch.float64)  # m/s, m/s, rad/s
 
 
 def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
     """[N, P] parameters in [0, 1] -> {name: [N]} in physical units."""
     return decode_params(PARAM_RANGES, params01)
+
+
+def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
+                  gravity: torch.Tensor) -> torch.Tensor:
+    """Force [N, 4, 3] (trunk frame, N) each stance foot pushes the ground with: its share of
+    the weight along gravity, ``load_comp m g / (legs in stance) g_body``; 0 in swing.
+
+    load_comp [N], in_stance [N, 4] bool, gravity [N, 3] the unit gravity in the trunk frame.
+    """
+    n_stance = in_stance.sum(-1, keepdim=True).clamp(min=1)
+    share = load_comp[:, None] * WEIGHT_N / n_stance * in_stance
+    return share[..., None] * gravity[:, None, :]
 
 
 class GaitSkill(Skill):
@@ -92,6 +117,7 @@ class GaitSkill(Skill):
         "phase": ((), 0.0),  # gait clock in [0, 1)
         "velocity": ((3,), 0.0),  # low-passed (vx, vy, wz)
         "last_q": ((4, 3), float("nan")),  # last planned joint angles (none yet)
+        "slope_gravity": ((3,), float("nan")),  # low-passed projected gravity (none yet)
     }
 
     def __init__(self, meta: SkillMeta, command: tuple[float, float, float], **kwargs):
@@ -111,6 +137,9 @@ class GaitSkill(Skill):
         cmd = self.command.expand(n, -1)
         measured = torch.cat([lin_vel, ang_vel[:, 2:3]], dim=1)
         self.velocity = self.velocity + VELOCITY_FILTER * (measured - self.velocity)
+        self.slope_gravity = torch.where(
+            torch.isnan(self.slope_gravity), gravity,
+            self.slope_gravity + SLOPE_FILTER * (gravity - self.slope_gravity))
         gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
         planned = torch.maximum(torch.minimum(cmd + gains * (cmd - self.velocity), MAX_PLANNED),
                                 -MAX_PLANNED)
@@ -148,9 +177,7 @@ class GaitSkill(Skill):
         q = leg_angles(feet)
         planned_qd = torch.nan_to_num((q - self.last_q) / c.POLICY_DT_S)  # 0 at the start
         self.last_q = q
-        n_stance = in_stance.sum(-1, keepdim=True).clamp(min=1)
-        push = torch.zeros(n, 4, 3, dtype=obs.dtype)
-        push[..., 2] = -p["load_comp"][:, None] * WEIGHT_N / n_stance * in_stance
+        push = stance_forces(p["load_comp"], in_stance, self.slope_gravity)
         torque = (foot_jacobians(q).transpose(-1, -2) @ push[..., None])[..., 0]
         damping = (c.KD + c.JOINT_DAMPING) * planned_qd * p["lead"][:, None, None]
         q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
