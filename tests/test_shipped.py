@@ -58,3 +58,13 @@ def test_the_shipped_graph_answers_a_query():
     assert result.ranked[0].task.startswith("Sidestep Left")
     scores = [r.score for r in result.ranked]
     assert scores == sorted(scores, reverse=True) and np.isfinite(scores).all()
+
+
+@pytest.mark.parametrize("env_class", ["UpStairs", "DownStairs"])
+def test_the_shipped_stair_walks_take_five_steps_of_10_cm(env_class):
+    from rsg.skills.report import stair_steps
+
+    skill = SkillLibrary(DEFAULT_LIBRARY).load(
+        f"forward_walking--{env_class.lower()}")
+    steps = [stair_steps(skill, seed) for seed in range(3)]
+    assert sum(s >= 5 for s in steps) >= 2, steps

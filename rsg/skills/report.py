@@ -15,6 +15,9 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
   long axis;
 * ``reached_stand`` (stand-up): episodes in which the trunk reaches ``STAND_HEIGHT_M``,
   upright;
+* ``steps_10cm`` (forward gait skills of the stair classes): steps of 10 cm climbed (or
+  descended) in an episode that starts on floor 1 m before a staircase of slope
+  ``STAIR_TEST_SLOPE_RAD``, mean over episodes; ``stairs_5_steps``: episodes with at least 5;
 * ``return``: the mean episode return of the task's full reward.
 """
 
@@ -28,14 +31,17 @@ from rich.progress import track
 
 from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
-from rsg.skills.rollout import act, skill_sim
+from rsg.skills.rollout import act, course_sim, skill_sim
 from sim.constants import POLICY_DT_S
+from sim.course import Course, Segment
 from sim.state import roll_pitch
 from sim.tasks import get_task
-from sim.terrain import get_env_class
+from sim.terrain import ANCHOR_ENV, FLATNESS_M_PER_UNIT, get_env_class
 
 SETTLE_STEPS = 50
 STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
+STAIR_TEST_STEP_M = 0.10
+STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
 
 
 def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
@@ -58,6 +64,11 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
         if abs(cmd[2]) > 0:
             errors.append(abs(velocity[2] - cmd[2]) / abs(cmd[2]))
         figures["tracking_error"] = float(max(errors))
+    if (skill.meta.family == "locomotion" and skill.meta.env_class in STAIR_TEST_SLOPE_RAD
+            and cmd[0] > 0 and cmd[1] == 0 and cmd[2] == 0):
+        steps = [stair_steps(skill, k) for k in range(episodes)]
+        figures["steps_10cm"] = float(np.mean(steps))
+        figures["stairs_5_steps"] = int(sum(s >= 5 for s in steps))
     if skill.meta.family == "jump":
         figures["airborne_s"] = float(np.mean([e["airborne_s"] for e in per_episode]))
         figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
@@ -98,6 +109,24 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
             "distance_ratio": along / commanded if commanded > 0 else 0.0,
             "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8),
             "stood": stood, "roll_rad": roll - start_roll}
+
+
+def stair_steps(skill: Skill, seed: int) -> float:
+    """Steps of ``STAIR_TEST_STEP_M`` the skill climbs (or descends) in one 10 s episode from
+    floor 1 m before a staircase of its class (until the end or a fall)."""
+    env_class = skill.meta.env_class
+    course = Course(name="stair test", width_m=8.0, spawn_x_m=2.0, segments=[
+        Segment(env_class=ANCHOR_ENV, length_m=3.0),
+        Segment(env_class=env_class, length_m=10.0, flatness=STAIR_TEST_STEP_M
+                / FLATNESS_M_PER_UNIT["stairs"], slope_rad=STAIR_TEST_SLOPE_RAD[env_class])])
+    sim = course_sim(course, get_task(skill.meta.task), 1, seed)
+    skill.reset(1)
+    z0 = float(sim.state.base_pos[0, 2])
+    for _ in range(sim.config.max_steps):
+        _, _, terminated, truncated, _ = act(skill, sim)
+        if terminated[0] or truncated[0]:
+            break
+    return abs(float(sim.state.base_pos[0, 2]) - z0) / STAIR_TEST_STEP_M
 
 
 def _evaluate_in_worker(root: str, skill_id: str, episodes: int, pushes: bool) -> dict:

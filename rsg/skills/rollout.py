@@ -8,20 +8,25 @@ import torch
 
 from rsg.skills.base import Skill
 from sim.core import QuadrupedSim, SimConfig
-from sim.course import single_env_course
+from sim.course import Course, single_env_course
 from sim.tasks import Task, get_task
 from sim.terrain import EnvParams
 from sim.world import build_world
 
 
-def task_sim(params: EnvParams, task: Task, n: int, seed: int, pushes: bool = False
-             ) -> QuadrupedSim:
-    """``n`` robots doing ``task`` on instance ``params`` (terrain and robots seeded with
-    ``seed``), reset."""
-    world = build_world(single_env_course(params), seed=seed)
-    sim = QuadrupedSim(world, task, n, SimConfig(pushes=pushes))
+def course_sim(course: Course, task: Task, n: int, seed: int, pushes: bool = False
+               ) -> QuadrupedSim:
+    """``n`` robots doing ``task`` on ``course`` (terrain and robots seeded with ``seed``),
+    reset."""
+    sim = QuadrupedSim(build_world(course, seed=seed), task, n, SimConfig(pushes=pushes))
     sim.reset(np.arange(n), np.random.default_rng(seed))
     return sim
+
+
+def task_sim(params: EnvParams, task: Task, n: int, seed: int, pushes: bool = False
+             ) -> QuadrupedSim:
+    """``course_sim`` on a one-instance world of ``params``."""
+    return course_sim(single_env_course(params), task, n, seed, pushes)
 
 
 def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool = False,
