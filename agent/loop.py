@@ -11,7 +11,8 @@ mode: execute the top skill, compose the top skills with BO (cached per query), 
 ``blend_steps``. A walking skill that makes no progress for ``stall_s`` is swapped for the
 next one in the ranking. A fall (trunk contact, flipped, or the trunk below
 ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Locomotion skills hold
-the course heading (their yaw command corrected towards the centre line). Decisions go to
+the course heading (while the intent goes straight, their yaw command is the heading
+controller's, towards the centre line). Decisions go to
 ``decisions.jsonl``; the chase camera, with the active skill, mode and score drawn on it, to
 ``run.mp4``.
 """
@@ -367,7 +368,8 @@ class Agent:
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
                       intent: TaskIntent) -> None:
         """Steer forward-walking skills (a composite's parts too) back to the course's heading
-        and centre line."""
+        and centre line: while the intent goes straight, their yaw command is the heading
+        controller's (a Forward Right skill inferred for a straight walk walks straight)."""
         target = float(np.clip(-LATERAL_GAIN * y, -MAX_HEADING_RAD, MAX_HEADING_RAD))
         error = math.remainder(target - _yaw(env.data.qpos[3:7]), 2 * math.pi)
         correction = float(np.clip(HEADING_GAIN * error, -MAX_YAW_CORRECTION,
@@ -379,7 +381,7 @@ class Agent:
             base = self._base_commands.setdefault(id(part), command.clone())
             command.copy_(base)
             if abs(intent.command[2]) < 1e-6 and base[0] > 0.0:
-                command[2] = base[2] + correction
+                command[2] = correction  # the agent steers: a skill's own turn is dropped
 
     def _act(self, active: _Active, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
