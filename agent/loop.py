@@ -6,7 +6,8 @@ is sent to the perception thread at ``perception_hz`` and whenever the robot ent
 segment (while it is level: a tipped camera sees the sky); the last answer is the
 environment query, a change of class believed once two answers in a row agree. When the
 query's class or the active intent changes the graph is asked, and its top score picks the
-mode: execute the top skill, compose the top skills with BO (cached per query), fine-tune
+mode: execute the top skill, compose the top skills with BO (started from the scores'
+weights and from each skill alone; cached per query), fine-tune
 (only when allowed; otherwise composition). A new skill is blended in over
 ``blend_steps``. A walking skill that makes no progress for ``stall_s`` is swapped for the
 next one in the ranking. A fall (trunk contact, flipped, or the trunk below
@@ -33,7 +34,7 @@ from agent.perception_worker import PerceptionWorker
 from agent.profiles import intent_profile
 from perception.models import TerrainModel
 from rsg.adapt.compose import ComposeConfig, compose
-from rsg.adapt.composite import CompositePolicy, score_x
+from rsg.adapt.composite import CompositePolicy, score_x, vertex_x
 from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery
 from rsg.graph.inference import Inference, Thresholds
@@ -214,7 +215,8 @@ class Agent:
             policy = CompositePolicy(parts, scores)
             objective = target_objective(policy, [env.instance()], profile.array(),
                                          self.config.compose_episode_s)
-            result = compose(objective, score_x(scores), "bo",
+            starts = np.vstack([score_x(scores), vertex_x(len(parts))])
+            result = compose(objective, starts, "bo",
                              ComposeConfig(evaluations=self.config.compose_evaluations))
             policy.set_params(result.best_x)
             self._composed[key] = policy

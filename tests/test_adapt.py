@@ -100,6 +100,21 @@ def test_both_searches_climb_a_known_objective(method, budget):
     assert np.all(np.diff(result.best_so_far) >= 0)
 
 
+@pytest.mark.parametrize("method", ["bo", "cmaes"])
+def test_every_start_is_evaluated_first_and_a_better_one_is_kept(method):
+    from rsg.adapt.composite import vertex_x
+
+    starts = np.vstack([np.full(15, 0.5), vertex_x(3)])  # the scores' start, each skill alone
+
+    def objective(xs):  # the second skill alone is what works
+        return -np.sum((xs - starts[2]) ** 2, axis=1)
+
+    result = compose(objective, starts, method, ComposeConfig(evaluations=6))
+    assert result.returns[:4] == pytest.approx(list(objective(starts)))
+    assert result.returns[2] == 0.0 and result.best_return == 0.0
+    np.testing.assert_array_equal(result.best_x, starts[2])
+
+
 def test_the_target_objective_scores_candidates_deterministically():
     from rsg.adapt.target import target_objective
     from rsg.skills.collect import make_skill

@@ -57,12 +57,18 @@ def gaussian_process():
                                     normalize_y=True)
 
 
+def _starts(x0: np.ndarray, objective: Objective) -> tuple[list[np.ndarray], list[float]]:
+    """The start [P] or starts [S, P], evaluated in one call."""
+    starts = np.atleast_2d(np.asarray(x0, dtype=np.float64))
+    return list(starts), [float(y) for y in objective(starts)]
+
+
 def bayesian_optimisation(objective: Objective, x0: np.ndarray,
                           config: ComposeConfig = ComposeConfig()) -> ComposeResult:
-    """BO from ``x0`` (evaluated first) for ``config.evaluations`` evaluations in [0, 1]^P."""
+    """BO from ``x0`` (a start [P] or starts [S, P], evaluated first) for
+    ``config.evaluations`` evaluations in [0, 1]^P."""
     rng = np.random.default_rng(config.seed)
-    xs = [np.asarray(x0, dtype=np.float64)]
-    ys = [float(objective(xs[0][None])[0])]
+    xs, ys = _starts(x0, objective)
     gp = gaussian_process()
     while len(ys) < config.evaluations:
         gp.fit(np.array(xs), np.array(ys))
@@ -81,13 +87,14 @@ def bayesian_optimisation(objective: Objective, x0: np.ndarray,
 
 def cmaes(objective: Objective, x0: np.ndarray, config: ComposeConfig = ComposeConfig()
           ) -> ComposeResult:
-    """CMA-ES (``cma``) from ``x0`` within the same evaluation budget; a generation is
-    evaluated in one call (one batched episode)."""
-    start = float(objective(np.asarray(x0)[None])[0])
-    popsize = 4 + int(3 * np.log(len(x0)))
-    es = cma.CMAEvolutionStrategy(np.asarray(x0, dtype=np.float64), config.cmaes_sigma0, {
+    """CMA-ES (``cma``) from the best of ``x0``'s starts within the same evaluation budget; a
+    generation is evaluated in one call (one batched episode)."""
+    starts, ys = _starts(x0, objective)
+    k = int(np.argmax(ys))
+    best_x, best_y = starts[k], ys[k]
+    popsize = 4 + int(3 * np.log(len(best_x)))
+    es = cma.CMAEvolutionStrategy(best_x, config.cmaes_sigma0, {
         "popsize": popsize, "bounds": [0.0, 1.0], "seed": config.seed + 1, "verbose": -9})
-    best_x, best_y, ys = np.asarray(x0, dtype=np.float64), start, [start]
     while len(ys) < config.evaluations:
         xs = np.array(es.ask())[: config.evaluations - len(ys)]
         returns = objective(xs)

@@ -127,3 +127,9 @@ def uniform_x(n_skills: int) -> np.ndarray:
 def score_x(scores: Sequence[float]) -> np.ndarray:
     """The start with weights proportional to the inference scores and no bias."""
     return encode([max(s, 1e-6) for s in scores])
+
+
+def vertex_x(n_skills: int) -> np.ndarray:
+    """[n, n + 12] starts with one skill alone each (weight near 1 within the logit range),
+    no bias: averaging gaits that step out of phase can be worse than any one of them."""
+    return np.stack([encode(np.eye(n_skills)[i]) for i in range(n_skills)])
