@@ -1,10 +1,10 @@
-# Two entry points: `make demo` (the main job) and `make test`. Both create .venv when missing.
+# Two entry points: `make parkour` (the main job) and `make test`. All create .venv when missing.
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test bench lint
+.PHONY: parkour demo test bench lint
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,6 +13,9 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/pip install -q torch==2.13.0
 	$(VENV)/bin/pip install -q -e '.[dev]'
 	touch $@
+
+parkour: $(STAMP)
+	$(VENV)/bin/rsg parkour --out out/parkour
 
 demo: $(STAMP)
 	$(VENV)/bin/rsg demo --out out/demo
