@@ -80,8 +80,9 @@ DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864,
 # Four-beat walks for climbing and descending (stairs, steep marble), found by CMA-ES (16 per
 # generation, about 50 generations from DEFAULT_PARAMS with a taller body and higher swing) on
 # the distance walked in 10 s over floor-then-stairs worlds of 8-13 cm steps, a fall costing
-# 1-2 m: the up walk climbs 14-17 steps of 8 cm in 10 s (6 of 6, no fall), the down walk
-# descends 16-24 of 8-10 cm (no fall). The warm starts of gait skills on those classes.
+# 1-2 m. As rounded here (the climb is sensitive to the fourth decimal), the up walk climbs
+# 8-17 steps of 8 cm in 10 s in 5 of 6 seeds, and the down walk descends 15-18 of 10 cm in
+# 9 of 10. The warm starts of gait skills on those classes.
 WALK_UP_PARAMS = (0.309, 0.306, 0.0036, 0.3172, 0.1607, 0.9392, 0.0517, 0.0097, 0.5474,
                   0.5656, 0.577, 0.6381, 0.873, 0.1808, 0.0242, 0.1738)
 WALK_DOWN_PARAMS = (0.4635, 0.5704, 0.2574, 0.6126, 0.0099, 0.996, 0.0456, 0.1662, 0.2121,
