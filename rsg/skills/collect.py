@@ -114,7 +114,7 @@ def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[fl
     ``WALK_CLASSES``; None for an anchor skill (tuned from the family's defaults)."""
     if env_class == ANCHOR_ENV:
         return None
-    if env_class in WALK_CLASSES and make_skill(task_name, env_class).meta.family == "locomotion":
+    if env_class in WALK_CLASSES and get_task(task_name).kind == "locomotion":
         return list(WALK_CLASSES[env_class])
     anchor_id = skill_id(task_name, ANCHOR_ENV)
     return library.record(anchor_id).meta.params if anchor_id in library.ids else None
