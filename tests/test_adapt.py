@@ -1,6 +1,8 @@
 """Composition: the composite policy's maths (appendix B) against hand values, the target
 command from a profile, and BO / CMA-ES on objectives whose optimum is known."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -233,7 +235,8 @@ def tiny_graph(root):
 
 
 def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
-    from rsg.adapt.experiments import bench_jfc, bench_slope
+    from rsg.adapt.experiments import bench_jfc, bench_sketch, bench_slope
+    from rsg.adapt.ppo import PPOConfig
 
     graph, library = tiny_graph(tmp_path / "lib")
     circle = bench_jfc(graph, library, tmp_path, seeds=1, evaluations=3, episode_s=0.4,
@@ -244,6 +247,14 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
     row = slope["slopes"][0]
     assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))
     assert sum(row["weights"]) == pytest.approx(1.0) and (tmp_path / "slope.png").is_file()
+    tiny_ppo = PPOConfig(num_envs=4, steps_per_env=8, num_mini_batches=2, episode_s=0.2,
+                         critic_hidden=(16,), scratch_hidden=(16,))
+    sketch = bench_sketch(graph, library, tmp_path, seeds=2, scratch_steps=64,
+                          finetune_steps=32, config=tiny_ppo)
+    assert sketch["seeds"] == 2 and len(sketch["finetune_steps_to_scratch_return"]) == 2
+    assert [len(c[0]) for c in sketch["curves"]["scratch"]] == [2, 2]  # 64 steps of 32
+    assert json.loads((tmp_path / "sketch.json").read_text())["seeds"] == 2
+    assert (tmp_path / "sketch.png").is_file()
 
 
 def test_the_critic_starts_from_a_given_value_net():

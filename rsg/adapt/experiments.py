@@ -174,8 +174,10 @@ def _tilt_spread(policy: CompositePolicy, env: EnvQuery, episode_s: float, seed:
 def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int = 5,
                  scratch_steps: int = 2_000_000, finetune_steps: int = 200_000,
                  config: PPOConfig = PPOConfig()) -> dict:
-    """Experiment 3 (module docstring)."""
+    """Experiment 3 (module docstring). Slow (about 20 min of one core per seed), so the
+    figures so far are written to ``<out>/sketch.json`` and the plot after every seed."""
     from agent.profiles import SHIPPED_SKETCH, load_sketch, sketch_profile
+    from sim.files import write_json
 
     env = EnvQuery(**get_env_class("Indoor Floor").midpoint().model_dump())
     task = sketch_profile(load_sketch(SHIPPED_SKETCH, SKETCH_METRES_PER_PIXEL),
@@ -188,13 +190,30 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                                        ("scratch", scratch_steps, None)):
             run = replace(config, seed=seed,
                           iterations=max(1, steps // config.steps_per_iteration))
-            curve = train_ppo(env.instance(), task.array(), run, composite, progress=False)
+            curve = train_ppo(env.instance(), task.array(), run, composite,
+                              label=f"seed {seed + 1}/{seeds} {name}")
             curves[name].append((curve.steps, curve.mean_return))
-    scratch_final = float(np.nanmean([c[1][-1] for c in curves["scratch"]]))
+        figures = {"inferred": _ranked(result), "mode": result.mode, "seeds": seed + 1,
+                   **_sketch_figures(curves, scratch_steps)}
+        write_json(out / "sketch.json", figures)
+        _plot_sketch(curves, out / "sketch.png")
+    return figures
+
+
+def _sketch_figures(curves: dict[str, list], scratch_steps: int) -> dict:
+    """The final return of PPO from scratch (mean over seeds) and, per fine-tuning seed, the
+    env steps at which its curve first reached it (None if it never did)."""
+    scratch_final = float(np.nanmean([returns[-1] for _, returns in curves["scratch"]]))
     reached = []
     for steps, returns in curves["finetune"]:
         hit = np.flatnonzero(np.nan_to_num(returns, nan=-np.inf) >= scratch_final)
         reached.append(int(steps[hit[0]]) if len(hit) else None)
+    return {"scratch_return": scratch_final, "finetune_steps_to_scratch_return": reached,
+            "scratch_budget_steps": scratch_steps,
+            "curves": {k: [(s, r) for s, r in v] for k, v in curves.items()}}
+
+
+def _plot_sketch(curves: dict[str, list], path: Path) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for name, runs in curves.items():
@@ -207,8 +226,4 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     ax.set_ylabel("mean episode return (R_target)")
     ax.set_title("hand-drawn S trajectory")
     ax.legend()
-    save_figure(fig, out / "sketch.png")
-    return {"inferred": _ranked(result), "mode": result.mode, "seeds": seeds,
-            "scratch_return": scratch_final, "finetune_steps_to_scratch_return": reached,
-            "scratch_budget_steps": scratch_steps,
-            "curves": {k: [(s, r) for s, r in v] for k, v in curves.items()}}
+    save_figure(fig, path)

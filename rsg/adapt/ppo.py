@@ -157,10 +157,11 @@ class PPOResult:
 
 def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig(),
               composite: CompositePolicy | None = None, progress: bool = True,
-              critic_state: dict | None = None) -> PPOResult:
+              critic_state: dict | None = None, label: str = "PPO") -> PPOResult:
     """PPO on the target reward: fine-tuning ``composite`` or, without one, from scratch
     with an MLP actor (``scratch_hidden``); the critic starts from ``critic_state`` when
-    given (the top skill's value net, when it has one); returns the learning curve."""
+    given (the top skill's value net, when it has one); returns the learning curve.
+    ``label`` names the run on the progress bar."""
     from rsl_rl.algorithms import PPO
     from rsl_rl.models import MLPModel
     from rsl_rl.storage import RolloutStorage
@@ -190,7 +191,7 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
     ppo.train_mode()
     result = PPOResult([], [], actor, critic)
     with Progress(disable=not progress) as bar:
-        job = bar.add_task("PPO", total=config.iterations)
+        job = bar.add_task(label, total=config.iterations)
         for it in range(config.iterations):
             with torch.inference_mode():
                 for _ in range(config.steps_per_env):
@@ -201,5 +202,5 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
             recent = venv.returns[-config.num_envs:]  # the last num_envs episodes completed
             result.steps.append((it + 1) * config.steps_per_iteration)
             result.mean_return.append(float(np.mean(recent)) if recent else float("nan"))
-            bar.update(job, advance=1, description=f"PPO (return {result.mean_return[-1]:.1f})")
+            bar.update(job, advance=1, description=f"{label} (return {result.mean_return[-1]:.1f})")
     return result
