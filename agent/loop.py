@@ -167,6 +167,22 @@ def _knock_over(env: QuadrupedEnv) -> None:
     mujoco.mj_forward(env.sim.models[0], env.data)
 
 
+def steered_command(base: torch.Tensor, intent_command: tuple[float, float, float],
+                    correction: float) -> torch.Tensor:
+    """A walking skill's command [..., 3] (vx, vy, yaw rate) under the agent's steering.
+
+    While the intent walks straight ahead (vx > 0, no turn), a skill that walks forward
+    keeps its own forward speed, takes the intent's sideways speed and the heading
+    controller's yaw rate ``correction`` (a Forward Right skill inferred for a straight walk
+    walks straight); otherwise the skill's own command is kept.
+    """
+    vx, vy, yaw_rate = intent_command
+    command = base.clone()
+    if vx > 0.0 and abs(yaw_rate) < 1e-6 and float(base[..., 0].min()) > 0.0:
+        command[..., 1], command[..., 2] = vy, correction
+    return command
+
+
 def _yaw(quat: np.ndarray) -> float:
     w, x, y, z = quat
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -369,9 +385,8 @@ class Agent:
 
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
                       intent: TaskIntent) -> None:
-        """Steer forward-walking skills (a composite's parts too) back to the course's heading
-        and centre line: while the intent goes straight, their yaw command is the heading
-        controller's (a Forward Right skill inferred for a straight walk walks straight)."""
+        """Steer walking skills (a composite's parts too) back to the course's heading and
+        centre line with ``steered_command``."""
         target = float(np.clip(-LATERAL_GAIN * y, -MAX_HEADING_RAD, MAX_HEADING_RAD))
         error = math.remainder(target - _yaw(env.data.qpos[3:7]), 2 * math.pi)
         correction = float(np.clip(HEADING_GAIN * error, -MAX_YAW_CORRECTION,
@@ -381,9 +396,7 @@ class Agent:
             if command is None:
                 continue
             base = self._base_commands.setdefault(id(part), command.clone())
-            command.copy_(base)
-            if abs(intent.command[2]) < 1e-6 and base[0] > 0.0:
-                command[2] = correction  # the agent steers: a skill's own turn is dropped
+            command.copy_(steered_command(base, intent.command, correction))
 
     def _act(self, active: _Active, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():

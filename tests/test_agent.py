@@ -5,10 +5,11 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from test_adapt import tiny_graph
 
 from agent.intents import parse_command
-from agent.loop import Agent, AgentConfig
+from agent.loop import Agent, AgentConfig, steered_command
 from perception.errors import ModelUnavailable
 from perception.fake import ScriptedTerrainModel
 from perception.offline import OfflineTerrainModel
@@ -80,3 +81,13 @@ def test_compose_mode_builds_and_caches_a_composite(small):
     assert summary["modes_used"] == ["compose"]
     assert summary["skills_used"][0].startswith("composite(")
     assert len(agent._composed) == 1 and np.isfinite(summary["distance_m"])
+
+
+def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
+    forward_right = torch.tensor([0.4, -0.3, 0.5], dtype=torch.float64)
+    straight, turning = (0.5, 0.0, 0.0), (0.5, 0.0, 0.8)
+    torch.testing.assert_close(steered_command(forward_right, straight, -0.2),
+                               torch.tensor([0.4, 0.0, -0.2], dtype=torch.float64))
+    for base, intent in ((forward_right, turning), (-forward_right, straight)):
+        torch.testing.assert_close(steered_command(base, intent, -0.2), base)
+    assert forward_right[1] == -0.3  # the skill's own command is not changed in place
