@@ -82,6 +82,7 @@ class _Active:
     name: str
     mode: str
     score: float
+    parts: tuple[str, ...] = ()  # the library skills acting (a composite's top k)
     previous: torch.nn.Module | None = None
     blend: int = 0
 
@@ -213,22 +214,22 @@ class Agent:
         raise ValueError("the library has no stand-up skill to recover with")
 
     def _choose(self, inference: Inference, env: EnvQuery, intent: TaskIntent, profile,
-                skip: set[str]) -> tuple[torch.nn.Module, str, str, float]:
-        """(policy, name, mode, score) for an inference, skipping stalled skills."""
+                skip: set[str]) -> _Active:
+        """The skill (or composite) to act for an inference, skipping stalled skills."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         top = ranked[0]
         mode = self.config.thresholds.mode(top.score)
         if mode == "finetune" and not self.config.allow_finetune:
             mode = "compose"  # fine-tuning is slow: compose instead unless allowed
         if mode == "execute" or len(ranked) == 1:
-            return self._skill(top.skill), top.skill, "execute", top.score
+            return _Active(self._skill(top.skill), top.skill, "execute", top.score, (top.skill,))
+        top_k = ranked[: self.config.k]
+        parts = tuple(r.skill for r in top_k)
         key = json.dumps([env.env_class, round(env.friction, 1), round(env.flatness),
-                          round(env.slope_rad, 2), intent.task, intent.command,
-                          [r.skill for r in ranked[: self.config.k]]])
+                          round(env.slope_rad, 2), intent.task, intent.command, parts])
         if key not in self._composed:
-            parts = [self.library.load(r.skill) for r in ranked[: self.config.k]]
-            scores = [r.score for r in ranked[: self.config.k]]
-            policy = CompositePolicy(parts, scores)
+            scores = [r.score for r in top_k]
+            policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
             objective = target_objective(policy, [env.instance()], profile.array(),
                                          self.config.compose_episode_s)
             starts = np.vstack([score_x(scores), vertex_x(len(parts))])
@@ -236,8 +237,8 @@ class Agent:
                              ComposeConfig(evaluations=self.config.compose_evaluations))
             policy.set_params(result.best_x)
             self._composed[key] = policy
-        name = "+".join(r.skill.split("--")[0] for r in ranked[: self.config.k])
-        return self._composed[key], f"composite({name})", mode, top.score
+        name = "+".join(sid.split("--")[0] for sid in parts)
+        return _Active(self._composed[key], f"composite({name})", mode, top.score, parts)
 
     def run(self, intents: list[TaskIntent], course: Course, seed: int = 0,
             out: Path | None = None, knock_at_s: float | None = None,
@@ -350,26 +351,26 @@ class Agent:
         profile = intent_profile(run.intent, self.graph.contexts)
         inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
                                      thresholds=cfg.thresholds)
-        policy, name, mode, score = self._choose(inference, run.env_query, run.intent,
-                                                 profile, run.skip)
+        chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)
         run.asked_for = run.key()
-        if run.active is None or name != run.active.name:
-            policy.reset(1)
-            run.active = _Active(policy, name, mode, score,
-                                 previous=run.active.policy if run.active else None,
-                                 blend=cfg.blend_steps if run.active else 0)
-            run.skills_used.append(name)
-            run.modes_used.append(mode)
+        if run.active is None or chosen.name != run.active.name:
+            chosen.policy.reset(1)
+            if run.active is not None:
+                chosen.previous, chosen.blend = run.active.policy, cfg.blend_steps
+            run.active = chosen
+            run.skills_used.append(chosen.name)
+            run.modes_used.append(chosen.mode)
             run.progress = [(t, x)]
         run.log.append({"t_s": round(t, 2), "event": "query", "x_m": round(x, 2),
                         "segment": here, "query": run.env_query.model_dump(mode="json"),
                         "intent": run.intent.task or run.intent.text,
                         "top3": [r.model_dump() for r in inference.ranked[:3]],
-                        "skill": name, "mode": mode})
+                        "skill": chosen.name, "parts": list(chosen.parts), "mode": chosen.mode})
 
     def _watch_stall(self, run: _Run, t: float, x: float) -> None:
-        """A library skill that moves less than ``stall_progress_m`` in ``stall_s`` while a
-        moving intent is active is skipped from then on (the next query takes the next)."""
+        """Skills that move less than ``stall_progress_m`` in ``stall_s`` while a moving
+        intent is active (a composite's parts with it) are skipped from then on: the next
+        query takes the next-ranked ones."""
         cfg = self.config
         run.progress.append((t, x))
         while run.progress and run.progress[0][0] < t - cfg.stall_s:
@@ -377,10 +378,10 @@ class Agent:
         moving = abs(run.intent.command[0]) + abs(run.intent.command[1]) > 0.05
         t0, x0 = run.progress[0]
         if (moving and run.active.mode != "recover" and t - t0 >= cfg.stall_s - 0.1
-                and abs(x - x0) < cfg.stall_progress_m and run.active.name in self.library.ids):
-            run.skip.add(run.active.name)
+                and abs(x - x0) < cfg.stall_progress_m):
+            run.skip.update(run.active.parts)
             run.log.append({"t_s": round(t, 2), "event": "stall", "skill": run.active.name,
-                            "x_m": round(x, 2)})
+                            "parts": list(run.active.parts), "x_m": round(x, 2)})
             run.asked_for = None
 
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,

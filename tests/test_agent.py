@@ -83,6 +83,25 @@ def test_compose_mode_builds_and_caches_a_composite(small):
     assert len(agent._composed) == 1 and np.isfinite(summary["distance_m"])
 
 
+def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_path):
+    graph, library, _ = small
+    config = AgentConfig(max_sim_s=2.5, video=False, pushes=False, compose_evaluations=2,
+                         compose_episode_s=0.3, stall_s=1.0, stall_progress_m=100.0,
+                         thresholds=Thresholds(execute=1.0, compose=0.0))
+    Agent(graph, library, OfflineTerrainModel(), config).run(
+        parse_command("walk forward").intents, COURSE, seed=1, out=tmp_path)
+    log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    stall = next(k for k, r in enumerate(log) if r.get("event") == "stall")
+    first = log[stall - 1]
+    assert first["event"] == "query" and first["mode"] == "compose"
+    assert log[stall]["skill"] == first["skill"] and log[stall]["parts"] == first["parts"]
+    assert len(first["parts"]) == 3  # stalled once the 1 s window (less 0.1 s) has passed
+    assert log[stall]["t_s"] == pytest.approx(0.9, abs=0.03)
+    after = log[stall + 1]  # five skills in the graph: the two not tried are composed
+    assert after["event"] == "query" and len(after["parts"]) == 2
+    assert not set(after["parts"]) & set(first["parts"])
+
+
 def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
     forward_right = torch.tensor([0.4, -0.3, 0.5], dtype=torch.float64)
     straight, turning = (0.5, 0.0, 0.0), (0.5, 0.0, 0.8)
