@@ -100,7 +100,7 @@ class _Run:
     intent_start_x: float = 0.0
     active: _Active | None = None
     asked_for: str | None = None
-    skip: set[str] = field(default_factory=set)  # skills that stalled during this intent
+    skip: set[str] = field(default_factory=set)  # skills that stalled (this intent, this terrain)
     progress: list[tuple[float, float]] = field(default_factory=list)  # (t, x) recent
     recovering_until: float = -1.0
     falls: int = 0
@@ -118,11 +118,14 @@ class _Run:
 
     def perceived(self, answer: EnvQuery | None, count: int) -> None:
         """Take a new perception answer; a change of class is believed only when two answers
-        in a row agree on it (one odd frame, e.g. of the course's edge, is ignored)."""
+        in a row agree on it (one odd frame, e.g. of the course's edge, is ignored). On new
+        terrain, skills that stalled on the last one get another chance."""
         if answer is None or count == self.answers_seen:
             return
         self.answers_seen = count
         confirmed = self.candidate is not None and self.candidate.env_class == answer.env_class
+        if confirmed:
+            self.skip = set()
         if answer.env_class == self.env_query.env_class or confirmed:
             self.env_query, self.candidate = answer, None
         else:
@@ -380,6 +383,7 @@ class Agent:
         if (moving and run.active.mode != "recover" and t - t0 >= cfg.stall_s - 0.1
                 and abs(x - x0) < cfg.stall_progress_m):
             run.skip.update(run.active.parts)
+            run.progress = [(t, x)]  # a full window for whatever comes next
             run.log.append({"t_s": round(t, 2), "event": "stall", "skill": run.active.name,
                             "parts": list(run.active.parts), "x_m": round(x, 2)})
             run.asked_for = None

@@ -110,3 +110,20 @@ def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
     for base, intent in ((forward_right, turning), (-forward_right, straight)):
         torch.testing.assert_close(steered_command(base, intent, -0.2), base)
     assert forward_right[1] == -0.3  # the skill's own command is not changed in place
+
+
+def test_new_terrain_seen_twice_gives_stalled_skills_another_chance():
+    from agent.loop import _Run
+    from rsg.contexts import EnvQuery
+
+    def seen(env_class: str, slope_rad: float = 0.0) -> EnvQuery:
+        return EnvQuery(env_class=env_class, friction=0.75, flatness=0.0, slope_rad=slope_rad)
+
+    run = _Run(parse_command("walk forward").intents, False, seen("Indoor Floor"))
+    run.skip = {"forward_walking--indoor_floor"}
+    run.perceived(seen("Ice Surface"), 1)  # one odd frame: not believed yet
+    assert run.env_query.env_class == "Indoor Floor" and run.skip
+    run.perceived(seen("Ice Surface"), 1)  # the same answer again is not a second look
+    assert run.env_query.env_class == "Indoor Floor" and run.skip
+    run.perceived(seen("Ice Surface"), 2)
+    assert run.env_query.env_class == "Ice Surface" and not run.skip
