@@ -3,19 +3,19 @@ monitor and recover (the design card), on a course, one robot, real MuJoCo physi
 
 Every control step (50 Hz) the robot acts with the active skill. The first-person camera
 is sent to the perception thread at ``perception_hz`` and whenever the robot enters a new
-segment (while it is level: a tipped camera sees the sky); the last answer is the
-environment query, a change of class believed once two answers in a row agree. When the
-query's class or the active intent changes the graph is asked, and its top score picks the
-mode: execute the top skill, compose the top skills with BO (started from the scores'
-weights and from each skill alone; cached per query), fine-tune
-(only when allowed; otherwise composition). A new skill is blended in over
-``blend_steps``. A walking skill that makes no progress for ``stall_s`` is swapped for the
-next one in the ranking. A fall (trunk contact, flipped, or the trunk below
-``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Locomotion skills hold
-the course heading (while the intent goes straight, their yaw command is the heading
-controller's, towards the centre line). Decisions go to
-``decisions.jsonl``; the chase camera, with the active skill, mode and score drawn on it, to
-``run.mp4``.
+segment (while it is level and faces along the course: a tipped camera sees the sky, a
+turned one the course's side or behind); the last answer is the environment query, a
+change of class believed once two answers in a row agree. When the query's class or the
+active intent changes the graph is asked, and its top score picks the mode: execute the
+top skill, compose the top skills with BO (started from the scores' weights and from each
+skill alone; cached per query), fine-tune (only when allowed; otherwise composition). A
+new skill is blended in over ``blend_steps``. Skills that make no progress for ``stall_s``
+(a composite's parts together) are skipped for the next in the ranking until the terrain
+changes. A fall (trunk contact, flipped, or the trunk below ``FALL_HEIGHT_M``) starts the
+stand-up skill, then the plan resumes. Walking skills hold the course heading (while the
+intent goes straight, their yaw command is the heading controller's, towards the centre
+line, and their sideways speed the intent's). Decisions go to ``decisions.jsonl``; the
+chase camera, with the active skill, mode and score drawn on it, to ``run.mp4``.
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ UPRIGHT_HEIGHT_M = 0.24
 GOAL_MARGIN_M = 0.5
 HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
 KNOCK_ROLL_RAD = 1.7  # knocked onto its side
+PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side or behind
 
 
 @dataclass(frozen=True)
@@ -273,10 +274,12 @@ class Agent:
             for step in range(round(cfg.max_sim_s / POLICY_DT_S)):
                 t, x, y = step * POLICY_DT_S, float(env.data.qpos[0]), float(env.data.qpos[1])
                 segment = int(env.world.terrain.segment_index(x))
-                level = env.sim.state.projected_gravity[0, 2] < -0.9  # not while tipped over
+                # the camera shows the course ahead only while level and facing along it
+                sees_ahead = (env.sim.state.projected_gravity[0, 2] < -0.9
+                              and abs(_yaw(env.data.qpos[3:7])) < PERCEIVE_MAX_YAW_RAD)
                 due = perceive_every is not None and (step % perceive_every == 0
                                                       or segment != last_segment)
-                if level and due:
+                if sees_ahead and due:
                     worker.submit([camera_frame(env)])
                 last_segment = segment
                 run.perceived(worker.latest(), worker.answers)
