@@ -371,7 +371,16 @@ class Agent:
                         "segment": here, "query": run.env_query.model_dump(mode="json"),
                         "intent": run.intent.task or run.intent.text,
                         "top3": [r.model_dump() for r in inference.ranked[:3]],
-                        "skill": chosen.name, "parts": list(chosen.parts), "mode": chosen.mode})
+                        "skill": chosen.name, "parts": list(chosen.parts), "mode": chosen.mode,
+                        **self._weights(chosen)})
+
+    @staticmethod
+    def _weights(active: _Active) -> dict:
+        """A composite's weights over its parts, for the log (nothing for a single skill)."""
+        if not isinstance(active.policy, CompositePolicy):
+            return {}
+        weights, _ = active.policy.weights_and_bias()
+        return {"weights": [round(float(w), 3) for w in weights.detach().reshape(-1)]}
 
     def _watch_stall(self, run: _Run, t: float, x: float) -> None:
         """Skills that move less than ``stall_progress_m`` in ``stall_s`` while a moving

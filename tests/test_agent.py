@@ -94,6 +94,7 @@ def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_pat
     stall = next(k for k, r in enumerate(log) if r.get("event") == "stall")
     first = log[stall - 1]
     assert first["event"] == "query" and first["mode"] == "compose"
+    assert len(first["weights"]) == 3 and sum(first["weights"]) == pytest.approx(1.0, abs=2e-3)
     assert log[stall]["skill"] == first["skill"] and log[stall]["parts"] == first["parts"]
     assert len(first["parts"]) == 3  # stalled once the 1 s window (less 0.1 s) has passed
     assert log[stall]["t_s"] == pytest.approx(0.9, abs=0.03)
