@@ -243,6 +243,8 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
                           ppo_iterations=1)
     assert circle["inferred"][0]["task"].startswith("Jump")  # a jump for a jumping profile
     assert len(circle["curves"]["score_init"]) == 3 and (tmp_path / "jfc.png").is_file()
+    finals = circle["final_per_seed"]  # one seed: its final return is the mean curve's end
+    assert finals["score_init"] == [pytest.approx(circle["bo_final_return"], abs=1e-4)]
     slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4)
     row = slope["slopes"][0]
     assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))

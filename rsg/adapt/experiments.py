@@ -82,6 +82,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     figures = {"inferred": _ranked(result), "mode": result.mode, "evaluations": evaluations,
                "seeds": seeds, "bo_final_return": float(final),
                "uniform_start_return": float(mean["uniform_init"][-1]),
+               "final_per_seed": {k: [round(c[-1], 4) for c in v] for k, v in curves.items()},
                "bo_evals_to_90pct": reach, "scratch_return": float(scratch.mean_return[-1]),
                "scratch_steps": scratch.steps[-1],
                "curves": {k: v.tolist() for k, v in mean.items()}}
