@@ -1,21 +1,22 @@
 """The agent loop: perceive -> query the skill graph -> execute / compose / fine-tune ->
 monitor and recover (the design card), on a course, one robot, real MuJoCo physics.
 
-Every control step (50 Hz) the robot acts with the active skill. The first-person camera
-is sent to the perception thread at ``perception_hz`` and whenever the robot enters a new
+Every control step (50 Hz) the robot acts with the active skill. The first-person camera is
+sent to the perception thread at ``perception_hz`` and whenever the robot enters a new
 segment (while it is level and faces along the course: a tipped camera sees the sky, a
-turned one the course's side or behind); the last answer is the environment query, a
-change of class believed once two answers in a row agree. When the query's class or the
-active intent changes the graph is asked, and its top score picks the mode: execute the
-top skill, compose the top skills with BO (started from the scores' weights and from each
-skill alone; cached per query), fine-tune (only when allowed; otherwise composition). A
-new skill is blended in over ``blend_steps``. Skills that make no progress for ``stall_s``
-(a composite's parts together) are skipped for the next in the ranking until the terrain
-changes. A fall (trunk contact, flipped, or the trunk below ``FALL_HEIGHT_M``) starts the
-stand-up skill, then the plan resumes. Walking skills hold the course heading (while the
-intent goes straight, their yaw command is the heading controller's, towards the centre
-line, and their sideways speed the intent's). Decisions go to ``decisions.jsonl``; the
-chase camera, with the active skill, mode and score drawn on it, to ``run.mp4``.
+turned one the course's side or behind); the last answer is the environment query, a change
+of class believed once two answers in a row agree. When the query's class or the active
+intent changes the graph is asked, and its top score picks the mode: execute the top skill,
+compose the top skills with BO (started from the scores' weights and from each skill alone;
+cached per query), fine-tune (only when allowed; otherwise composition). A new skill is
+blended in over ``blend_steps``. Skills that make no progress for ``stall_s`` (a composite's
+parts together) are skipped for the next in the ranking until the terrain changes. A fall
+(``is_down``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or the trunk below
+``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Walking skills hold the
+course heading (while the intent goes straight, their yaw command is the heading
+controller's, towards the centre line, and their sideways speed the intent's). Decisions go
+to ``decisions.jsonl``; the chase camera, with the active skill, mode and score drawn on it,
+to ``run.mp4``.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from sim.files import atomic_path, write_json
 from sim.video import VideoWriter, overlay
 
 FALL_HEIGHT_M = 0.12
+FALL_TILT_RAD = 1.05  # 60 deg; climbing stairs the trunk pitches up to about 40 deg
 UPRIGHT_HEIGHT_M = 0.24
 GOAL_MARGIN_M = 0.5
 HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
@@ -186,6 +188,15 @@ def steered_command(base: torch.Tensor, intent_command: tuple[float, float, floa
     if vx > 0.0 and abs(yaw_rate) < 1e-6 and float(base[..., 0].min()) > 0.0:
         command[..., 1], command[..., 2] = vy, correction
     return command
+
+
+def is_down(env: QuadrupedEnv) -> bool:
+    """Whether the robot has fallen: trunk contact or flipped (``sim.fallen``), the trunk
+    below ``FALL_HEIGHT_M``, or tilted beyond ``FALL_TILT_RAD`` (reared up on its hind
+    legs, a robot can balance there with no contact, and no walking skill gets it down)."""
+    state = env.sim.state
+    return (bool(env.sim.fallen()[0]) or state.base_height[0] < FALL_HEIGHT_M
+            or state.projected_gravity[0, 2] > -math.cos(FALL_TILT_RAD))
 
 
 def _yaw(quat: np.ndarray) -> float:
@@ -331,8 +342,7 @@ class Agent:
         """Start the stand-up skill on a fall; end the recovery once upright (or timed out)."""
         cfg = self.config
         state = env.sim.state
-        fallen = bool(env.sim.fallen()[0]) or state.base_height[0] < FALL_HEIGHT_M
-        if fallen and t >= run.recovering_until:
+        if is_down(env) and t >= run.recovering_until:
             run.falls += 1
             standup = self._standup(run.env_query.env_class)
             standup.reset(1)

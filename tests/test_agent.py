@@ -128,3 +128,28 @@ def test_new_terrain_seen_twice_gives_stalled_skills_another_chance():
     assert run.env_query.env_class == "Indoor Floor" and run.skip
     run.perceived(seen("Ice Surface"), 2)
     assert run.env_query.env_class == "Ice Surface" and not run.skip
+
+
+def test_a_robot_reared_up_on_its_hind_legs_counts_as_down():
+    import math
+
+    import mujoco
+
+    from agent.loop import FALL_TILT_RAD, is_down
+    from sim.core import SimConfig
+    from sim.env import QuadrupedEnv
+
+    env = QuadrupedEnv(config=SimConfig(pushes=False))
+    env.reset(seed=0, options={"course": COURSE})
+    env.step(np.zeros(12, dtype=np.float32))
+    assert not is_down(env)  # standing at the start
+    for pitch, down in ((FALL_TILT_RAD - 0.15, False), (FALL_TILT_RAD + 0.15, True)):
+        env.reset(seed=0, options={"course": COURSE})
+        env.data.qpos[3:7] = [math.cos(-pitch / 2), 0.0, math.sin(-pitch / 2), 0.0]  # nose up
+        env.data.qpos[2] = 0.45  # high enough that no part of the trunk touches the floor
+        env.data.qvel[:] = 0.0
+        mujoco.mj_forward(env.sim.models[0], env.data)
+        env.step(np.zeros(12, dtype=np.float32))
+        assert -env.sim.state.projected_gravity[0, 2] == pytest.approx(math.cos(pitch), abs=0.03)
+        assert is_down(env) == down
+    env.close()
