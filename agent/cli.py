@@ -30,8 +30,12 @@ def _agent(args: argparse.Namespace):
 
     terrain = make_terrain_model("offline" if args.llm == "offline" else "fused",
                                  GeminiConfig())
+    # offline answers come in milliseconds: scheduled, a seed gives one run; Gemini's take
+    # seconds, so they are used when they arrive
     config = AgentConfig(video=not args.no_video, pushes=not args.no_pushes,
-                         allow_finetune=args.allow_finetune)
+                         allow_finetune=args.allow_finetune,
+                         perception_latency_s=AgentConfig.perception_latency_s
+                         if args.llm == "offline" else None)
     return Agent(load_graph(args.path), SkillLibrary(args.path), terrain, config,
                  fallback=OfflineTerrainModel())
 

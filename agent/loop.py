@@ -5,18 +5,20 @@ Every control step (50 Hz) the robot acts with the active skill. The first-perso
 sent to the perception thread at ``perception_hz`` and whenever the robot enters a new
 segment (while it is level and faces along the course: a tipped camera sees the sky, a
 turned one the course's side or behind); the last answer is the environment query, a change
-of class believed once two answers in a row agree. When the query's class or the active
-intent changes the graph is asked, and its top score picks the mode: execute the top skill,
-compose the top skills with BO (started from the scores' weights and from each skill alone;
-cached per query), fine-tune (only when allowed; otherwise composition). A new skill is
-blended in over ``blend_steps``. Skills that make no progress for ``stall_s`` (a composite's
-parts together) are skipped for the next in the ranking until the terrain changes. A fall
-(``is_down``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or the trunk below
-``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Walking skills hold the
-course heading (while the intent goes straight, their yaw command is the heading
-controller's, towards the centre line, and their sideways speed the intent's). Decisions go
-to ``decisions.jsonl``; the chase camera, with the active skill, mode and score drawn on it,
-to ``run.mp4``.
+of class believed once two answers in a row agree. Each answer is used
+``perception_latency_s`` of simulated time after its frame (so a seed gives one run), or as
+soon as it is ready when that is None (for slow models). When the query's class or the
+active intent changes the graph is asked, and its top score picks the mode: execute the top
+skill, compose the top skills with BO (started from the scores' weights and from each skill
+alone; cached per query), fine-tune (only when allowed; otherwise composition). A new skill
+is blended in over ``blend_steps``. Skills that make no progress for ``stall_s`` (a
+composite's parts together) are skipped for the next in the ranking until the terrain
+changes. A fall (``is_down``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or the
+trunk below ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Walking
+skills hold the course heading (while the intent goes straight, their yaw command is the
+heading controller's, towards the centre line, and their sideways speed the intent's).
+Decisions go to ``decisions.jsonl``; the chase camera, with the active skill, mode and score
+drawn on it, to ``run.mp4``.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side 
 @dataclass(frozen=True)
 class AgentConfig:
     perception_hz: float = 2.0
+    perception_latency_s: float | None = 0.2  # None: answers used when ready (wall time)
     blend_steps: int = 10
     k: int = 3
     compose_evaluations: int = 12
@@ -269,7 +272,9 @@ class Agent:
         env = QuadrupedEnv(config=SimConfig(pushes=cfg.pushes, episode_length_s=cfg.max_sim_s
                                             + 10.0), width=width, height=height)
         env.reset(seed=seed, options={"course": course})
-        worker = PerceptionWorker(self.terrain, self.fallback)
+        latency = cfg.perception_latency_s
+        worker = PerceptionWorker(self.terrain, self.fallback, None if latency is None
+                                  else round(latency / POLICY_DT_S))
         video = VideoWriter(out / "run.mp4", cfg.video_fps) if out and cfg.video else None
         frame_every = max(1, round(1.0 / (cfg.video_fps * POLICY_DT_S)))
         perceive_every = (max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
@@ -291,9 +296,9 @@ class Agent:
                 due = perceive_every is not None and (step % perceive_every == 0
                                                       or segment != last_segment)
                 if sees_ahead and due:
-                    worker.submit([camera_frame(env)])
+                    worker.submit([camera_frame(env)], step)
                 last_segment = segment
-                run.perceived(worker.latest(), worker.answers)
+                run.perceived(worker.latest(step), worker.answers)
                 if x >= course.length_m - GOAL_MARGIN_M or run.advance(t, x):
                     break
                 if abs(y) > course.width_m / 2:  # off the side: it falls, with no ground

@@ -153,3 +153,35 @@ def test_a_robot_reared_up_on_its_hind_legs_counts_as_down():
         assert -env.sim.state.projected_gravity[0, 2] == pytest.approx(math.cos(pitch), abs=0.03)
         assert is_down(env) == down
     env.close()
+
+
+def test_scheduled_perception_hands_each_answer_over_after_its_latency():
+    from agent.perception_worker import PerceptionWorker
+
+    answers = ["[Indoor Floor, 0.75, 0, 0]", "[Ice Surface, 0.05, 0, 0]",
+               "[Grassland, 0.6, 2, 0]"]
+    worker = PerceptionWorker(ScriptedTerrainModel(answers), latency_steps=5)
+    try:
+        worker.submit([], step=0)
+        assert worker.wait_first().env_class == "Indoor Floor"  # the first frame at once
+        worker.submit([], step=10)
+        worker.submit([], step=12)  # scheduled: queued behind the first, not replacing it
+        seen = {step: worker.latest(step).env_class for step in (14, 15, 16, 17, 40)}
+    finally:
+        worker.close()
+    assert seen == {14: "Indoor Floor", 15: "Ice Surface", 16: "Ice Surface",
+                    17: "Grassland", 40: "Grassland"}
+    assert worker.answers == 3
+
+
+def test_a_seed_gives_one_run(small, tmp_path):
+    graph, library, _ = small
+    config = AgentConfig(max_sim_s=3.0, video=False, pushes=True, perception_hz=5.0)
+    runs = []
+    for k in range(2):
+        agent = Agent(graph, library, OfflineTerrainModel(), config)
+        summary = agent.run(parse_command("walk forward").intents, COURSE, seed=3,
+                            out=tmp_path / str(k))
+        runs.append((summary["distance_m"], summary["perception_answers"],
+                     (tmp_path / str(k) / "decisions.jsonl").read_text()))
+    assert runs[0] == runs[1] and runs[0][1] >= 10  # 5 Hz for 3 s, the first frame too
