@@ -13,8 +13,8 @@ skill, compose the top skills with BO (started from the scores' weights and from
 alone; cached per query), fine-tune (only when allowed; otherwise composition). A new skill
 is blended in over ``blend_steps``. Skills that make no progress for ``stall_s`` (a
 composite's parts together) are skipped for the next in the ranking until the terrain
-changes. A fall (``is_down``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or the
-trunk below ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Walking
+changes. A fall (``fall_cause``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or
+the trunk below ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Walking
 skills hold the course heading (while the intent goes straight, their yaw command is the
 heading controller's, towards the centre line, and their sideways speed the intent's).
 Decisions go to ``decisions.jsonl``; the chase camera, with the active skill, mode and score
@@ -193,13 +193,20 @@ def steered_command(base: torch.Tensor, intent_command: tuple[float, float, floa
     return command
 
 
-def is_down(env: QuadrupedEnv) -> bool:
-    """Whether the robot has fallen: trunk contact or flipped (``sim.fallen``), the trunk
-    below ``FALL_HEIGHT_M``, or tilted beyond ``FALL_TILT_RAD`` (reared up on its hind
-    legs, a robot can balance there with no contact, and no walking skill gets it down)."""
+def fall_cause(env: QuadrupedEnv) -> str | None:
+    """Why the robot counts as fallen, or None: ``"trunk_contact"`` or ``"flipped"``
+    (``sim.fallen``), ``"tilted"`` beyond ``FALL_TILT_RAD`` (reared up on its hind legs, a
+    robot can balance there with no contact, and no walking skill gets it down), or
+    ``"low"``, the trunk below ``FALL_HEIGHT_M``."""
     state = env.sim.state
-    return (bool(env.sim.fallen()[0]) or state.base_height[0] < FALL_HEIGHT_M
-            or state.projected_gravity[0, 2] > -math.cos(FALL_TILT_RAD))
+    gravity_z = state.projected_gravity[0, 2]
+    if gravity_z > 0.0:
+        return "flipped"
+    if env.sim.fallen()[0]:
+        return "trunk_contact"
+    if gravity_z > -math.cos(FALL_TILT_RAD):
+        return "tilted"
+    return "low" if state.base_height[0] < FALL_HEIGHT_M else None
 
 
 def _yaw(quat: np.ndarray) -> float:
@@ -347,13 +354,15 @@ class Agent:
         """Start the stand-up skill on a fall; end the recovery once upright (or timed out)."""
         cfg = self.config
         state = env.sim.state
-        if is_down(env) and t >= run.recovering_until:
+        cause = fall_cause(env)
+        if cause is not None and t >= run.recovering_until:
             run.falls += 1
             standup = self._standup(run.env_query.env_class)
             standup.reset(1)
             run.active = _Active(standup, standup.meta.id, "recover", 1.0)
             run.recovering_until, run.asked_for = t + cfg.standup_s, None
-            run.log.append({"t_s": round(t, 2), "event": "fall", "x_m": round(x, 2),
+            run.log.append({"t_s": round(t, 2), "event": "fall", "cause": cause,
+                            "x_m": round(x, 2), "y_m": round(float(env.data.qpos[1]), 2),
                             "segment": here, "skill": standup.meta.id, "mode": "recover"})
         upright = (state.base_height[0] > UPRIGHT_HEIGHT_M
                    and state.projected_gravity[0, 2] < -0.9)

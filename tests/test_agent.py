@@ -135,15 +135,16 @@ def test_a_robot_reared_up_on_its_hind_legs_counts_as_down():
 
     import mujoco
 
-    from agent.loop import FALL_TILT_RAD, is_down
+    from agent.loop import FALL_TILT_RAD, fall_cause
     from sim.core import SimConfig
     from sim.env import QuadrupedEnv
 
     env = QuadrupedEnv(config=SimConfig(pushes=False))
     env.reset(seed=0, options={"course": COURSE})
     env.step(np.zeros(12, dtype=np.float32))
-    assert not is_down(env)  # standing at the start
-    for pitch, down in ((FALL_TILT_RAD - 0.15, False), (FALL_TILT_RAD + 0.15, True)):
+    assert fall_cause(env) is None  # standing at the start
+    for pitch, cause in ((FALL_TILT_RAD - 0.15, None), (FALL_TILT_RAD + 0.15, "tilted"),
+                         (math.pi - 0.3, "flipped")):
         env.reset(seed=0, options={"course": COURSE})
         env.data.qpos[3:7] = [math.cos(-pitch / 2), 0.0, math.sin(-pitch / 2), 0.0]  # nose up
         env.data.qpos[2] = 0.45  # high enough that no part of the trunk touches the floor
@@ -151,7 +152,7 @@ def test_a_robot_reared_up_on_its_hind_legs_counts_as_down():
         mujoco.mj_forward(env.sim.models[0], env.data)
         env.step(np.zeros(12, dtype=np.float32))
         assert -env.sim.state.projected_gravity[0, 2] == pytest.approx(math.cos(pitch), abs=0.03)
-        assert is_down(env) == down
+        assert fall_cause(env) == cause
     env.close()
 
 
