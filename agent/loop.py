@@ -178,18 +178,23 @@ def _knock_over(env: QuadrupedEnv) -> None:
 
 
 def steered_command(base: torch.Tensor, intent_command: tuple[float, float, float],
-                    correction: float) -> torch.Tensor:
+                    heading_error_rad: float) -> torch.Tensor:
     """A walking skill's command [..., 3] (vx, vy, yaw rate) under the agent's steering.
 
     While the intent walks straight ahead (vx > 0, no turn), a skill that walks forward
-    keeps its own forward speed, takes the intent's sideways speed and the heading
-    controller's yaw rate ``correction`` (a Forward Right skill inferred for a straight walk
-    walks straight); otherwise the skill's own command is kept.
+    takes the intent's sideways speed, the yaw rate ``HEADING_GAIN * error`` (clipped to
+    ``MAX_YAW_CORRECTION``) and its own forward speed times ``max(cos(error), 0)``: a
+    Forward Right skill inferred for a straight walk walks straight, and a robot that stood
+    up facing away turns on the spot before it walks on. Otherwise the skill's own command
+    is kept.
     """
     vx, vy, yaw_rate = intent_command
     command = base.clone()
     if vx > 0.0 and abs(yaw_rate) < 1e-6 and float(base[..., 0].min()) > 0.0:
-        command[..., 1], command[..., 2] = vy, correction
+        command[..., 0] = base[..., 0] * max(math.cos(heading_error_rad), 0.0)
+        command[..., 1] = vy
+        command[..., 2] = float(np.clip(HEADING_GAIN * heading_error_rad,
+                                        -MAX_YAW_CORRECTION, MAX_YAW_CORRECTION))
     return command
 
 
@@ -430,14 +435,12 @@ class Agent:
         centre line with ``steered_command``."""
         target = float(np.clip(-LATERAL_GAIN * y, -MAX_HEADING_RAD, MAX_HEADING_RAD))
         error = math.remainder(target - _yaw(env.data.qpos[3:7]), 2 * math.pi)
-        correction = float(np.clip(HEADING_GAIN * error, -MAX_YAW_CORRECTION,
-                                   MAX_YAW_CORRECTION))
         for part in getattr(policy, "skills", [policy]):
             command = getattr(part, "command", None)
             if command is None:
                 continue
             base = self._base_commands.setdefault(id(part), command.clone())
-            command.copy_(steered_command(base, intent.command, correction))
+            command.copy_(steered_command(base, intent.command, error))
 
     def _act(self, active: _Active, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():

@@ -106,8 +106,13 @@ def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_pat
 def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
     forward_right = torch.tensor([0.4, -0.3, 0.5], dtype=torch.float64)
     straight, turning = (0.5, 0.0, 0.0), (0.5, 0.0, 0.8)
+    # 0.2 rad off: yaw rate 1.5 x -0.2, forward speed 0.4 cos(0.2) = 0.392
     torch.testing.assert_close(steered_command(forward_right, straight, -0.2),
-                               torch.tensor([0.4, 0.0, -0.2], dtype=torch.float64))
+                               torch.tensor([0.392, 0.0, -0.3], dtype=torch.float64), atol=1e-3,
+                               rtol=0)
+    # facing away (2.5 rad off): turn on the spot at the largest correction
+    torch.testing.assert_close(steered_command(forward_right, straight, 2.5),
+                               torch.tensor([0.0, 0.0, 0.8], dtype=torch.float64))
     for base, intent in ((forward_right, turning), (-forward_right, straight)):
         torch.testing.assert_close(steered_command(base, intent, -0.2), base)
     assert forward_right[1] == -0.3  # the skill's own command is not changed in place
