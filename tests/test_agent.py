@@ -191,3 +191,34 @@ def test_a_seed_gives_one_run(small, tmp_path):
         runs.append((summary["distance_m"], summary["perception_answers"],
                      (tmp_path / str(k) / "decisions.jsonl").read_text()))
     assert runs[0] == runs[1] and runs[0][1] >= 10  # 5 Hz for 3 s, the first frame too
+
+
+def test_free_running_perception_answers_the_newest_frame():
+    import threading
+
+    from agent.perception_worker import PerceptionWorker
+
+    busy, go_on = threading.Event(), threading.Event()
+
+    class Slow(ScriptedTerrainModel):
+        def perceive(self, frames):
+            busy.set()
+            go_on.wait(5.0)  # busy until the test has queued the later frames
+            return super().perceive(frames)
+
+    model = Slow(["[Indoor Floor, 0.75, 0, 0]", "[Ice Surface, 0.05, 0, 0]"])
+    worker = PerceptionWorker(model)
+    try:
+        worker.submit(["first"])
+        assert busy.wait(5.0)
+        worker.submit(["second"])  # waiting ...
+        worker.submit(["third", "frames"])  # ... replaced by this one
+        go_on.set()
+        for _ in range(250):
+            if worker.answers == 2:
+                break
+            threading.Event().wait(0.02)
+    finally:
+        worker.close()
+    assert worker.latest().env_class == "Ice Surface" and worker.answers == 2
+    assert [calls[2] for calls in model.calls] == [1, 2]  # the first frame, then the third
