@@ -72,7 +72,7 @@ class AgentConfig:
     stall_s: float = 4.0
     stall_progress_m: float = 0.15
     standup_s: float = 5.0
-    max_sim_s: float = 150.0
+    max_sim_s: float = 180.0  # three simulated minutes, about 100 s of wall time here
     pushes: bool = True
     video: bool = True
     video_fps: int = 25
