@@ -75,7 +75,8 @@ class AgentConfig:
     max_sim_s: float = 180.0  # three simulated minutes, about 100 s of wall time here
     pushes: bool = True
     video: bool = True
-    video_fps: int = 25
+    video_fps: int = 15
+    video_shadows: bool = False  # a CPU renders the chase camera 3 times faster without
     video_size: tuple[int, int] = (480, 270)
     thresholds: Thresholds = field(default_factory=Thresholds)
 
@@ -329,7 +330,7 @@ class Agent:
                     _knock_over(env)
                     run.log.append({"t_s": round(t, 2), "event": "knock", "x_m": round(x, 2)})
                 if video is not None and step % frame_every == 0:
-                    video.write(overlay(env.render_camera(), [
+                    video.write(overlay(env.render_camera(shadows=cfg.video_shadows), [
                         f"t {t:5.1f} s  x {x:5.1f}/{course.length_m:.1f} m  {here}",
                         f"{run.active.mode}: {run.active.name}  S {run.active.score:.2f}",
                         f"perceived {run.env_query.env_class} ({run.env_query.source})"]))

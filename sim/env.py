@@ -124,14 +124,17 @@ class QuadrupedEnv(gym.Env):
         """The robot's MuJoCo data (positions, velocities, contacts)."""
         return self.sim.datas[0]
 
-    def render_camera(self, camera: str = CHASE_CAMERA, depth: bool = False) -> np.ndarray:
-        """An RGB frame [H, W, 3] uint8 (or a depth map [H, W] in metres) from a named camera."""
+    def render_camera(self, camera: str = CHASE_CAMERA, depth: bool = False,
+                      shadows: bool = True) -> np.ndarray:
+        """An RGB frame [H, W, 3] uint8 (or a depth map [H, W] in metres) from a named camera;
+        ``shadows=False`` renders about 3 times faster on a CPU (for long videos)."""
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.sim.models[0], self.height, self.width)
         r = self._renderer
         if depth:
             r.enable_depth_rendering()
         r.update_scene(self.data, camera=camera)
+        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
         frame = r.render()
         if depth:
             r.disable_depth_rendering()

@@ -68,3 +68,18 @@ def test_video_writer_leaves_nothing_when_interrupted(tmp_path):
         video.write(np.zeros((32, 32, 3), dtype=np.uint8))
         raise RuntimeError("crash mid-recording")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_shadowless_chase_frame_leaves_the_next_frames_shadowed():
+    from sim.core import SimConfig
+    from sim.env import QuadrupedEnv
+
+    env = QuadrupedEnv(get_env_class("Indoor Floor").midpoint(), config=SimConfig(pushes=False),
+                       width=96, height=72)
+    env.reset(seed=0)
+    shadowed = env.render_camera()
+    plain = env.render_camera(shadows=False)
+    again = env.render_camera()
+    env.close()
+    assert not np.array_equal(shadowed, plain)  # the robot's shadow on the floor is gone
+    assert plain.mean() > shadowed.mean() and np.array_equal(shadowed, again)
