@@ -75,7 +75,7 @@ class AgentConfig:
     max_sim_s: float = 180.0  # three simulated minutes, about 100 s of wall time here
     pushes: bool = True
     video: bool = True
-    video_fps: int = 15
+    video_fps: float = 12.5  # a frame every 4 control steps
     video_shadows: bool = False  # a CPU renders the chase camera 3 times faster without
     video_size: tuple[int, int] = (480, 270)
     thresholds: Thresholds = field(default_factory=Thresholds)
@@ -288,8 +288,9 @@ class Agent:
         latency = cfg.perception_latency_s
         worker = PerceptionWorker(self.terrain, self.fallback, None if latency is None
                                   else round(latency / POLICY_DT_S))
-        video = VideoWriter(out / "run.mp4", cfg.video_fps) if out and cfg.video else None
         frame_every = max(1, round(1.0 / (cfg.video_fps * POLICY_DT_S)))
+        video = (VideoWriter(out / "run.mp4", 1.0 / (frame_every * POLICY_DT_S))  # real time
+                 if out and cfg.video else None)
         perceive_every = (max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
                           if cfg.perception_hz > 0 else None)  # None: the first frame only
         try:

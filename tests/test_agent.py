@@ -3,6 +3,7 @@ the skills chosen per segment in the decision log, a knock-over and the recovery
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -60,7 +61,10 @@ def test_the_loop_falls_back_perceives_chooses_and_recovers(small, tmp_path):
     after = events[events.index("fall"):]
     assert after[1] in ("recovered", "recovery_failed") and "query" in after  # it resumed
     assert summary["falls"] == 1 and summary["recoveries"] == (after[1] == "recovered")
-    assert (tmp_path / "run.mp4").stat().st_size > 0
+    video = cv2.VideoCapture(str(tmp_path / "run.mp4"))  # plays in real time
+    assert video.get(cv2.CAP_PROP_FPS) == pytest.approx(12.5)
+    frames = video.get(cv2.CAP_PROP_FRAME_COUNT)
+    assert frames == pytest.approx(summary["sim_s"] * 12.5, abs=2)
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
 
 
