@@ -1,5 +1,6 @@
-"""The agent loop end to end on a short course: a stubbed LLM that fails (offline fallback),
-the skills chosen per segment in the decision log, a knock-over and the recovery attempt."""
+"""The agent loop end to end on a short course: a stubbed LLM that fails (offline fallback);
+fake Gemini intents and a fake terrain model driving the skills chosen per segment, a mode
+switch and a recovery; stalls, steering, fall causes and the perception hand-over."""
 
 import json
 
@@ -226,3 +227,53 @@ def test_free_running_perception_answers_the_newest_frame():
         worker.close()
     assert worker.latest().env_class == "Ice Surface" and worker.answers == 2
     assert [calls[2] for calls in model.calls] == [1, 2]  # the first frame, then the third
+
+
+class ColourTerrain:
+    """A fake terrain model that answers from what the camera sees, through the real parser:
+    the white marble or the brown floor."""
+
+    def perceive(self, frames):
+        from perception.parsing import parse_terrain_answer
+
+        bright = frames[-1].rgb[frames[-1].rgb.shape[0] // 2:].mean() > 160
+        return parse_terrain_answer("[Marble Slope Uphill, 0.9, 2.4, 0.18]" if bright
+                                    else "[Indoor Floor, 0.75, 0, 0]")
+
+
+def test_fake_llms_drive_the_loop_over_two_segments_with_a_mode_switch_and_a_recovery(
+        small, tmp_path):
+    from fake_gemini import FakeGemini, Reply
+
+    from agent.llm_intents import GeminiIntentModel
+    from agent.profiles import intent_profile
+    from perception.llm import GeminiClient, GeminiConfig
+    from perception.parsing import parse_terrain_answer
+
+    graph, library, _ = small
+    answer = '{"intents": [{"task": "Forward Walking", "text": "walk to the end"}]}'
+    with FakeGemini([Reply.text(answer)]) as fake:
+        client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
+        parsed = GeminiIntentModel(client).parse("walk to the end of the course")
+    assert parsed.source == "llm"
+    profile = intent_profile(parsed.intents[0], graph.contexts)
+    top = {cls: graph.infer(parse_terrain_answer(text), profile).ranked[0].score
+           for cls, text in (("floor", "[Indoor Floor, 0.75, 0, 0]"),
+                             ("marble", "[Marble Slope Uphill, 0.9, 2.4, 0.18]"))}
+    assert top["floor"] > top["marble"]  # the thresholds between them: execute, then compose
+    config = AgentConfig(max_sim_s=14.0, video=False, pushes=False, compose_evaluations=2,
+                         compose_episode_s=0.3, perception_hz=4.0,
+                         thresholds=Thresholds(execute=(top["floor"] + top["marble"]) / 2,
+                                               compose=0.0))
+    summary = Agent(graph, library, ColourTerrain(), config).run(
+        parsed.intents, COURSE, seed=0, out=tmp_path, knock_at_s=7.0, until_end=True)
+    log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    queries = [r for r in log if r["event"] == "query"]
+    assert queries[0]["segment"] == "Indoor Floor" and queries[0]["mode"] == "execute"
+    assert queries[0]["parts"] == ["forward_walking--indoor_floor"]
+    on_marble = next(r for r in queries if r["query"]["env_class"] == "Marble Slope Uphill")
+    assert on_marble["mode"] == "compose" and on_marble["x_m"] > 2.0  # seen ahead of x 3.5
+    assert on_marble["parts"][0] == on_marble["top3"][0]["skill"]
+    assert summary["modes_used"] == ["compose", "execute"]
+    events = [r["event"] for r in log]
+    assert events.index("knock") < events.index("fall") and summary["recoveries"] >= 1
