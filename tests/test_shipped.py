@@ -72,3 +72,26 @@ def test_the_shipped_stair_walks_take_five_steps_of_10_cm(env_class, at_least):
     skill = SkillLibrary(DEFAULT_LIBRARY).load(f"forward_walking--{env_class.lower()}")
     steps = [stair_steps(skill, seed) for seed in range(10)]
     assert sum(s >= 5 for s in steps) >= at_least, steps
+
+
+def test_a_composed_skill_grown_into_the_shipped_graph_is_inferred_first(tmp_path):
+    """Issue 6: a composite of Marble Slope Uphill's walks, saved with its contexts and grown
+    into (a copy of) the shipped graph, is inferred first for its own query, S >= 0.9
+    (measured 0.988; the next skill 0.66)."""
+    import shutil
+
+    from rsg.adapt.composite import CompositePolicy
+    from rsg.adapt.new_skill import add_new_skill
+
+    shutil.copytree(DEFAULT_LIBRARY, tmp_path / "lib")
+    library = SkillLibrary(tmp_path / "lib")
+    parts = [library.load(f"{task}--marble_slope_uphill")
+             for task in ("forward_right", "forward_walking", "forward_noise")]
+    env = EnvQuery(env_class="Marble Slope Uphill", friction=0.9, flatness=2.4, slope_rad=0.18)
+    info = add_new_skill(load_graph(tmp_path / "lib"), library,
+                         CompositePolicy(parts, [0.4, 0.35, 0.25]), "composed--new",
+                         "Forward Walking", env)
+    own_task = TaskQuery.from_array(library.arrays(info.id)["task_contexts"].mean(0))
+    top = load_graph(tmp_path / "lib").infer(env, own_task, k=2).ranked
+    assert top[0].skill == "composed--new" and top[0].score >= 0.9
+    assert top[1].score < top[0].score - 0.1
