@@ -180,6 +180,8 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     from agent.profiles import SHIPPED_SKETCH, load_sketch, sketch_profile
     from sim.files import write_json
 
+    if seeds < 1:
+        raise ValueError(f"the sketch bench needs at least one seed, got {seeds}")
     env = EnvQuery(**get_env_class("Indoor Floor").midpoint().model_dump())
     task = sketch_profile(load_sketch(SHIPPED_SKETCH, SKETCH_METRES_PER_PIXEL),
                           SKETCH_SPEED_MPS, name="hand-drawn S")
