@@ -74,13 +74,10 @@ class PerceptionWorker:
 
     def wait_first(self, timeout_s: float = 60.0) -> EnvQuery | None:
         """Block until the answer to the first frame (used once, before the robot moves)."""
-        with self._lock:
-            self._lock.wait_for(lambda: 0 in self._done or self._latest is not None
-                                or self._stop, timeout_s)
-            if self.latency_steps is not None and 0 in self._done:
-                self._due = deque(d for d in self._due if d[1] != 0)
-                self._latest = self._done.pop(0)
-                self.answers += int(self._latest is not None)
+        with self._lock:  # a reentrant lock: ``latest`` may take it again
+            if self.latency_steps is not None and self._due:
+                return self.latest(self._due[0][0])  # scheduled: the first one is due now
+            self._lock.wait_for(lambda: self._latest is not None or self._stop, timeout_s)
             return self._latest
 
     def _work(self) -> None:
