@@ -132,10 +132,12 @@ def test_short_cma_es_run_improves_the_return():
     terms = ("lin_vel_tracking", "ang_vel_tracking")
     config = TuneConfig(generations=6, popsize=8, episode_s=2.0, sigma0=0.2, terms=terms, seed=5)
     before = episode_returns(skill, poor[None], floor, 2.0, seed=5, terms=terms)
-    best, best_return, history = tune(skill, floor, config, progress=False)
-    after = episode_returns(skill, best[None], floor, 2.0, seed=5, terms=terms)
-    assert history == sorted(history)
-    assert best_return == history[-1]
+    result = tune(skill, floor, config, progress=False, keep=3)
+    after = episode_returns(skill, result.best[None], floor, 2.0, seed=5, terms=terms)
+    assert result.history == sorted(result.history)
+    assert result.best_return == result.history[-1]
+    assert result.ranked.shape == (3, len(PARAM_RANGES))
+    np.testing.assert_array_equal(result.ranked[0], result.best)
     assert after[0] > before[0] + 0.5, (before, after)
 
 

@@ -42,8 +42,8 @@ from rsg.skills.motion import (
     RollSkill,
     StandupSkill,
 )
-from rsg.skills.rollout import act, skill_sim
-from rsg.skills.tune import TuneConfig, episode_returns, tune
+from rsg.skills.rollout import act, skill_sim, tracking_error
+from rsg.skills.tune import TuneConfig, episode_returns, episode_stats, tune
 from sim.tasks import TASKS, Task, get_task
 from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvParams, get_env_class
 
@@ -61,6 +61,7 @@ GAIT_OF_TASK = {"Pace": "pace", "Crawl": "walk"}
 WALK_CLASSES = {"UpStairs": WALK_UP_PARAMS, "Marble Slope Uphill": WALK_UP_PARAMS,
                 "DownStairs": WALK_DOWN_PARAMS}
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
+TRACKING_TOLERANCE = 0.15  # relative tracking error below which held-out choices ignore it
 
 
 def excluded(task: Task, env_class: str) -> str | None:
@@ -141,18 +142,19 @@ class BuildConfig:
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
     instances: int = 1  # environment instances per CMA-ES evaluation
-    # Held-out instances on which a transferred skill keeps its anchor's parameters if those
-    # do better than the tuned ones: tuned on one instance, Forward Walking on Grassland
+    # Held-out instances on which the start and CMA-ES's ``finalists`` best candidates are
+    # compared (``held_out_best``): tuned on one instance, Forward Walking on Grassland
     # travelled 0.31 of its command on new instances (3 falls in 6), its anchor 0.60 (none).
-    held_out: int = 2
+    held_out: int = 4
+    finalists: int = 3
     contexts: int = 100
     workers: int = 2
 
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        return cls(anchor=small, transfer=small, hard=small, held_out=1, contexts=8,
-                   workers=1)
+        return cls(anchor=small, transfer=small, hard=small, held_out=1, finalists=2,
+                   contexts=8, workers=1)
 
 
 def objective(task: Task) -> tuple[str, ...]:
@@ -176,12 +178,22 @@ def task_contexts(skill: Skill, count: int, seed: int, task: Task | None = None
 
 def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams],
                   config: TuneConfig) -> np.ndarray:
-    """The candidate [P] of ``candidates`` [C, P] with the best tuning objective on the
-    ``held_out`` instances (seeded apart from the tuning's); the skill is set to it."""
-    scores = episode_returns(skill, candidates, held_out, config.episode_s,
-                             config.seed + HELD_OUT_SEED, config.terms, config.clip_negative,
-                             config.pushes)
-    best = candidates[int(np.argmax(scores))]
+    """The candidate [P] of ``candidates`` [C, P] that does best on the ``held_out``
+    instances (seeded apart from the tuning's); the skill is set to it.
+
+    Best is fewest falls, then a tracking error within ``TRACKING_TOLERANCE`` (or the
+    smallest), then the tuning objective: the table's tracking kernel exp(-e^2 / 0.25) is
+    flat at slow commands (a third too slow at 0.3 m/s costs 4 %), so CMA-ES trades tracking
+    for the other goal terms, and a tuned Backward Left on Indoor Floor fell in 17 of 20
+    episodes where its start fell in none."""
+    stats = episode_stats(skill, candidates, held_out, config.episode_s,
+                          config.seed + HELD_OUT_SEED, config.terms, config.clip_negative,
+                          config.pushes)
+    command = np.asarray(get_task(skill.meta.task).command)[[0, 1, 5]]
+    error = (tracking_error(stats.velocity, command) if skill.meta.family == "locomotion"
+             else np.zeros(len(candidates)))
+    best = candidates[min(range(len(candidates)), key=lambda i: (
+        stats.falls[i], max(error[i], TRACKING_TOLERANCE), -stats.returns[i]))]
     skill.set_params(torch.from_numpy(best))
     return best
 
@@ -201,11 +213,11 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
         best, history = skill.params01.numpy().copy(), []  # from rising or rolling: keep
         # the defaults, tuned on the time spent standing and on the roll made
     else:
-        best, _, history = tune(skill, instances, tune_config, progress=False)
-        if start is not None:
-            best = held_out_best(skill, np.stack([np.asarray(start), best]),
-                                 [cls.sample(rng) for _ in range(config.held_out)],
-                                 tune_config)
+        first = skill.params01.numpy().copy()
+        result = tune(skill, instances, tune_config, progress=False, keep=config.finalists)
+        history = result.history
+        best = held_out_best(skill, np.concatenate([first[None], result.ranked]),
+                             [cls.sample(rng) for _ in range(config.held_out)], tune_config)
     full_return = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})

@@ -31,14 +31,13 @@ from rich.progress import track
 
 from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
-from rsg.skills.rollout import act, course_sim, skill_sim
+from rsg.skills.rollout import SETTLE_STEPS, act, course_sim, skill_sim, tracking_error
 from sim.constants import POLICY_DT_S
 from sim.course import Course, Segment
 from sim.state import roll_pitch
 from sim.tasks import get_task
 from sim.terrain import ANCHOR_ENV, FLATNESS_M_PER_UNIT, get_env_class
 
-SETTLE_STEPS = 50
 STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
 STAIR_TEST_STEP_M = 0.10
 STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
@@ -57,13 +56,9 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
     cmd = np.array([task.command[0], task.command[1], task.command[5]])
     if skill.meta.family == "locomotion":
         velocity = np.mean([e["velocity"] for e in per_episode], axis=0)
-        errors = []
         if np.linalg.norm(cmd[:2]) > 0:
-            errors.append(np.linalg.norm(velocity[:2] - cmd[:2]) / np.linalg.norm(cmd[:2]))
             figures["distance_ratio"] = float(np.mean([e["distance_ratio"] for e in per_episode]))
-        if abs(cmd[2]) > 0:
-            errors.append(abs(velocity[2] - cmd[2]) / abs(cmd[2]))
-        figures["tracking_error"] = float(max(errors))
+        figures["tracking_error"] = float(tracking_error(velocity, cmd))
     if (skill.meta.family == "locomotion" and skill.meta.env_class in STAIR_TEST_SLOPE_RAD
             and cmd[0] > 0 and cmd[1] == 0 and cmd[2] == 0):
         steps = [stair_steps(skill, k) for k in range(episodes)]

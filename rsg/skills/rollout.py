@@ -13,6 +13,22 @@ from sim.tasks import Task, get_task
 from sim.terrain import EnvParams
 from sim.world import build_world
 
+SETTLE_STEPS = 50  # velocities are judged after the first second (50 policy steps)
+
+
+def tracking_error(velocity: np.ndarray, command: np.ndarray) -> np.ndarray:
+    """Relative tracking error [...] of mean velocities ``velocity`` [..., 3] (vx, vy, wz)
+    against ``command`` [3]: the larger of the planar ``|v - v_cmd| / |v_cmd|`` and the yaw
+    ``|w - w_cmd| / |w_cmd|`` over the parts of the command that are not zero (0 for none)."""
+    velocity = np.asarray(velocity, dtype=float)
+    errors = [np.zeros(velocity.shape[:-1])]
+    planar = np.linalg.norm(command[:2])
+    if planar > 0:
+        errors.append(np.linalg.norm(velocity[..., :2] - command[:2], axis=-1) / planar)
+    if abs(command[2]) > 0:
+        errors.append(np.abs(velocity[..., 2] - command[2]) / abs(command[2]))
+    return np.max(errors, axis=0)
+
 
 def course_sim(course: Course, task: Task, n: int, seed: int, pushes: bool = False
                ) -> QuadrupedSim:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cma
 import numpy as np
@@ -19,6 +20,7 @@ import torch
 from rich.progress import Progress
 
 from rsg.skills.base import Skill
+from rsg.skills.rollout import SETTLE_STEPS
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.tasks import Task
@@ -40,13 +42,24 @@ class TuneConfig:
     pushes: bool = False  # random pushes during the evaluation episodes
 
 
-def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
-                    episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
-                    clip_negative: bool = False, pushes: bool = False,
-                    task: Task | None = None,
-                    command: Callable[[float], np.ndarray] | None = None) -> np.ndarray:
-    """Mean episode return per candidate [C] over ``instances``: the task's reward (or the
-    terms ``terms`` only), each step floored at zero with ``clip_negative`` (legged_gym's
+@dataclass(frozen=True)
+class EpisodeStats:
+    """Per candidate [C], over the instances: mean episode ``returns``, ``falls`` (episodes
+    ended by a fall, summed) and ``velocity`` [C, 3] (vx, vy, wz in the trunk frame, mean
+    after ``SETTLE_STEPS`` while the robot is in its first episode, then over instances)."""
+
+    returns: np.ndarray
+    falls: np.ndarray
+    velocity: np.ndarray
+
+
+def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
+                  episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
+                  clip_negative: bool = False, pushes: bool = False,
+                  task: Task | None = None,
+                  command: Callable[[float], np.ndarray] | None = None) -> EpisodeStats:
+    """One seeded episode per candidate and instance: the task's reward (or the terms
+    ``terms`` only), each step floored at zero with ``clip_negative`` (legged_gym's
     ``only_positive_rewards``, so that ending an episode early never pays), summed until the
     episode ends. Candidates of an instance share its seed (common random numbers).
 
@@ -57,6 +70,8 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
     own_params = skill.params01
     config = SimConfig(episode_length_s=episode_s, pushes=pushes)
     returns = np.zeros((len(instances), n_cand))
+    falls = np.zeros((len(instances), n_cand))
+    velocity = np.zeros((len(instances), n_cand, 3))
     try:
         skill.set_params(torch.from_numpy(params01))
         for k, params in enumerate(instances):
@@ -65,6 +80,8 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
             obs, _ = venv.reset(seeds=np.full(n_cand, seed + k))
             skill.reset(n_cand)
             alive = np.ones(n_cand, dtype=bool)
+            judged = np.zeros(n_cand)
+            state = venv.sim.state
             for step in range(venv.max_episode_length):
                 if command is not None:
                     venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
@@ -76,37 +93,69 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
                 if clip_negative:
                     reward = reward.clamp(min=0.0)
                 returns[k] += reward.numpy() * alive
-                alive &= ~(terminated | truncated).numpy()  # the env resets them: ignored
+                ended = (terminated | truncated).numpy()
+                falls[k] += terminated.numpy() * alive
+                if step >= SETTLE_STEPS:  # the state after the step, before a reset
+                    live = alive & ~ended
+                    velocity[k, live] += np.c_[state.base_lin_vel[live, :2],
+                                               state.base_ang_vel[live, 2]]
+                    judged += live
+                alive &= ~ended  # the env resets them: ignored
                 if not alive.any():
                     break
+            velocity[k] /= np.maximum(judged, 1)[:, None]
     finally:
         skill.set_params(own_params)  # evaluating does not change the skill
-    return returns.mean(0)
+    return EpisodeStats(returns.mean(0), falls.sum(0), velocity.mean(0))
+
+
+def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
+                    episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
+                    clip_negative: bool = False, pushes: bool = False,
+                    task: Task | None = None,
+                    command: Callable[[float], np.ndarray] | None = None) -> np.ndarray:
+    """Mean episode return per candidate [C] over ``instances`` (``episode_stats``)."""
+    return episode_stats(skill, params01, instances, episode_s, seed, terms, clip_negative,
+                         pushes, task, command).returns
+
+
+class TuneResult(NamedTuple):
+    """What a CMA-ES run found: the ``best`` parameters [P] and their ``best_return``, the
+    ``history`` of the best return per generation, and the ``ranked`` [K, P] best candidates
+    seen (the start among them), best first."""
+
+    best: np.ndarray
+    best_return: float
+    history: list[float]
+    ranked: np.ndarray
 
 
 def tune(skill: Skill, instances: list[EnvParams], config: TuneConfig = TuneConfig(),
-         progress: bool = True) -> tuple[np.ndarray, float, list[float]]:
-    """CMA-ES from the skill's parameters; returns (best parameters, best return, history of
-    the best return per generation). The skill keeps the best parameters."""
+         progress: bool = True, keep: int = 1) -> TuneResult:
+    """CMA-ES from the skill's parameters, keeping the ``keep`` best candidates; the skill
+    keeps the best parameters."""
     start = skill.params01.numpy().copy()
     es = cma.CMAEvolutionStrategy(start, config.sigma0, {
         "popsize": config.popsize, "bounds": [0.0, 1.0], "seed": config.seed % 2**31 + 1,
         "verbose": -9})
     # The start is a candidate too, so tuning never returns worse than it began.
     start_return = episode_returns(skill, start[None], instances, config.episode_s,
-                                      config.seed, config.terms, config.clip_negative,
-                                      config.pushes)
-    best_x, best_f, history = start, float(start_return[0]), []
+                                   config.seed, config.terms, config.clip_negative,
+                                   config.pushes)
+    seen_x, seen_f, history = [start], [float(start_return[0])], []
     with Progress(disable=not progress) as bar:
         job = bar.add_task(f"CMA-ES {skill.meta.id}", total=config.generations)
         for _ in range(config.generations):
             xs = np.array(es.ask())
             returns = episode_returns(skill, xs, instances, config.episode_s, config.seed,
-                                         config.terms, config.clip_negative, config.pushes)
+                                      config.terms, config.clip_negative, config.pushes)
             es.tell(list(xs), list(-returns))
-            if returns.max() > best_f:
-                best_f, best_x = float(returns.max()), xs[returns.argmax()]
-            history.append(best_f)
-            bar.update(job, advance=1, description=f"CMA-ES {skill.meta.id} best {best_f:.2f}")
-    skill.set_params(torch.from_numpy(best_x))
-    return best_x, best_f, history
+            seen_x.extend(xs)
+            seen_f.extend(returns.tolist())
+            history.append(max(seen_f))
+            bar.update(job, advance=1,
+                       description=f"CMA-ES {skill.meta.id} best {history[-1]:.2f}")
+    order = np.argsort(seen_f, kind="stable")[::-1][:keep]
+    ranked = np.stack([seen_x[i] for i in order])
+    skill.set_params(torch.from_numpy(ranked[0]))
+    return TuneResult(ranked[0], seen_f[order[0]], history, ranked)
