@@ -63,3 +63,17 @@ def test_report_and_info_of_a_quick_library(tmp_path, capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["n_skills"] == 2 and info["envs"] == ["Indoor Floor"]
     assert {s["family"] for s in info["skills"]} == {"locomotion", "jump"}
+
+
+def test_held_out_choice_ranks_falls_then_tracking_then_return():
+    from rsg.skills.collect import TRACKING_TOLERANCE, held_out_choice
+
+    # fewer falls wins over a better return and better tracking
+    assert held_out_choice(np.array([1, 0]), np.array([0.0, 0.5]), np.array([9.0, 1.0])) == 1
+    # with equal falls, both above the tolerance: the smaller tracking error
+    assert held_out_choice(np.array([0, 0, 0]), np.array([0.4, 0.2, 0.3]),
+                           np.array([9.0, 1.0, 5.0])) == 1
+    # both within the tolerance: the return decides
+    inside = TRACKING_TOLERANCE / 2
+    assert held_out_choice(np.array([0, 0]), np.array([0.0, inside]),
+                           np.array([1.0, 2.0])) == 1

@@ -267,3 +267,31 @@ def test_roll_turns_and_standup_stands_in_mujoco(task, pose):
         assert abs(turned - start) > 2 * np.pi  # at least one full turn in 3 s
     else:
         assert stood
+
+
+def test_tracking_error_by_hand():
+    from rsg.skills.rollout import tracking_error
+
+    # planar: |(0.5, 0.1) - (0.6, 0)| / 0.6 = sqrt(0.02) / 0.6
+    assert tracking_error(np.array([0.5, 0.1, 0.3]), np.array([0.6, 0.0, 0.0])) == (
+        pytest.approx(np.sqrt(0.02) / 0.6))
+    # planar and yaw: the larger, here the yaw's |-0.2 + 0.4| / 0.4
+    both = tracking_error(np.array([[0.4, 0.0, -0.2], [0.2, 0.0, -0.4]]),
+                          np.array([0.4, 0.0, -0.4]))
+    np.testing.assert_allclose(both, [0.5, 0.5])
+    assert tracking_error(np.array([1.0, 1.0, 1.0]), np.zeros(3)) == 0.0  # nothing commanded
+
+
+def test_episode_stats_of_a_walk_on_the_floor():
+    from rsg.skills.rollout import tracking_error
+    from rsg.skills.tune import episode_returns, episode_stats
+    from sim.terrain import get_env_class
+
+    skill = make_skill()
+    params = np.stack([np.array(DEFAULT_PARAMS), np.array(DEFAULT_PARAMS)])
+    floor = [get_env_class("Indoor Floor").midpoint()]
+    stats = episode_stats(skill, params, floor, 3.0, seed=3)
+    assert stats.velocity.shape == (2, 3) and stats.falls.tolist() == [0, 0]
+    np.testing.assert_allclose(stats.velocity[0], stats.velocity[1])  # common random numbers
+    assert tracking_error(stats.velocity[0], np.array([0.6, 0.0, 0.0])) < 0.25
+    np.testing.assert_allclose(stats.returns, episode_returns(skill, params, floor, 3.0, 3))

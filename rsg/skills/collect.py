@@ -176,24 +176,30 @@ def task_contexts(skill: Skill, count: int, seed: int, task: Task | None = None
     return task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1))
 
 
+def held_out_choice(falls: np.ndarray, error: np.ndarray, returns: np.ndarray) -> int:
+    """Index of the best of C candidates given their held-out ``falls``, relative tracking
+    ``error`` and ``returns`` (each [C]): fewest falls, then a tracking error within
+    ``TRACKING_TOLERANCE`` (or the smallest), then the highest return."""
+    return min(range(len(falls)), key=lambda i: (
+        falls[i], max(error[i], TRACKING_TOLERANCE), -returns[i]))
+
+
 def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams],
                   config: TuneConfig) -> np.ndarray:
-    """The candidate [P] of ``candidates`` [C, P] that does best on the ``held_out``
-    instances (seeded apart from the tuning's); the skill is set to it.
+    """The ``held_out_choice`` [P] of ``candidates`` [C, P] on the ``held_out`` instances
+    (seeded apart from the tuning's, pushes as in tuning); the skill is set to it.
 
-    Best is fewest falls, then a tracking error within ``TRACKING_TOLERANCE`` (or the
-    smallest), then the tuning objective: the table's tracking kernel exp(-e^2 / 0.25) is
-    flat at slow commands (a third too slow at 0.3 m/s costs 4 %), so CMA-ES trades tracking
-    for the other goal terms, and a tuned Backward Left on Indoor Floor fell in 17 of 20
-    episodes where its start fell in none."""
+    Falls and tracking come before the tuning objective: the table's tracking kernel
+    exp(-e^2 / 0.25) is flat at slow commands (a third too slow at 0.3 m/s costs 4 %), so
+    CMA-ES trades tracking for the other goal terms, and a Backward Left tuned on one Indoor
+    Floor instance fell in 17 of 20 episodes where its start fell in none."""
     stats = episode_stats(skill, candidates, held_out, config.episode_s,
                           config.seed + HELD_OUT_SEED, config.terms, config.clip_negative,
                           config.pushes)
     command = np.asarray(get_task(skill.meta.task).command)[[0, 1, 5]]
     error = (tracking_error(stats.velocity, command) if skill.meta.family == "locomotion"
              else np.zeros(len(candidates)))
-    best = candidates[min(range(len(candidates)), key=lambda i: (
-        stats.falls[i], max(error[i], TRACKING_TOLERANCE), -stats.returns[i]))]
+    best = candidates[held_out_choice(stats.falls, error, stats.returns)]
     skill.set_params(torch.from_numpy(best))
     return best
 
