@@ -245,8 +245,7 @@ def test_roll_leads_with_the_side_it_lies_on_and_standup_rolls_until_level():
                                         ("Standup", "back"), ("Standup", "side")])
 def test_roll_turns_and_standup_stands_in_mujoco(task, pose):
     from rsg.skills.collect import make_skill
-    from rsg.skills.report import STAND_HEIGHT_M
-    from rsg.skills.rollout import act, skill_sim
+    from rsg.skills.rollout import act, roll_change, skill_sim, standing
     from sim.state import roll_pitch
     from sim.terrain import get_env_class
 
@@ -259,10 +258,9 @@ def test_roll_turns_and_standup_stands_in_mujoco(task, pose):
     for _ in range(150):  # 3 s
         act(skill, sim)
         now = float(roll_pitch(sim.state.projected_gravity)[0, 0])
-        turned += (now - prev + np.pi) % (2 * np.pi) - np.pi
+        turned += roll_change(prev, now)
         prev = now
-        stood |= bool(sim.state.base_height[0] > STAND_HEIGHT_M
-                      and sim.state.projected_gravity[0, 2] < -0.9)
+        stood |= bool(standing(sim.state)[0])
     if task == "Roll":
         assert abs(turned - start) > 2 * np.pi  # at least one full turn in 3 s
     else:

@@ -12,9 +12,10 @@ Objective. CMA-ES maximises the task's goal terms with each step's reward floore
 rate and smoothness, joint acceleration and power) are left out of the objective but kept in
 the reported return. With the table's weights a standing A1 out-scores any gait under the
 soft PD (torques squared at -0.01: a tuned 0.6 m/s trot returns -33 per 10 s episode, standing
-+4.6), so optimising them would optimise the gait away. Stand-up skills keep the default
-parameters (tuned on the time spent standing): Standup's terms score lying folded on the
-belly almost as high as standing.
++4.6), so optimising them would optimise the gait away. Roll and stand-up skills are tuned
+on the roll made and the time stood instead (``MOTION_FITNESS``): Standup's terms score lying
+folded on the belly almost as high as standing. The start and CMA-ES's best candidates are
+then compared on held-out instances (``held_out_best``).
 
 Work runs in worker processes; only the parent writes the library, one skill at a time and
 atomically, so a build can stop anywhere and resume.
@@ -60,6 +61,7 @@ GAIT_OF_TASK = {"Pace": "pace", "Crawl": "walk"}
 # anchor travelled 0.16 of its command, the up walk 1.02 (4 instances x 2, no fall).
 WALK_CLASSES = {"UpStairs": WALK_UP_PARAMS, "Marble Slope Uphill": WALK_UP_PARAMS,
                 "DownStairs": WALK_DOWN_PARAMS}
+MOTION_FITNESS = {"roll": "roll_turns", "standup": "standing_s"}  # what tunes them
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
 TRACKING_TOLERANCE = 0.15  # relative tracking error below which held-out choices ignore it
 
@@ -147,14 +149,22 @@ class BuildConfig:
     # travelled 0.31 of its command on new instances (3 falls in 6), its anchor 0.60 (none).
     held_out: int = 4
     finalists: int = 3
+    # Roll and stand-up: CMA-ES on the roll made or the time stood in 5 s (their rewards
+    # cannot tell lying still from rolling or rising), over instances whose seeds also draw
+    # the lying pose (belly, side or back). Untuned, the Indoor Floor roll turned fully in
+    # 9 of 20 episodes on Marble Slope Uphill, stuck on its back across the slope.
+    motion: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1,
+                                           episode_s=5.0))
+    motion_instances: int = 4
     contexts: int = 100
     workers: int = 2
 
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        return cls(anchor=small, transfer=small, hard=small, held_out=1, finalists=2,
-                   contexts=8, workers=1)
+        return cls(anchor=small, transfer=small, hard=small, motion=small, held_out=1,
+                   finalists=2, motion_instances=1, contexts=8, workers=1)
 
 
 def objective(task: Task) -> tuple[str, ...]:
@@ -199,7 +209,7 @@ def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams
     command = np.asarray(get_task(skill.meta.task).command)[[0, 1, 5]]
     error = (tracking_error(stats.velocity, command) if skill.meta.family == "locomotion"
              else np.zeros(len(candidates)))
-    best = candidates[held_out_choice(stats.falls, error, stats.returns)]
+    best = candidates[held_out_choice(stats.falls, error, getattr(stats, config.fitness))]
     skill.set_params(torch.from_numpy(best))
     return best
 
@@ -212,19 +222,21 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     cls = get_env_class(env_class)
     rng = np.random.default_rng(seed)
     instances = [cls.sample(rng) for _ in range(config.instances)]
-    budget = (config.anchor if start is None
-              else config.hard if env_class in config.hard_classes else config.transfer)
-    tune_config = replace(budget, terms=objective(get_task(task_name)), seed=seed)
-    if skill.meta.family in ("standup", "roll"):  # their rewards cannot tell lying still
-        best, history = skill.params01.numpy().copy(), []  # from rising or rolling: keep
-        # the defaults, tuned on the time spent standing and on the roll made
+    if skill.meta.family in MOTION_FITNESS:
+        tune_config = replace(config.motion, fitness=MOTION_FITNESS[skill.meta.family],
+                              seed=seed)
+        tuned_on = [cls.sample(rng) for _ in range(config.motion_instances)]
     else:
-        first = skill.params01.numpy().copy()
-        result = tune(skill, instances, tune_config, progress=False, keep=config.finalists)
-        history = result.history
-        best = held_out_best(skill, np.concatenate([first[None], result.ranked]),
-                             [cls.sample(rng) for _ in range(config.held_out)], tune_config)
-    full_return = episode_returns(skill, best[None], instances, tune_config.episode_s, seed)
+        budget = (config.anchor if start is None
+                  else config.hard if env_class in config.hard_classes else config.transfer)
+        tune_config = replace(budget, terms=objective(get_task(task_name)), seed=seed)
+        tuned_on = instances
+    first = skill.params01.numpy().copy()
+    result = tune(skill, tuned_on, tune_config, progress=False, keep=config.finalists)
+    history = result.history
+    best = held_out_best(skill, np.concatenate([first[None], result.ranked]),
+                         [cls.sample(rng) for _ in range(config.held_out)], tune_config)
+    full_return = episode_returns(skill, best[None], instances, config.anchor.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})
     env_contexts = np.array([[p.friction, p.flatness, p.slope_rad]

@@ -13,7 +13,7 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
   ``landed_upright``: episodes that end upright;
 * ``full_turns`` (roll): episodes in which the trunk turns at least once all the way round its
   long axis;
-* ``reached_stand`` (stand-up): episodes in which the trunk reaches ``STAND_HEIGHT_M``,
+* ``reached_stand`` (stand-up): episodes in which the trunk reaches ``rollout.STAND_HEIGHT_M``,
   upright;
 * ``steps_10cm`` (forward gait skills of the stair classes): steps of 10 cm climbed (or
   descended) in an episode that starts on floor 1 m before a staircase of slope
@@ -31,14 +31,21 @@ from rich.progress import track
 
 from rsg.skills.base import Skill
 from rsg.skills.library import SkillLibrary
-from rsg.skills.rollout import SETTLE_STEPS, act, course_sim, skill_sim, tracking_error
+from rsg.skills.rollout import (
+    SETTLE_STEPS,
+    act,
+    course_sim,
+    roll_change,
+    skill_sim,
+    standing,
+    tracking_error,
+)
 from sim.constants import POLICY_DT_S
 from sim.course import Course, Segment
 from sim.state import roll_pitch
 from sim.tasks import get_task
 from sim.terrain import ANCHOR_ENV, FLATNESS_M_PER_UNIT, get_env_class
 
-STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
 STAIR_TEST_STEP_M = 0.10
 STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
 
@@ -91,9 +98,9 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
         flight = 0.0 if st.foot_contact[0].any() else flight + POLICY_DT_S
         airborne = max(airborne, flight)
         now = float(roll_pitch(st.projected_gravity)[0, 0])
-        roll += (now - prev_roll + np.pi) % (2 * np.pi) - np.pi  # unwrapped
+        roll += roll_change(prev_roll, now)  # unwrapped
         prev_roll = now
-        stood |= bool(st.base_height[0] > STAND_HEIGHT_M and st.projected_gravity[0, 2] < -0.9)
+        stood |= bool(standing(st)[0])
         if terminated[0] or truncated[0]:
             fell = bool(terminated[0])
             break

@@ -9,11 +9,25 @@ import torch
 from rsg.skills.base import Skill
 from sim.core import QuadrupedSim, SimConfig
 from sim.course import Course, single_env_course
+from sim.state import SimState
 from sim.tasks import Task, get_task
 from sim.terrain import EnvParams
 from sim.world import build_world
 
 SETTLE_STEPS = 50  # velocities are judged after the first second (50 policy steps)
+STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
+
+
+def standing(state: SimState) -> np.ndarray:
+    """[N] bool: trunk above ``STAND_HEIGHT_M`` and upright (gravity within 26 degrees of the
+    trunk's down axis)."""
+    return (state.base_height > STAND_HEIGHT_M) & (state.projected_gravity[:, 2] < -0.9)
+
+
+def roll_change(before_rad: np.ndarray, after_rad: np.ndarray) -> np.ndarray:
+    """The roll turned between two readings in (-pi, pi], as the short way round: summed
+    over steps it gives the unwrapped roll."""
+    return (after_rad - before_rad + np.pi) % (2 * np.pi) - np.pi
 
 
 def tracking_error(velocity: np.ndarray, command: np.ndarray) -> np.ndarray:

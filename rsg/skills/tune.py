@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import cma
 import numpy as np
@@ -20,12 +20,15 @@ import torch
 from rich.progress import Progress
 
 from rsg.skills.base import Skill
-from rsg.skills.rollout import SETTLE_STEPS
+from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
+from sim.state import roll_pitch
 from sim.tasks import Task
 from sim.terrain import EnvParams
 from sim.vec_env import BatchedQuadrupedEnv
+
+ROLL_TURNS_CAP = 2.0  # turns an episode counts at most: rolling on and on earns nothing more
 
 
 @dataclass(frozen=True)
@@ -40,17 +43,23 @@ class TuneConfig:
     terms: tuple[str, ...] | None = None  # optimise these reward terms only (None: all)
     clip_negative: bool = True
     pushes: bool = False  # random pushes during the evaluation episodes
+    # What CMA-ES maximises, an ``EpisodeStats`` field: the return, or for motions the task
+    # reward cannot judge, the roll made or the time stood
+    fitness: Literal["returns", "roll_turns", "standing_s"] = "returns"
 
 
 @dataclass(frozen=True)
 class EpisodeStats:
     """Per candidate [C], over the instances: mean episode ``returns``, ``falls`` (episodes
-    ended by a fall, summed) and ``velocity`` [C, 3] (vx, vy, wz in the trunk frame, mean
-    after ``SETTLE_STEPS`` while the robot is in its first episode, then over instances)."""
+    ended by a fall, summed), ``velocity`` [C, 3] (vx, vy, wz in the trunk frame, mean after
+    ``SETTLE_STEPS`` while the robot is in its first episode), ``roll_turns`` and
+    ``standing_s`` (means over instances)."""
 
     returns: np.ndarray
     falls: np.ndarray
     velocity: np.ndarray
+    roll_turns: np.ndarray  # full turns about the long axis, capped at ROLL_TURNS_CAP
+    standing_s: np.ndarray  # time at the standing height, upright (``rollout.standing``)
 
 
 def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
@@ -72,6 +81,8 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams]
     returns = np.zeros((len(instances), n_cand))
     falls = np.zeros((len(instances), n_cand))
     velocity = np.zeros((len(instances), n_cand, 3))
+    roll_rad = np.zeros((len(instances), n_cand))
+    standing_s = np.zeros((len(instances), n_cand))
     try:
         skill.set_params(torch.from_numpy(params01))
         for k, params in enumerate(instances):
@@ -82,6 +93,7 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams]
             alive = np.ones(n_cand, dtype=bool)
             judged = np.zeros(n_cand)
             state = venv.sim.state
+            roll_before = roll_pitch(state.projected_gravity)[:, 0]
             for step in range(venv.max_episode_length):
                 if command is not None:
                     venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
@@ -95,8 +107,12 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams]
                 returns[k] += reward.numpy() * alive
                 ended = (terminated | truncated).numpy()
                 falls[k] += terminated.numpy() * alive
-                if step >= SETTLE_STEPS:  # the state after the step, before a reset
-                    live = alive & ~ended
+                live = alive & ~ended  # the state after the step, before a reset
+                roll_now = roll_pitch(state.projected_gravity)[:, 0]
+                roll_rad[k] += roll_change(roll_before, roll_now) * live
+                roll_before = roll_now
+                standing_s[k] += standing(state) * live * POLICY_DT_S
+                if step >= SETTLE_STEPS:
                     velocity[k, live] += np.c_[state.base_lin_vel[live, :2],
                                                state.base_ang_vel[live, 2]]
                     judged += live
@@ -106,7 +122,9 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams]
             velocity[k] /= np.maximum(judged, 1)[:, None]
     finally:
         skill.set_params(own_params)  # evaluating does not change the skill
-    return EpisodeStats(returns.mean(0), falls.sum(0), velocity.mean(0))
+    turns = np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP)
+    return EpisodeStats(returns.mean(0), falls.sum(0), velocity.mean(0), turns.mean(0),
+                        standing_s.mean(0))
 
 
 def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
@@ -117,6 +135,14 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
     """Mean episode return per candidate [C] over ``instances`` (``episode_stats``)."""
     return episode_stats(skill, params01, instances, episode_s, seed, terms, clip_negative,
                          pushes, task, command).returns
+
+
+def fitness(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
+            config: TuneConfig) -> np.ndarray:
+    """What CMA-ES maximises per candidate [C]: ``config.fitness`` of ``episode_stats``."""
+    stats = episode_stats(skill, params01, instances, config.episode_s, config.seed,
+                          config.terms, config.clip_negative, config.pushes)
+    return getattr(stats, config.fitness)
 
 
 class TuneResult(NamedTuple):
@@ -139,16 +165,13 @@ def tune(skill: Skill, instances: list[EnvParams], config: TuneConfig = TuneConf
         "popsize": config.popsize, "bounds": [0.0, 1.0], "seed": config.seed % 2**31 + 1,
         "verbose": -9})
     # The start is a candidate too, so tuning never returns worse than it began.
-    start_return = episode_returns(skill, start[None], instances, config.episode_s,
-                                   config.seed, config.terms, config.clip_negative,
-                                   config.pushes)
-    seen_x, seen_f, history = [start], [float(start_return[0])], []
+    seen_x, history = [start], []
+    seen_f = [float(fitness(skill, start[None], instances, config)[0])]
     with Progress(disable=not progress) as bar:
         job = bar.add_task(f"CMA-ES {skill.meta.id}", total=config.generations)
         for _ in range(config.generations):
             xs = np.array(es.ask())
-            returns = episode_returns(skill, xs, instances, config.episode_s, config.seed,
-                                      config.terms, config.clip_negative, config.pushes)
+            returns = fitness(skill, xs, instances, config)
             es.tell(list(xs), list(-returns))
             seen_x.extend(xs)
             seen_f.extend(returns.tolist())
