@@ -293,3 +293,19 @@ def test_episode_stats_of_a_walk_on_the_floor():
     np.testing.assert_allclose(stats.velocity[0], stats.velocity[1])  # common random numbers
     assert tracking_error(stats.velocity[0], np.array([0.6, 0.0, 0.0])) < 0.25
     np.testing.assert_allclose(stats.returns, episode_returns(skill, params, floor, 3.0, 3))
+
+
+def test_episode_stats_count_the_roll_made_and_the_time_stood():
+    from rsg.skills.collect import make_skill
+    from rsg.skills.tune import ROLL_TURNS_CAP, TuneConfig, episode_stats, fitness
+    from sim.terrain import get_env_class
+
+    floor = [get_env_class("Indoor Floor").midpoint()]
+    roll = make_skill("Roll", "Indoor Floor")
+    rolled = episode_stats(roll, roll.params01.numpy()[None], floor, 3.0, seed=3)
+    assert 1.0 <= rolled.roll_turns[0] <= ROLL_TURNS_CAP  # the default rolls a turn in 3 s
+    assert rolled.standing_s[0] == 0.0
+    rise = make_skill("Standup", "Indoor Floor")
+    config = TuneConfig(episode_s=3.0, seed=3, fitness="standing_s")
+    stood = fitness(rise, rise.params01.numpy()[None], floor, config)
+    assert 1.0 < stood[0] < 3.0  # up within 2 s, and it stays up
