@@ -2,8 +2,9 @@
 
 A generation is evaluated in batches: per environment instance (sampled from the skill's
 class, domain randomisation on) one ``BatchedQuadrupedEnv`` with a robot per candidate, for
-whole episodes; a candidate's fitness is its mean
-episode return (the sum of the task's reward terms until the episode ends). The instances
+whole episodes; a candidate's fitness is its mean episode return (the sum of the task's
+reward terms until the episode ends), or for roll and stand-up the roll made or the time
+stood (``TuneConfig.fitness``). The instances
 and their seeds stay the same across generations, so the objective is deterministic and
 CMA-ES's ranking is not noise; generalisation is for a held-out evaluation to show.
 """
@@ -148,7 +149,7 @@ def fitness(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
 class TuneResult(NamedTuple):
     """What a CMA-ES run found: the ``best`` parameters [P] and their ``best_return``, the
     ``history`` of the best return per generation, and the ``ranked`` [K, P] best candidates
-    seen (the start among them), best first."""
+    seen (the start counts as one), best first."""
 
     best: np.ndarray
     best_return: float
