@@ -44,7 +44,7 @@ from rsg.skills.motion import (
     StandupSkill,
 )
 from rsg.skills.rollout import act, skill_sim, tracking_error
-from rsg.skills.tune import TuneConfig, episode_returns, episode_stats, tune
+from rsg.skills.tune import TuneConfig, config_stats, episode_returns, tune
 from sim.tasks import TASKS, Task, get_task
 from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvParams, get_env_class
 
@@ -203,9 +203,7 @@ def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams
     exp(-e^2 / 0.25) is flat at slow commands (a third too slow at 0.3 m/s costs 4 %), so
     CMA-ES trades tracking for the other goal terms, and a Backward Left tuned on one Indoor
     Floor instance fell in 17 of 20 episodes where its start fell in none."""
-    stats = episode_stats(skill, candidates, held_out, config.episode_s,
-                          config.seed + HELD_OUT_SEED, config.terms, config.clip_negative,
-                          config.pushes)
+    stats = config_stats(skill, candidates, held_out, config, HELD_OUT_SEED)
     command = np.asarray(get_task(skill.meta.task).command)[[0, 1, 5]]
     error = (tracking_error(stats.velocity, command) if skill.meta.family == "locomotion"
              else np.zeros(len(candidates)))

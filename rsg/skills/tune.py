@@ -138,12 +138,18 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
                          pushes, task, command).returns
 
 
+def config_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
+                 config: TuneConfig, seed_offset: int = 0) -> EpisodeStats:
+    """``episode_stats`` under a tuning config (episodes seeded ``config.seed + seed_offset``)."""
+    return episode_stats(skill, params01, instances, config.episode_s,
+                         config.seed + seed_offset, config.terms, config.clip_negative,
+                         config.pushes)
+
+
 def fitness(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
             config: TuneConfig) -> np.ndarray:
-    """What CMA-ES maximises per candidate [C]: ``config.fitness`` of ``episode_stats``."""
-    stats = episode_stats(skill, params01, instances, config.episode_s, config.seed,
-                          config.terms, config.clip_negative, config.pushes)
-    return getattr(stats, config.fitness)
+    """What CMA-ES maximises per candidate [C]: ``config.fitness`` of ``config_stats``."""
+    return getattr(config_stats(skill, params01, instances, config), config.fitness)
 
 
 class TuneResult(NamedTuple):
