@@ -1,5 +1,6 @@
 """Skills: leg kinematics against MuJoCo, and the common skill interface."""
 
+import json
 import math
 
 import mujoco
@@ -8,7 +9,14 @@ import pytest
 import torch
 
 from rsg.skills.base import SkillMeta
-from rsg.skills.gait import DEFAULT_PARAMS, PARAM_RANGES, GaitSkill, decode
+from rsg.skills.gait import (
+    DEFAULT_PARAMS,
+    MAX_LOST,
+    PARAM_RANGES,
+    GaitSkill,
+    decode,
+    planned_velocity,
+)
 from rsg.skills.kinematics import foot_jacobians, foot_positions, leg_angles
 from sim import constants as c
 from sim.core import SimConfig
@@ -110,6 +118,34 @@ def test_stance_forces_share_the_weight_along_gravity():
     assert level[0, 1].tolist() == pytest.approx([0.0, 0.0, -0.5 * half])
 
 
+def test_planned_velocity_by_hand():
+    ones = torch.ones(1, dtype=torch.float64)
+    p = {"k_vel_x": ones, "k_vel_y": 0.5 * ones, "k_yaw": ones, "k_position": 2.0 * ones,
+         "k_heading": 3.0 * ones}
+    cmd = torch.tensor([[0.6, 0.0, 4.0]], dtype=torch.float64)
+    velocity = torch.tensor([[0.4, 0.2, 3.0]], dtype=torch.float64)
+    lost = torch.tensor([[0.1, -0.05, 0.5]], dtype=torch.float64)
+    # vx 0.6 + 1 * 0.2 + 2 * 0.1; vy 0 + 0.5 * -0.2 + 2 * -0.05; wz 4 + 1 + 3 * 0.5 -> 6 (bound)
+    expected = torch.tensor([[1.0, -0.2, 6.0]], dtype=torch.float64)
+    torch.testing.assert_close(planned_velocity(cmd, velocity, lost, p), expected)
+
+
+def test_travel_lost_integrates_the_velocity_error_within_its_bound():
+    skill = make_skill()  # commanded 0.6 m/s forward
+    obs = torch.zeros(1, 44)
+    obs[:, 2] = -1.0  # upright, standing still
+    skill.reset(1)
+    for _ in range(10):
+        skill(obs)
+    torch.testing.assert_close(skill.lost, torch.tensor([[10 * c.POLICY_DT_S * 0.6, 0, 0]],
+                                                        dtype=torch.float64))
+    for _ in range(30):
+        skill(obs)
+    assert skill.lost[0, 0].item() == pytest.approx(MAX_LOST[0].item())
+    skill.reset(1)
+    assert (skill.lost == 0).all()
+
+
 def test_residual_changes_nothing_until_trained():
     plain, residual = make_skill(), make_skill(residual=True)
     obs = torch.randn(4, 44)
@@ -168,6 +204,19 @@ def test_library_round_trip_and_checksum(tmp_path):
     (tmp_path / "lib" / "manifest.json").write_text("{broken")
     with pytest.raises(LibraryError, match="not a valid skill manifest"):
         SkillLibrary(tmp_path / "lib")
+
+
+def test_a_skill_of_another_parameter_count_is_refused(tmp_path):
+    from rsg.skills.library import LibraryError, SkillLibrary
+
+    library = SkillLibrary(tmp_path / "lib")
+    library.add(make_skill())
+    manifest = tmp_path / "lib" / "manifest.json"
+    record = json.loads(manifest.read_text())
+    record["skills"][0]["meta"]["params"] = record["skills"][0]["meta"]["params"][:16]
+    manifest.write_text(json.dumps(record))  # as written before k_heading and k_position
+    with pytest.raises(LibraryError, match=r"16 parameters, a GaitSkill has 18.*rebuild"):
+        SkillLibrary(tmp_path / "lib").load("test")
 
 
 def gravity_at_roll(roll: float) -> torch.Tensor:

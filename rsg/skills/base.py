@@ -71,15 +71,20 @@ def smoothstep(s: torch.Tensor) -> torch.Tensor:
 
 
 class Skill(nn.Module):
-    """Base class: subclasses implement ``structured(obs)`` and declare the per-robot state
-    it keeps in ``episode_state`` ({name: (shape per robot, value at reset)}), which
-    ``reset`` allocates and clears."""
+    """Base class: subclasses implement ``structured(obs)``, name their parameters in
+    ``param_ranges`` and declare the per-robot state they keep in ``episode_state`` ({name:
+    (shape per robot, value at reset)}), which ``reset`` allocates and clears."""
 
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {}
+    param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}  # what ``meta.params`` map to
 
     def __init__(self, meta: SkillMeta, action_std: float = DEFAULT_ACTION_STD,
                  residual: bool = False):
         super().__init__()
+        if len(meta.params) != len(self.param_ranges):
+            raise ValueError(
+                f"skill {meta.id}: {len(meta.params)} parameters, a {type(self).__name__} has "
+                f"{len(self.param_ranges)} ({', '.join(self.param_ranges)})")
         self.meta = meta
         self.log_std = nn.Parameter(torch.full((12,), math.log(action_std)))
         self.residual = Residual() if residual else None

@@ -143,7 +143,7 @@ class BuildConfig:
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
-    instances: int = 1  # environment instances per CMA-ES evaluation
+    instances: int = 1  # environment instances per CMA-ES evaluation of a gait
     # Held-out instances on which the start and CMA-ES's ``finalists`` best candidates are
     # compared (``held_out_best``): tuned on one instance, Forward Walking on Grassland
     # travelled 0.31 of its command on new instances (3 falls in 6), its anchor 0.60 (none).
@@ -156,6 +156,9 @@ class BuildConfig:
     motion: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1,
                                            episode_s=5.0))
+    # Instances per CMA-ES evaluation of jumps, roll and stand-up (open-loop keyframes and
+    # poses do not carry from one slope to the next): tuned on one instance, Jump Left on
+    # Marble Slope Uphill flipped backwards in 7 of 20 episodes, on slopes of 0.21 rad or more.
     motion_instances: int = 4
     contexts: int = 100
     workers: int = 2
@@ -228,7 +231,8 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
         budget = (config.anchor if start is None
                   else config.hard if env_class in config.hard_classes else config.transfer)
         tune_config = replace(budget, terms=objective(get_task(task_name)), seed=seed)
-        tuned_on = instances
+        tuned_on = (instances if skill.meta.family == "locomotion"
+                    else [cls.sample(rng) for _ in range(config.motion_instances)])
     first = skill.params01.numpy().copy()
     result = tune(skill, tuned_on, tune_config, progress=False, keep=config.finalists)
     history = result.history

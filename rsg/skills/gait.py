@@ -8,10 +8,13 @@ for ``phi_j < duty``, swing after. The commanded body velocity ``(vx, vy)`` and 
 
 the foot sliding back by ``D_j`` in stance and swinging forward to ``+D_j / 2``, lifting
 ``swing_height_m`` on a sine (the forward move can wait ``lift_first`` of the swing, so a
-foot rises before it meets a step). Feedback: the stride is planned for the commanded velocity plus
-``k_vel (v_cmd - v)`` (v low-passed), which moves where the feet land when the robot is too
-slow or too fast (with the soft PD a stance foot lags its target, so this is what makes the
-robot go at the commanded speed); ``k_yaw (wz_cmd - wz)`` is added to the stride's turn;
+foot rises before it meets a step). Feedback: the stride is planned for the commanded
+velocity plus ``k_vel (v_cmd - v) + k_int lost`` (``planned_velocity``; v low-passed, ``lost``
+the travel and heading lost so far, the integral of ``v_cmd - v`` bounded by ``MAX_LOST``),
+which moves where the feet land when the robot is too slow or too fast (with the soft PD a
+stance foot lags its target, so this is what makes the robot go at the commanded speed); the
+integral removes what rate feedback alone leaves: a steady drift, or a steady yaw torque (as
+on a slope) that turns the robot off its course;
 attitude feedback lengthens or shortens legs by ``k_pitch pitch s_x + k_roll roll s_y`` (s_x,
 s_y the +-1 of front/rear and left/right), and
 on a slope the feet move by ``gravity_align h (g_x, g_y) / -g_z`` (g the projected gravity,
@@ -70,13 +73,22 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "stiffness": (1.0, 4.0),  # targets q + stiffness (q* - q): a stiffer virtual PD
     "lift_first": (0.0, 0.6),  # share of the swing spent lifting before moving forward
     "gravity_align": (0.0, 1.5),  # feet shifted towards the point below the trunk on slopes
+    "k_heading": (0.0, 3.0),  # stride turn (rad/s) per rad of heading lost
+    "k_position": (0.0, 3.0),  # stride velocity (m/s) per m of travel lost
 }
 PARAM_NAMES = tuple(PARAM_RANGES)
+# k_heading and k_position of the warm starts (1 rad/s per rad, 1 m/s per m). Added to skills
+# tuned without them (10 episodes each): Forward Walking on Marble Slope Uphill went from 0.17
+# to 0.93 of its commanded distance (the walk had turned 2 rad off its heading in 10 s),
+# Sidestep Right Slow on Indoor Floor from 27 % to 5 % tracking error (it drifted backwards at
+# 0.07 m/s), Forward Walking pushed on Indoor Floor from 0.89 to 0.97, no fall either way.
+INTEGRAL_START = (0.33, 0.33)
 # Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms, then 15
 # with random pushes (a 3.7 Hz trot with 4-5 cm steps; 0 falls in 20 pushed episodes): the
 # warm start of every gait skill.
 DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864, 0.892,
-                  0.5557, 0.5087, 0.7152, 0.5959, 0.0, 0.0008, 0.0915)
+                  0.5557, 0.5087, 0.7152, 0.5959, 0.0, 0.0008, 0.0915,
+                  *INTEGRAL_START)
 # Four-beat walks for climbing and descending (stairs, steep marble), found by CMA-ES (16 per
 # generation, about 50 generations from DEFAULT_PARAMS with a taller body and higher swing) on
 # the distance walked in 10 s over floor-then-stairs worlds of 8-13 cm steps, a fall costing
@@ -84,19 +96,42 @@ DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864,
 # 8-17 steps of 8 cm in 10 s in 5 of 6 seeds, and the down walk descends 15-18 of 10 cm in
 # 9 of 10. The warm starts of gait skills on those classes.
 WALK_UP_PARAMS = (0.309, 0.306, 0.0036, 0.3172, 0.1607, 0.9392, 0.0517, 0.0097, 0.5474,
-                  0.5656, 0.577, 0.6381, 0.873, 0.1808, 0.0242, 0.1738)
+                  0.5656, 0.577, 0.6381, 0.873, 0.1808, 0.0242, 0.1738,
+                  *INTEGRAL_START)
 WALK_DOWN_PARAMS = (0.4635, 0.5704, 0.2574, 0.6126, 0.0099, 0.996, 0.0456, 0.1662, 0.2121,
-                    0.2364, 0.3865, 0.7247, 0.7356, 0.0117, 0.0268, 0.3824)
+                    0.2364, 0.3865, 0.7247, 0.7356, 0.0117, 0.0268, 0.3824,
+                    *INTEGRAL_START)
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
 SLOPE_FILTER = 0.05  # weight of a new gravity reading in the slope's low-pass (about 0.4 s)
+# bounds of the travel and heading lost (no wind-up while pushed or fallen): m, m, rad
+MAX_LOST = torch.tensor([0.3, 0.3, 0.5], dtype=torch.float64)
 MAX_PLANNED = torch.tensor([2.5, 2.5, 6.0], dtype=torch.float64)  # m/s, m/s, rad/s
 
 
 def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
     """[N, P] parameters in [0, 1] -> {name: [N]} in physical units."""
     return decode_params(PARAM_RANGES, params01)
+
+
+def clamp_abs(x: torch.Tensor, bound: torch.Tensor) -> torch.Tensor:
+    """``x`` [N, D] clamped to ``[-bound, bound]`` per column (bound [D])."""
+    bound = bound.to(x)
+    return torch.maximum(torch.minimum(x, bound), -bound)
+
+
+def planned_velocity(command: torch.Tensor, velocity: torch.Tensor, lost: torch.Tensor,
+                     p: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The (vx, vy, wz) [N, 3] the stride is planned for, within ``MAX_PLANNED``:
+
+        v_plan = v_cmd + k_vel (v_cmd - v) + k_int lost,
+
+    ``k_vel = (k_vel_x, k_vel_y, k_yaw)``, ``k_int = (k_position, k_position, k_heading)``;
+    command [N, 3], velocity [N, 3] low-passed, lost [N, 3] the integral of v_cmd - v."""
+    gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
+    integral = torch.stack([p["k_position"], p["k_position"], p["k_heading"]], dim=1)
+    return clamp_abs(command + gains * (command - velocity) + integral * lost, MAX_PLANNED)
 
 
 def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
@@ -114,11 +149,13 @@ def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
 class GaitSkill(Skill):
     """A locomotion skill: one gait, one command, parameters [N, P] (or [P] for all)."""
 
+    param_ranges = PARAM_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "phase": ((), 0.0),  # gait clock in [0, 1)
         "velocity": ((3,), 0.0),  # low-passed (vx, vy, wz)
         "last_q": ((4, 3), float("nan")),  # last planned joint angles (none yet)
         "slope_gravity": ((3,), float("nan")),  # low-passed projected gravity (none yet)
+        "lost": ((3,), 0.0),  # integral of the velocity error (m, m, rad), v_cmd - v
     }
 
     def __init__(self, meta: SkillMeta, command: tuple[float, float, float], **kwargs):
@@ -141,9 +178,8 @@ class GaitSkill(Skill):
         self.slope_gravity = torch.where(
             torch.isnan(self.slope_gravity), gravity,
             self.slope_gravity + SLOPE_FILTER * (gravity - self.slope_gravity))
-        gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
-        planned = torch.maximum(torch.minimum(cmd + gains * (cmd - self.velocity), MAX_PLANNED),
-                                -MAX_PLANNED)
+        self.lost = clamp_abs(self.lost + (cmd - measured) * c.POLICY_DT_S, MAX_LOST)
+        planned = planned_velocity(cmd, self.velocity, self.lost, p)
         wz = planned[:, 2]
 
         hips = HIP_OFFSETS_M.to(obs)

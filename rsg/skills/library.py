@@ -155,13 +155,17 @@ class SkillLibrary:
                                         meta=record.meta)
             composite.load_state_dict(state)
             return composite
-        if record.meta.family == "jump":
-            skill: Skill = JumpSkill(record.meta, residual=residual)
-        elif record.meta.family == "roll":
-            skill = RollSkill(record.meta, residual=residual)
-        elif record.meta.family == "standup":
-            skill = StandupSkill(record.meta, residual=residual)
-        else:
-            skill = GaitSkill(record.meta, record.command, residual=residual)
+        try:
+            if record.meta.family == "jump":
+                skill: Skill = JumpSkill(record.meta, residual=residual)
+            elif record.meta.family == "roll":
+                skill = RollSkill(record.meta, residual=residual)
+            elif record.meta.family == "standup":
+                skill = StandupSkill(record.meta, residual=residual)
+            else:
+                skill = GaitSkill(record.meta, record.command, residual=residual)
+        except ValueError as err:
+            raise LibraryError(f"{self.root / MANIFEST}: {err}; the library was built by "
+                               "another version of the skills: rebuild it") from err
         skill.load_state_dict(state)
         return skill

@@ -52,6 +52,7 @@ def leg_pose(hip: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
 class JumpSkill(Skill):
     """Repeated jumps; the task (in place, forward, backward, left, right) is in the params."""
 
+    param_ranges = JUMP_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {"time_s": ((), 0.0)}
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
@@ -137,6 +138,7 @@ def _roll_direction(direction: torch.Tensor, roll: torch.Tensor) -> torch.Tensor
 class RollSkill(Skill):
     """Roll over and over about the long axis (see ``roll_targets``)."""
 
+    param_ranges = ROLL_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "direction": ((), 0.0)}
 
@@ -164,6 +166,7 @@ class StandupSkill(Skill):
     side or the back, roll on (``roll_targets``) until on the belly. Feedback from the measured
     roll switches between the two, so a robot knocked back over starts again."""
 
+    param_ranges = STANDUP_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "rise": ((), 0.0),  # seconds spent rising while level
         "direction": ((), 0.0),  # of the righting roll
