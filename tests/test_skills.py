@@ -161,8 +161,8 @@ def test_short_cma_es_run_improves_the_return():
 
     skill = make_skill()
     poor = np.array(DEFAULT_PARAMS)
-    poor[list(PARAM_RANGES).index("k_vel_x")] = 0.0  # no velocity feedback: lags the command
-    poor[list(PARAM_RANGES).index("stride_gain")] = 0.0
+    for name in ("k_vel_x", "k_position", "stride_gain"):  # no velocity feedback: lags
+        poor[list(PARAM_RANGES).index(name)] = 0.0
     skill.set_params(torch.from_numpy(poor))
     floor = [get_env_class("Indoor Floor").midpoint()]
     terms = ("lin_vel_tracking", "ang_vel_tracking")
