@@ -115,12 +115,6 @@ def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
     return decode_params(PARAM_RANGES, params01)
 
 
-def clamp_abs(x: torch.Tensor, bound: torch.Tensor) -> torch.Tensor:
-    """``x`` [N, D] clamped to ``[-bound, bound]`` per column (bound [D])."""
-    bound = bound.to(x)
-    return torch.maximum(torch.minimum(x, bound), -bound)
-
-
 def planned_velocity(command: torch.Tensor, velocity: torch.Tensor, lost: torch.Tensor,
                      p: dict[str, torch.Tensor]) -> torch.Tensor:
     """The (vx, vy, wz) [N, 3] the stride is planned for, within ``MAX_PLANNED``:
@@ -131,7 +125,8 @@ def planned_velocity(command: torch.Tensor, velocity: torch.Tensor, lost: torch.
     command [N, 3], velocity [N, 3] low-passed, lost [N, 3] the integral of v_cmd - v."""
     gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
     integral = torch.stack([p["k_position"], p["k_position"], p["k_heading"]], dim=1)
-    return clamp_abs(command + gains * (command - velocity) + integral * lost, MAX_PLANNED)
+    planned = command + gains * (command - velocity) + integral * lost
+    return planned.clamp(-MAX_PLANNED, MAX_PLANNED)
 
 
 def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
@@ -178,7 +173,7 @@ class GaitSkill(Skill):
         self.slope_gravity = torch.where(
             torch.isnan(self.slope_gravity), gravity,
             self.slope_gravity + SLOPE_FILTER * (gravity - self.slope_gravity))
-        self.lost = clamp_abs(self.lost + (cmd - measured) * c.POLICY_DT_S, MAX_LOST)
+        self.lost = (self.lost + (cmd - measured) * c.POLICY_DT_S).clamp(-MAX_LOST, MAX_LOST)
         planned = planned_velocity(cmd, self.velocity, self.lost, p)
         wz = planned[:, 2]
 
