@@ -127,7 +127,7 @@ def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[fl
 class BuildConfig:
     """Budgets of a build; ``quick()`` is the tiny one the tests use."""
 
-    # Budgets sized for a full build of about 1 hour on 2 cores (68 minutes measured): physics
+    # Budgets sized for a full build of about 1 hour on 2 cores (82 minutes measured): physics
     # dominates (a 10 s episode of one robot costs about 0.3 s of a core on a height field), so
     # a transferred skill gets about 30 episodes. Pushes on while tuning: tuned without them,
     # Forward Walking fell in 4 of 20 pushed episodes; re-tuned with them, in none.
