@@ -2,6 +2,7 @@
 
 import json
 import math
+from functools import partial
 
 import mujoco
 import numpy as np
@@ -288,6 +289,21 @@ def test_roll_leads_with_the_side_it_lies_on_and_standup_rolls_until_level():
     torch.testing.assert_close(joint_targets(up(right_down)[0]), expected.reshape(4, 3),
                                atol=1e-6, rtol=0)
     assert up.rise.item() == 0.0  # rising starts over once level again
+
+
+def test_stall_reversal_flips_a_roll_that_has_not_turned_for_a_second():
+    from rsg.skills.motion import stall_reversal
+
+    t = partial(torch.tensor, dtype=torch.float64)
+    # Robot 0 turned 0.35 rad from its anchor: the watch restarts there. Robot 1 turned
+    # 3.0 -> -3.0, 0.28 rad the short way round (< 0.3): still stalled, 0.92 s. Robot 2 is
+    # stalled 0.99 + 0.02 > 1 s: it reverses and its watch restarts.
+    direction, anchor, stalled = stall_reversal(
+        t([1.0, 1.0, -1.0]), t([0.35, -3.0, 0.1]), t([0.0, 3.0, 0.0]), t([0.5, 0.9, 0.99]),
+        0.02)
+    torch.testing.assert_close(direction, t([1.0, 1.0, 1.0]))
+    torch.testing.assert_close(anchor, t([0.35, 3.0, 0.0]))
+    torch.testing.assert_close(stalled, t([0.0, 0.92, 0.0]))
 
 
 @pytest.mark.parametrize("task, pose", [("Roll", "belly"), ("Roll", "back"),

@@ -159,17 +159,39 @@ STANDUP_RANGES: dict[str, tuple[float, float]] = {
     **ROLL_RANGES,  # righting: rolling on until on the belly
 }
 STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, *ROLL_DEFAULT_PARAMS)
+# A righting roll that has turned less than STALL_RAD for STALL_S reverses: lying on a side
+# across steps of 0.25 rad or more, the roll on over the back stuck (13 of 20 stood on UpStairs).
+STALL_RAD = 0.3
+STALL_S = 1.0
+
+
+def stall_reversal(direction: torch.Tensor, roll: torch.Tensor, anchor: torch.Tensor,
+                   stalled_s: torch.Tensor, dt_s: float
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One step of the stall watch (all [N]): ``anchor`` is the roll (rad) when it last
+    moved ``STALL_RAD`` or more, ``stalled_s`` the time since; past ``STALL_S`` the
+    ``direction`` flips and the watch starts over. Returns (direction, anchor, stalled_s)."""
+    moved = torch.remainder(roll - anchor + torch.pi, 2 * torch.pi).sub(torch.pi).abs() \
+        >= STALL_RAD
+    anchor = torch.where(moved, roll, anchor)
+    stalled_s = torch.where(moved, torch.zeros_like(stalled_s), stalled_s + dt_s)
+    stuck = stalled_s > STALL_S
+    return (torch.where(stuck, -direction, direction), anchor,
+            torch.where(stuck, torch.zeros_like(stalled_s), stalled_s))
 
 
 class StandupSkill(Skill):
     """Stand up from lying: on the belly, fold the legs and rise into the default pose; on a
-    side or the back, roll on (``roll_targets``) until on the belly. Feedback from the measured
-    roll switches between the two, so a robot knocked back over starts again."""
+    side or the back, roll on (``roll_targets``) until on the belly, the other way round when
+    the roll stalls (``stall_reversal``). Feedback from the measured roll switches between
+    rising and righting, so a robot knocked back over starts again."""
 
     param_ranges = STANDUP_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "rise": ((), 0.0),  # seconds spent rising while level
         "direction": ((), 0.0),  # of the righting roll
+        "anchor_rad": ((), 0.0),  # the stall watch's last roll
+        "stalled_s": ((), 0.0),
     }
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
@@ -184,7 +206,12 @@ class StandupSkill(Skill):
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         s = smoothstep(((self.rise - p["fold_s"]) / p["rise_s"]).clamp(0.0, 1.0))[:, None]
         stand = lie + (default - lie) * s
+        first = self.direction == 0
         self.direction = _roll_direction(self.direction, roll)
+        self.anchor_rad = torch.where(first, roll, self.anchor_rad)
+        self.direction, self.anchor_rad, stalled_s = stall_reversal(
+            self.direction, roll, self.anchor_rad, self.stalled_s, c.POLICY_DT_S)
+        self.stalled_s = torch.where(level, torch.zeros_like(stalled_s), stalled_s)
         righting = roll_targets(params[:, 3:], roll, self.direction)
         target = torch.where(level[:, None], stand, righting)
         return ((target - default) / c.ACTION_SCALE).to(torch.float32)
