@@ -26,6 +26,7 @@ from __future__ import annotations
 import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -143,6 +144,19 @@ class BuildConfig:
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
+    # Pairs the hard budget leaves short get the most: tuned on three instances for 20
+    # generations of 12 and chosen on 16 held-out ones. With the hard budget and 4 held-out
+    # instances, Forward Walking on Grass and Pebble kept its start, which fell in 6 of 20
+    # report episodes; with this one it falls in 1 and travels 0.77 of its command (0.70).
+    # Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none)
+    # and UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes
+    # with pushes choose does not carry over there.
+    focus: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25,
+                                           pushes=True))
+    focus_pairs: tuple[tuple[str, str], ...] = (("Forward Walking", "Grass and Pebble"),)
+    focus_instances: int = 3
+    focus_held_out: int = 16
     instances: int = 1  # environment instances per CMA-ES evaluation of a gait
     # Held-out instances on which the start and CMA-ES's ``finalists`` best candidates are
     # compared (``held_out_best``): tuned on one instance, Forward Walking on Grassland
@@ -166,8 +180,9 @@ class BuildConfig:
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        return cls(anchor=small, transfer=small, hard=small, motion=small, held_out=1,
-                   finalists=2, motion_instances=1, contexts=8, workers=1)
+        return cls(anchor=small, transfer=small, hard=small, motion=small, focus=small,
+                   focus_instances=1, focus_held_out=1, held_out=1, finalists=2,
+                   motion_instances=1, contexts=8, workers=1)
 
 
 def objective(task: Task) -> tuple[str, ...]:
@@ -215,6 +230,34 @@ def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams
     return best
 
 
+class Budget(NamedTuple):
+    """How one skill is tuned: the CMA-ES ``tune`` config, the gait's tuning ``instances``
+    (jumps, roll and stand-up are tuned on ``BuildConfig.motion_instances`` of their own) and
+    the ``held_out`` instances the finalists are compared on."""
+
+    tune: TuneConfig
+    instances: int
+    held_out: int
+
+
+def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConfig,
+           seed: int = 0) -> Budget:
+    """The ``Budget`` of a (task, class) skill, tuned from a warm start or the defaults."""
+    task = get_task(task_name)
+    if task.kind in MOTION_FITNESS:
+        return Budget(replace(config.motion, fitness=MOTION_FITNESS[task.kind], seed=seed),
+                      config.instances, config.held_out)
+    hard = env_class in config.hard_classes
+    if warm_started and (task.name, env_class) in config.focus_pairs:
+        tune_config, instances, held_out = (config.focus, config.focus_instances,
+                                            config.focus_held_out)
+    else:
+        tune_config = (config.hard if hard else config.transfer) if warm_started \
+            else config.anchor
+        instances, held_out = config.instances, config.held_out
+    return Budget(replace(tune_config, terms=objective(task), seed=seed), instances, held_out)
+
+
 def build_skill(task_name: str, env_class: str, start: list[float] | None, config: BuildConfig,
                 seed: int) -> tuple[Skill, dict[str, np.ndarray]]:
     """Tune one skill from ``start`` and record its contexts (runs in a worker)."""
@@ -222,22 +265,15 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     skill = make_skill(task_name, env_class, start)
     cls = get_env_class(env_class)
     rng = np.random.default_rng(seed)
-    instances = [cls.sample(rng) for _ in range(config.instances)]
-    if skill.meta.family in MOTION_FITNESS:
-        tune_config = replace(config.motion, fitness=MOTION_FITNESS[skill.meta.family],
-                              seed=seed)
-        tuned_on = [cls.sample(rng) for _ in range(config.motion_instances)]
-    else:
-        budget = (config.anchor if start is None
-                  else config.hard if env_class in config.hard_classes else config.transfer)
-        tune_config = replace(budget, terms=objective(get_task(task_name)), seed=seed)
-        tuned_on = (instances if skill.meta.family == "locomotion"
-                    else [cls.sample(rng) for _ in range(config.motion_instances)])
+    plan = budget(task_name, env_class, start is not None, config, seed)
+    instances = [cls.sample(rng) for _ in range(plan.instances)]
+    tuned_on = (instances if skill.meta.family == "locomotion"
+                else [cls.sample(rng) for _ in range(config.motion_instances)])
     first = skill.params01.numpy().copy()
-    result = tune(skill, tuned_on, tune_config, progress=False, keep=config.finalists)
+    result = tune(skill, tuned_on, plan.tune, progress=False, keep=config.finalists)
     history = result.history
     best = held_out_best(skill, np.concatenate([first[None], result.ranked]),
-                         [cls.sample(rng) for _ in range(config.held_out)], tune_config)
+                         [cls.sample(rng) for _ in range(plan.held_out)], plan.tune)
     full_return = episode_returns(skill, best[None], instances, config.anchor.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})
