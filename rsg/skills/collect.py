@@ -148,13 +148,15 @@ class BuildConfig:
     # generations of 12 and chosen on 16 held-out ones. With the hard budget and 4 held-out
     # instances, Forward Walking on Grass and Pebble kept its start, which fell in 6 of 20
     # report episodes; with this one it falls in 1 and travels 0.77 of its command (0.70).
+    # Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, now 20.
     # Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none)
     # and UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes
     # with pushes choose does not carry over there.
     focus: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25,
                                            pushes=True))
-    focus_pairs: tuple[tuple[str, str], ...] = (("Forward Walking", "Grass and Pebble"),)
+    focus_pairs: tuple[tuple[str, str], ...] = (("Forward Walking", "Grass and Pebble"),
+                                                ("Jump Backward", "Marble Slope Uphill"))
     focus_instances: int = 3
     focus_held_out: int = 16
     instances: int = 1  # environment instances per CMA-ES evaluation of a gait
