@@ -289,6 +289,9 @@ def test_roll_leads_with_the_side_it_lies_on_and_standup_rolls_until_level():
     torch.testing.assert_close(joint_targets(up(right_down)[0]), expected.reshape(4, 3),
                                atol=1e-6, rtol=0)
     assert up.rise.item() == 0.0  # rising starts over once level again
+    for _ in range(55):  # held on its right side: the roll stalls and reverses after 1 s
+        up(right_down)
+    assert up.direction.item() == -1.0
 
 
 def test_stall_reversal_flips_a_roll_that_has_not_turned_for_a_second():

@@ -160,7 +160,8 @@ STANDUP_RANGES: dict[str, tuple[float, float]] = {
 }
 STANDUP_DEFAULT_PARAMS = (0.0006, 0.0003, 0.9687, *ROLL_DEFAULT_PARAMS)
 # A righting roll that has turned less than STALL_RAD for STALL_S reverses: lying on a side
-# across steps of 0.25 rad or more, the roll on over the back stuck (13 of 20 stood on UpStairs).
+# across steps of 0.25 rad or more, the roll on over the back stuck (on UpStairs 13 of 20
+# stood; 18 with the reversal).
 STALL_RAD = 0.3
 STALL_S = 1.0
 
