@@ -249,15 +249,13 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
     if task.kind in MOTION_FITNESS:
         return Budget(replace(config.motion, fitness=MOTION_FITNESS[task.kind], seed=seed),
                       config.instances, config.held_out)
-    hard = env_class in config.hard_classes
     if warm_started and (task.name, env_class) in config.focus_pairs:
-        tune_config, instances, held_out = (config.focus, config.focus_instances,
-                                            config.focus_held_out)
-    else:
-        tune_config = (config.hard if hard else config.transfer) if warm_started \
-            else config.anchor
-        instances, held_out = config.instances, config.held_out
-    return Budget(replace(tune_config, terms=objective(task), seed=seed), instances, held_out)
+        return Budget(replace(config.focus, terms=objective(task), seed=seed),
+                      config.focus_instances, config.focus_held_out)
+    tune_config = (config.anchor if not warm_started
+                   else config.hard if env_class in config.hard_classes else config.transfer)
+    return Budget(replace(tune_config, terms=objective(task), seed=seed), config.instances,
+                  config.held_out)
 
 
 def build_skill(task_name: str, env_class: str, start: list[float] | None, config: BuildConfig,

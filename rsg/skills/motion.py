@@ -17,6 +17,7 @@ from typing import ClassVar
 import torch
 
 from rsg.skills.base import Skill, decode_params, smoothstep
+from rsg.skills.rollout import roll_change
 from sim import constants as c
 
 JUMP_RANGES: dict[str, tuple[float, float]] = {
@@ -172,8 +173,7 @@ def stall_reversal(direction: torch.Tensor, roll: torch.Tensor, anchor: torch.Te
     """One step of the stall watch (all [N]): ``anchor`` is the roll (rad) when it last
     moved ``STALL_RAD`` or more, ``stalled_s`` the time since; past ``STALL_S`` the
     ``direction`` flips and the watch starts over. Returns (direction, anchor, stalled_s)."""
-    moved = torch.remainder(roll - anchor + torch.pi, 2 * torch.pi).sub(torch.pi).abs() \
-        >= STALL_RAD
+    moved = roll_change(anchor, roll).abs() >= STALL_RAD
     anchor = torch.where(moved, roll, anchor)
     stalled_s = torch.where(moved, torch.zeros_like(stalled_s), stalled_s + dt_s)
     stuck = stalled_s > STALL_S

@@ -24,7 +24,8 @@ def standing(state: SimState) -> np.ndarray:
     return (state.base_height > STAND_HEIGHT_M) & (state.projected_gravity[:, 2] < -0.9)
 
 
-def roll_change(before_rad: np.ndarray, after_rad: np.ndarray) -> np.ndarray:
+def roll_change(before_rad: np.ndarray | torch.Tensor, after_rad: np.ndarray | torch.Tensor
+                ) -> np.ndarray | torch.Tensor:
     """The roll turned between two readings in (-pi, pi], as the short way round: summed
     over steps it gives the unwrapped roll."""
     return (after_rad - before_rad + np.pi) % (2 * np.pi) - np.pi
