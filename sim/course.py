@@ -3,7 +3,8 @@
 A course is data (a JSON file validated by :class:`Course`); a segment names a terrain class,
 its length and optionally its instance values (missing ones are drawn from the class with
 the course seed). A single-class training world is a one-segment course
-(:func:`single_env_course`).
+(:func:`single_env_course`); a world that starts on flat floor before a class's terrain is
+:func:`approach_course`.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from scipy.ndimage import map_coordinates
 
-from sim.terrain import EnvParams, get_env_class, height_map
+from sim.terrain import ANCHOR_ENV, EnvParams, get_env_class, height_map
 
 GRID_RESOLUTION_M = 0.04
+APPROACH_SPAWN_X_M = 2.0  # floor behind the robot on an approach course
 
 
 class Segment(BaseModel):
@@ -38,6 +40,13 @@ class Segment(BaseModel):
     @classmethod
     def _known_class(cls, name: str) -> str:
         return get_env_class(name).name
+
+    @classmethod
+    def of(cls, params: EnvParams, length_m: float) -> Segment:
+        """A segment of one given instance."""
+        return cls(env_class=params.resolved_class.name, length_m=length_m,
+                   friction=params.friction, flatness=params.flatness,
+                   slope_rad=params.slope_rad)
 
     def instance(self, rng: np.random.Generator) -> EnvParams:
         """The segment's EnvParams: given values kept, missing ones drawn from the class."""
@@ -73,9 +82,16 @@ class Course(BaseModel):
 def single_env_course(params: EnvParams, back_m: float = 8.0, ahead_m: float = 24.0,
                       width_m: float = 16.0) -> Course:
     """A one-segment world for training or evaluating a skill on one instance."""
-    seg = Segment(env_class=params.resolved_class.name, length_m=back_m + ahead_m,
-                  friction=params.friction, flatness=params.flatness, slope_rad=params.slope_rad)
+    seg = Segment.of(params, back_m + ahead_m)
     return Course(name=seg.env_class, width_m=width_m, spawn_x_m=back_m, segments=[seg])
+
+
+def approach_course(segment: Segment, floor_m: float = 1.0) -> Course:
+    """A world on which the robot spawns on the anchor's floor ``floor_m`` before ``segment``:
+    how a skill meets its terrain from flat ground, as at the foot of a staircase."""
+    floor = Segment(env_class=ANCHOR_ENV, length_m=APPROACH_SPAWN_X_M + floor_m)
+    return Course(name=f"approach to {segment.env_class}", width_m=8.0,
+                  spawn_x_m=APPROACH_SPAWN_X_M, segments=[floor, segment])
 
 
 def load_course(name_or_path: str | Path) -> Course:

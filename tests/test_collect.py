@@ -82,13 +82,13 @@ def test_held_out_choice_ranks_falls_then_tracking_then_return():
 
 
 def test_budget_per_family_and_class():
-    from rsg.skills.collect import budget
+    from rsg.skills.collect import FOCUS, budget
 
     config = BuildConfig()
     # Forward Walking transferred to Grass and Pebble: the focus budget, 3 + 16 instances
     walk = budget("Forward Walking", "Grass and Pebble", True, config, seed=5)
-    assert walk.tune.generations == config.focus.generations and walk.tune.seed == 5
-    assert (walk.instances, walk.held_out) == (3, 16)
+    assert walk.tune.generations == FOCUS.tune.generations and walk.tune.seed == 5
+    assert (walk.instances, walk.held_out, walk.approaches) == (3, 16, 0)
     # the table's terms less the regularisers (torques, action rate)
     assert walk.tune.terms == ("lin_vel_tracking", "ang_vel_tracking", "base_height")
     # its anchor, another task there, and the same task on an easier class
@@ -96,11 +96,11 @@ def test_budget_per_family_and_class():
         config.anchor, terms=walk.tune.terms)
     assert budget("Pace", "Grass and Pebble", True, config).tune.generations == (
         config.hard.generations)
-    assert budget("Forward Walking", "UpStairs", True, config).tune.generations == (
+    assert budget("Pace", "UpStairs", True, config).tune.generations == (
         config.hard.generations)
     easy = budget("Forward Walking", "Grassland", True, config)
-    assert (easy.tune.generations, easy.instances, easy.held_out) == (
-        config.transfer.generations, 1, 4)
+    assert (easy.tune.generations, easy.instances, easy.held_out, easy.approaches) == (
+        config.transfer.generations, 1, 4, 0)
     # stand-up: the motion budget on the time stood, no reward terms
     rise = budget("Standup", "UpStairs", True, config)
     assert (rise.tune.fitness, rise.tune.terms) == ("standing_s", None)

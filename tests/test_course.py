@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from sim.course import Course, Segment, build_terrain_map, load_course
+from sim.course import Course, Segment, approach_course, build_terrain_map, load_course
+from sim.terrain import EnvParams
 
 
 def test_default_course_has_six_distinct_classes_with_stairs_both_ways():
@@ -35,6 +36,18 @@ def test_segments_join_at_the_height_where_the_last_one_ended():
     landing = terrain.height_at(np.array([[3.5, 4.5], [0.0, 0.0]]))
     np.testing.assert_allclose(landing, top, atol=0.11)  # at most one riser apart
     assert top > 0.5
+
+
+def test_an_approach_starts_on_floor_a_metre_before_the_stairs():
+    stairs = EnvParams(env_class="UpStairs", friction=1.3, flatness=10.0, slope_rad=0.3)
+    course = approach_course(Segment.of(stairs, 10.0))
+    assert course.instances(0)[1] == stairs  # the segment keeps its instance
+    terrain = build_terrain_map(course, course.instances(0), seed=0)
+    x0 = course.spawn_x_m
+    tread = 0.10 / np.tan(0.3)  # 0.324 m
+    xs = x0 + np.array([-1.5, 0.0, 0.95, 1.0 + tread / 2, 1.0 + 1.5 * tread, 1.0 + 5.5 * tread])
+    heights = terrain.height_at(np.stack([xs, np.zeros_like(xs)]))
+    np.testing.assert_allclose(heights, [0.0, 0.0, 0.0, 0.0, 0.10, 0.50], atol=1e-6)
 
 
 def test_missing_instance_values_are_drawn_from_the_class(tmp_path):

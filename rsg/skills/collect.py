@@ -46,8 +46,9 @@ from rsg.skills.motion import (
 )
 from rsg.skills.rollout import act, skill_sim, tracking_error
 from rsg.skills.tune import TuneConfig, config_stats, episode_returns, tune
+from sim.course import Course, Segment, approach_course
 from sim.tasks import TASKS, Task, get_task
-from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvParams, get_env_class
+from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvClass, EnvParams, get_env_class
 
 REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
                           "joint_power", "joint_power_distribution"})
@@ -64,6 +65,7 @@ WALK_CLASSES = {"UpStairs": WALK_UP_PARAMS, "Marble Slope Uphill": WALK_UP_PARAM
                 "DownStairs": WALK_DOWN_PARAMS}
 MOTION_FITNESS = {"roll": "roll_turns", "standup": "standing_s"}  # what tunes them
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
+APPROACH_M = 10.0  # terrain after the floor of an approach world
 TRACKING_TOLERANCE = 0.15  # relative tracking error below which held-out choices ignore it
 
 
@@ -124,6 +126,30 @@ def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[fl
     return library.record(anchor_id).meta.params if anchor_id in library.ids else None
 
 
+class Budget(NamedTuple):
+    """How one skill is tuned: the CMA-ES ``tune`` config, the gait's tuning ``instances``
+    (jumps, roll and stand-up are tuned on ``BuildConfig.motion_instances`` of their own), the
+    ``held_out`` instances the finalists are compared on, and ``approaches``: worlds added to
+    both sets on which the robot starts on flat floor 1 m before an instance
+    (``sim.course.approach_course``)."""
+
+    tune: TuneConfig
+    instances: int
+    held_out: int
+    approaches: int = 0
+
+
+# With the hard budget and 4 held-out instances, Forward Walking on Grass and Pebble kept its
+# start, which fell in 6 of 20 report episodes; tuned on three instances for 20 generations of
+# 12 and chosen on 16 held-out ones it falls in 1 and travels 0.77 of its command (0.70).
+# Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, then 20.
+# Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none) and
+# UpStairs stop climbing (0.26 of its command, 0.68): three instances with pushes are too few.
+FOCUS = Budget(TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True), 3, 16)
+PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
+                ("Jump Backward", "Marble Slope Uphill"): FOCUS}
+
+
 @dataclass(frozen=True)
 class BuildConfig:
     """Budgets of a build; ``quick()`` is the tiny one the tests use."""
@@ -144,21 +170,9 @@ class BuildConfig:
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
-    # Pairs the hard budget leaves short get the most: tuned on three instances for 20
-    # generations of 12 and chosen on 16 held-out ones. With the hard budget and 4 held-out
-    # instances, Forward Walking on Grass and Pebble kept its start, which fell in 6 of 20
-    # report episodes; with this one it falls in 1 and travels 0.77 of its command (0.70).
-    # Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, now 20.
-    # Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none)
-    # and UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes
-    # with pushes choose does not carry over there.
-    focus: TuneConfig = field(
-        default_factory=lambda: TuneConfig(generations=20, popsize=12, sigma0=0.25,
-                                           pushes=True))
-    focus_pairs: tuple[tuple[str, str], ...] = (("Forward Walking", "Grass and Pebble"),
-                                                ("Jump Backward", "Marble Slope Uphill"))
-    focus_instances: int = 3
-    focus_held_out: int = 16
+    # Pairs the hard budget leaves short get a ``Budget`` of their own (``PAIR_BUDGETS``).
+    pair_budgets: dict[tuple[str, str], Budget] = field(
+        default_factory=lambda: dict(PAIR_BUDGETS))
     instances: int = 1  # environment instances per CMA-ES evaluation of a gait
     # Held-out instances on which the start and CMA-ES's ``finalists`` best candidates are
     # compared (``held_out_best``): tuned on one instance, Forward Walking on Grassland
@@ -182,9 +196,10 @@ class BuildConfig:
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        return cls(anchor=small, transfer=small, hard=small, motion=small, focus=small,
-                   focus_instances=1, focus_held_out=1, held_out=1, finalists=2,
-                   motion_instances=1, contexts=8, workers=1)
+        pairs = {pair: Budget(small, 1, 1, min(b.approaches, 1))
+                 for pair, b in PAIR_BUDGETS.items()}
+        return cls(anchor=small, transfer=small, hard=small, motion=small, pair_budgets=pairs,
+                   held_out=1, finalists=2, motion_instances=1, contexts=8, workers=1)
 
 
 def objective(task: Task) -> tuple[str, ...]:
@@ -214,7 +229,7 @@ def held_out_choice(falls: np.ndarray, error: np.ndarray, returns: np.ndarray) -
         falls[i], max(error[i], TRACKING_TOLERANCE), -returns[i]))
 
 
-def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams],
+def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams | Course],
                   config: TuneConfig) -> np.ndarray:
     """The ``held_out_choice`` [P] of ``candidates`` [C, P] on the ``held_out`` instances
     (seeded apart from the tuning's, pushes as in tuning); the skill is set to it.
@@ -232,16 +247,6 @@ def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams
     return best
 
 
-class Budget(NamedTuple):
-    """How one skill is tuned: the CMA-ES ``tune`` config, the gait's tuning ``instances``
-    (jumps, roll and stand-up are tuned on ``BuildConfig.motion_instances`` of their own) and
-    the ``held_out`` instances the finalists are compared on."""
-
-    tune: TuneConfig
-    instances: int
-    held_out: int
-
-
 def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConfig,
            seed: int = 0) -> Budget:
     """The ``Budget`` of a (task, class) skill, tuned from a warm start or the defaults."""
@@ -249,13 +254,18 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
     if task.kind in MOTION_FITNESS:
         return Budget(replace(config.motion, fitness=MOTION_FITNESS[task.kind], seed=seed),
                       config.instances, config.held_out)
-    if warm_started and (task.name, env_class) in config.focus_pairs:
-        return Budget(replace(config.focus, terms=objective(task), seed=seed),
-                      config.focus_instances, config.focus_held_out)
+    own = config.pair_budgets.get((task.name, env_class)) if warm_started else None
+    if own is not None:
+        return own._replace(tune=replace(own.tune, terms=objective(task), seed=seed))
     tune_config = (config.anchor if not warm_started
                    else config.hard if env_class in config.hard_classes else config.transfer)
     return Budget(replace(tune_config, terms=objective(task), seed=seed), config.instances,
                   config.held_out)
+
+
+def approaches(cls: EnvClass, count: int, rng: np.random.Generator) -> list[Course]:
+    """``count`` worlds that start on flat floor 1 m before 10 m of an instance of ``cls``."""
+    return [approach_course(Segment.of(cls.sample(rng), APPROACH_M)) for _ in range(count)]
 
 
 def build_skill(task_name: str, env_class: str, start: list[float] | None, config: BuildConfig,
@@ -267,13 +277,15 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     rng = np.random.default_rng(seed)
     plan = budget(task_name, env_class, start is not None, config, seed)
     instances = [cls.sample(rng) for _ in range(plan.instances)]
-    tuned_on = (instances if skill.meta.family == "locomotion"
+    tuned_on = (instances + approaches(cls, plan.approaches, rng)
+                if skill.meta.family == "locomotion"
                 else [cls.sample(rng) for _ in range(config.motion_instances)])
     first = skill.params01.numpy().copy()
     result = tune(skill, tuned_on, plan.tune, progress=False, keep=config.finalists)
     history = result.history
+    held_out = [cls.sample(rng) for _ in range(plan.held_out)]
     best = held_out_best(skill, np.concatenate([first[None], result.ranked]),
-                         [cls.sample(rng) for _ in range(plan.held_out)], plan.tune)
+                         held_out + approaches(cls, plan.approaches, rng), plan.tune)
     full_return = episode_returns(skill, best[None], instances, config.anchor.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})

@@ -41,10 +41,10 @@ from rsg.skills.rollout import (
     tracking_error,
 )
 from sim.constants import POLICY_DT_S
-from sim.course import Course, Segment
+from sim.course import Segment, approach_course
 from sim.state import roll_pitch
 from sim.tasks import get_task
-from sim.terrain import ANCHOR_ENV, FLATNESS_M_PER_UNIT, get_env_class
+from sim.terrain import FLATNESS_M_PER_UNIT, get_env_class
 
 STAIR_TEST_STEP_M = 0.10
 STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
@@ -117,10 +117,9 @@ def stair_steps(skill: Skill, seed: int) -> float:
     """Steps of ``STAIR_TEST_STEP_M`` the skill climbs (or descends) in one 10 s episode from
     floor 1 m before a staircase of its class (until the end or a fall)."""
     env_class = skill.meta.env_class
-    course = Course(name="stair test", width_m=8.0, spawn_x_m=2.0, segments=[
-        Segment(env_class=ANCHOR_ENV, length_m=3.0),
-        Segment(env_class=env_class, length_m=10.0, flatness=STAIR_TEST_STEP_M
-                / FLATNESS_M_PER_UNIT["stairs"], slope_rad=STAIR_TEST_SLOPE_RAD[env_class])])
+    course = approach_course(Segment(
+        env_class=env_class, length_m=10.0, flatness=STAIR_TEST_STEP_M
+        / FLATNESS_M_PER_UNIT["stairs"], slope_rad=STAIR_TEST_SLOPE_RAD[env_class]))
     sim = course_sim(course, get_task(skill.meta.task), 1, seed)
     skill.reset(1)
     z0 = float(sim.state.base_pos[0, 2])
