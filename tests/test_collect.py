@@ -26,7 +26,7 @@ def test_pair_rules():
 
 def test_quick_build_writes_reloads_and_resumes(tmp_path):
     only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
-            ("Forward Walking", "Grassland"), ("Forward Walking", "UpStairs")]  # + approaches
+            ("Forward Walking", "Grassland")]
     library = build_library(tmp_path, BuildConfig.quick(), only=only)
     assert sorted(library.ids) == sorted(skill_id(*p) for p in only)
     arrays = library.arrays(skill_id("Forward Walking", "Grassland"))
@@ -82,7 +82,7 @@ def test_held_out_choice_ranks_falls_then_tracking_then_return():
 
 
 def test_budget_per_family_and_class():
-    from rsg.skills.collect import CLIMB, FOCUS, budget
+    from rsg.skills.collect import FOCUS, budget
 
     config = BuildConfig()
     # Forward Walking transferred to Grass and Pebble: the focus budget, 3 + 16 instances
@@ -91,10 +91,6 @@ def test_budget_per_family_and_class():
     assert (walk.instances, walk.held_out, walk.approaches) == (3, 16, 0)
     # the table's terms less the regularisers (torques, action rate)
     assert walk.tune.terms == ("lin_vel_tracking", "ang_vel_tracking", "base_height")
-    # on UpStairs: 10 instances and 4 approaches from floor tuned on, 16 + 4 held out
-    climb = budget("Forward Walking", "UpStairs", True, config, seed=5)
-    assert climb.tune == replace(CLIMB.tune, terms=walk.tune.terms, seed=5)
-    assert (climb.instances, climb.held_out, climb.approaches) == (10, 16, 4)
     # its anchor, another task there, and the same task on an easier class
     assert budget("Forward Walking", "Indoor Floor", False, config).tune == replace(
         config.anchor, terms=walk.tune.terms)

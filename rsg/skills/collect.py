@@ -146,16 +146,8 @@ class Budget(NamedTuple):
 # Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none) and
 # UpStairs stop climbing (0.26 of its command, 0.68): three instances with pushes are too few.
 FOCUS = Budget(TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True), 3, 16)
-# Forward Walking on UpStairs kept its start with the hard budget: it falls on a third of the
-# class's instances (13 of 30 episodes, seeds 100-129). Tuned on 10 instances without pushes,
-# CMA-ES's candidates fell in 0-3 of 30 but no longer climbed from flat floor onto 10 cm steps
-# (1.2 steps in 10 s, the start 7.1); with 4 approach worlds in both sets the chosen one falls
-# in 4 of 40 (seeds 100-139), travels 0.77 of its command and climbs 5.2 steps. More approaches
-# (6 of 14 worlds), a wider search (sigma 0.25) or a larger population (16) gave slower walks.
-CLIMB = Budget(TuneConfig(generations=25, popsize=12, sigma0=0.15), 10, 16, approaches=4)
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
-                ("Jump Backward", "Marble Slope Uphill"): FOCUS,
-                ("Forward Walking", "UpStairs"): CLIMB}
+                ("Jump Backward", "Marble Slope Uphill"): FOCUS}
 
 
 @dataclass(frozen=True)
