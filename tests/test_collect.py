@@ -88,7 +88,7 @@ def test_budget_per_family_and_class():
     # Forward Walking transferred to Grass and Pebble: the focus budget, 3 + 16 instances
     walk = budget("Forward Walking", "Grass and Pebble", True, config, seed=5)
     assert walk.tune.generations == FOCUS.tune.generations and walk.tune.seed == 5
-    assert (walk.instances, walk.held_out, walk.approaches) == (3, 16, 0)
+    assert (walk.instances, walk.held_out) == (3, 16)
     # the table's terms less the regularisers (torques, action rate)
     assert walk.tune.terms == ("lin_vel_tracking", "ang_vel_tracking", "base_height")
     # its anchor, another task there, and the same task on an easier class
@@ -99,8 +99,8 @@ def test_budget_per_family_and_class():
     assert budget("Pace", "UpStairs", True, config).tune.generations == (
         config.hard.generations)
     easy = budget("Forward Walking", "Grassland", True, config)
-    assert (easy.tune.generations, easy.instances, easy.held_out, easy.approaches) == (
-        config.transfer.generations, 1, 4, 0)
+    assert (easy.tune.generations, easy.instances, easy.held_out) == (
+        config.transfer.generations, 1, 4)
     # stand-up: the motion budget on the time stood, no reward terms
     rise = budget("Standup", "UpStairs", True, config)
     assert (rise.tune.fitness, rise.tune.terms) == ("standing_s", None)

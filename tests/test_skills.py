@@ -361,12 +361,6 @@ def test_episode_stats_of_a_walk_on_the_floor():
     np.testing.assert_allclose(stats.velocity[0], stats.velocity[1])  # common random numbers
     assert tracking_error(stats.velocity[0], np.array([0.6, 0.0, 0.0])) < 0.25
     np.testing.assert_allclose(stats.returns, episode_returns(skill, params, floor, 3.0, 3))
-    # a world given as a course: the instance's own one-segment course is the same world
-    from sim.course import single_env_course
-
-    as_course = episode_stats(skill, params[:1], [single_env_course(floor[0])], 3.0, seed=3)
-    np.testing.assert_allclose(as_course.returns, stats.returns[:1])
-    np.testing.assert_allclose(as_course.velocity, stats.velocity[:1])
 
 
 def test_episode_stats_count_the_roll_made_and_the_time_stood():

@@ -46,9 +46,8 @@ from rsg.skills.motion import (
 )
 from rsg.skills.rollout import act, skill_sim, tracking_error
 from rsg.skills.tune import TuneConfig, config_stats, episode_returns, tune
-from sim.course import Course, Segment, approach_course
 from sim.tasks import TASKS, Task, get_task
-from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvClass, EnvParams, get_env_class
+from sim.terrain import ANCHOR_ENV, ENV_CLASSES, EnvParams, get_env_class
 
 REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
                           "joint_power", "joint_power_distribution"})
@@ -65,7 +64,6 @@ WALK_CLASSES = {"UpStairs": WALK_UP_PARAMS, "Marble Slope Uphill": WALK_UP_PARAM
                 "DownStairs": WALK_DOWN_PARAMS}
 MOTION_FITNESS = {"roll": "roll_turns", "standup": "standing_s"}  # what tunes them
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
-APPROACH_M = 10.0  # terrain after the floor of an approach world
 TRACKING_TOLERANCE = 0.15  # relative tracking error below which held-out choices ignore it
 
 
@@ -128,15 +126,12 @@ def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[fl
 
 class Budget(NamedTuple):
     """How one skill is tuned: the CMA-ES ``tune`` config, the gait's tuning ``instances``
-    (jumps, roll and stand-up are tuned on ``BuildConfig.motion_instances`` of their own), the
-    ``held_out`` instances the finalists are compared on, and ``approaches``: worlds added to
-    both sets on which the robot starts on flat floor 1 m before an instance
-    (``sim.course.approach_course``)."""
+    (jumps, roll and stand-up are tuned on ``BuildConfig.motion_instances`` of their own) and
+    the ``held_out`` instances the finalists are compared on."""
 
     tune: TuneConfig
     instances: int
     held_out: int
-    approaches: int = 0
 
 
 # With the hard budget and 4 held-out instances, Forward Walking on Grass and Pebble kept its
@@ -144,7 +139,8 @@ class Budget(NamedTuple):
 # 12 and chosen on 16 held-out ones it falls in 1 and travels 0.77 of its command (0.70).
 # Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, then 20.
 # Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none) and
-# UpStairs stop climbing (0.26 of its command, 0.68): three instances with pushes are too few.
+# UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes with pushes
+# choose does not carry over there.
 FOCUS = Budget(TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True), 3, 16)
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS}
@@ -196,8 +192,7 @@ class BuildConfig:
     @classmethod
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
-        pairs = {pair: Budget(small, 1, 1, min(b.approaches, 1))
-                 for pair, b in PAIR_BUDGETS.items()}
+        pairs = {pair: Budget(small, 1, 1) for pair in PAIR_BUDGETS}
         return cls(anchor=small, transfer=small, hard=small, motion=small, pair_budgets=pairs,
                    held_out=1, finalists=2, motion_instances=1, contexts=8, workers=1)
 
@@ -229,7 +224,7 @@ def held_out_choice(falls: np.ndarray, error: np.ndarray, returns: np.ndarray) -
         falls[i], max(error[i], TRACKING_TOLERANCE), -returns[i]))
 
 
-def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams | Course],
+def held_out_best(skill: Skill, candidates: np.ndarray, held_out: list[EnvParams],
                   config: TuneConfig) -> np.ndarray:
     """The ``held_out_choice`` [P] of ``candidates`` [C, P] on the ``held_out`` instances
     (seeded apart from the tuning's, pushes as in tuning); the skill is set to it.
@@ -263,11 +258,6 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
                   config.held_out)
 
 
-def approaches(cls: EnvClass, count: int, rng: np.random.Generator) -> list[Course]:
-    """``count`` worlds that start on flat floor 1 m before 10 m of an instance of ``cls``."""
-    return [approach_course(Segment.of(cls.sample(rng), APPROACH_M)) for _ in range(count)]
-
-
 def build_skill(task_name: str, env_class: str, start: list[float] | None, config: BuildConfig,
                 seed: int) -> tuple[Skill, dict[str, np.ndarray]]:
     """Tune one skill from ``start`` and record its contexts (runs in a worker)."""
@@ -277,15 +267,13 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
     rng = np.random.default_rng(seed)
     plan = budget(task_name, env_class, start is not None, config, seed)
     instances = [cls.sample(rng) for _ in range(plan.instances)]
-    tuned_on = (instances + approaches(cls, plan.approaches, rng)
-                if skill.meta.family == "locomotion"
+    tuned_on = (instances if skill.meta.family == "locomotion"
                 else [cls.sample(rng) for _ in range(config.motion_instances)])
     first = skill.params01.numpy().copy()
     result = tune(skill, tuned_on, plan.tune, progress=False, keep=config.finalists)
     history = result.history
-    held_out = [cls.sample(rng) for _ in range(plan.held_out)]
     best = held_out_best(skill, np.concatenate([first[None], result.ranked]),
-                         held_out + approaches(cls, plan.approaches, rng), plan.tune)
+                         [cls.sample(rng) for _ in range(plan.held_out)], plan.tune)
     full_return = episode_returns(skill, best[None], instances, config.anchor.episode_s, seed)
     skill.meta = skill.meta.model_copy(update={"params": best.tolist(),
                                                "train_return": float(full_return[0])})

@@ -1,13 +1,12 @@
 """Optimise a skill's structured parameters with CMA-ES (``cma``) on its task's reward.
 
 A generation is evaluated in batches: per environment instance (sampled from the skill's
-class, domain randomisation on; or a whole course, such as the approach to a staircase from
-flat floor) one ``BatchedQuadrupedEnv`` with a robot per candidate, for whole episodes; a
-candidate's fitness is its mean episode return (the sum of the task's reward terms until the
-episode ends), or for roll and stand-up the roll made or the time stood
-(``TuneConfig.fitness``). The instances and their seeds stay the same across generations, so
-the objective is deterministic and CMA-ES's ranking is not noise; generalisation is for a
-held-out evaluation to show.
+class, domain randomisation on) one ``BatchedQuadrupedEnv`` with a robot per candidate, for
+whole episodes; a candidate's fitness is its mean episode return (the sum of the task's
+reward terms until the episode ends), or for roll and stand-up the roll made or the time
+stood (``TuneConfig.fitness``). The instances
+and their seeds stay the same across generations, so the objective is deterministic and
+CMA-ES's ranking is not noise; generalisation is for a held-out evaluation to show.
 """
 
 from __future__ import annotations
@@ -25,7 +24,6 @@ from rsg.skills.base import Skill
 from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
-from sim.course import Course
 from sim.state import roll_pitch
 from sim.tasks import Task
 from sim.terrain import EnvParams
@@ -65,7 +63,7 @@ class EpisodeStats:
     standing_s: np.ndarray  # time at the standing height, upright (``rollout.standing``)
 
 
-def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams | Course],
+def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
                   episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
                   clip_negative: bool = False, pushes: bool = False,
                   task: Task | None = None,
@@ -89,8 +87,7 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams 
     try:
         skill.set_params(torch.from_numpy(params01))
         for k, params in enumerate(instances):
-            world = {"course": params} if isinstance(params, Course) else {"env": params}
-            venv = BatchedQuadrupedEnv(n_cand, **world, task=task or skill.meta.task,
+            venv = BatchedQuadrupedEnv(n_cand, env=params, task=task or skill.meta.task,
                                        config=config, seed=seed + k, terrain_seed=seed + k)
             obs, _ = venv.reset(seeds=np.full(n_cand, seed + k))
             skill.reset(n_cand)
@@ -131,7 +128,7 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams 
                         standing_s.mean(0))
 
 
-def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams | Course],
+def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
                     episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
                     clip_negative: bool = False, pushes: bool = False,
                     task: Task | None = None,
@@ -141,7 +138,7 @@ def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParam
                          pushes, task, command).returns
 
 
-def config_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams | Course],
+def config_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
                  config: TuneConfig, seed_offset: int = 0) -> EpisodeStats:
     """``episode_stats`` under a tuning config (episodes seeded ``config.seed + seed_offset``)."""
     return episode_stats(skill, params01, instances, config.episode_s,
@@ -149,7 +146,7 @@ def config_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams |
                          config.pushes)
 
 
-def fitness(skill: Skill, params01: np.ndarray, instances: list[EnvParams | Course],
+def fitness(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
             config: TuneConfig) -> np.ndarray:
     """What CMA-ES maximises per candidate [C]: ``config.fitness`` of ``config_stats``."""
     return getattr(config_stats(skill, params01, instances, config), config.fitness)
@@ -166,7 +163,7 @@ class TuneResult(NamedTuple):
     ranked: np.ndarray
 
 
-def tune(skill: Skill, instances: list[EnvParams | Course], config: TuneConfig = TuneConfig(),
+def tune(skill: Skill, instances: list[EnvParams], config: TuneConfig = TuneConfig(),
          progress: bool = True, keep: int = 1) -> TuneResult:
     """CMA-ES from the skill's parameters, keeping the ``keep`` best candidates; the skill
     keeps the best parameters."""
