@@ -13,7 +13,9 @@ from rsg.skills.base import SkillMeta
 from rsg.skills.gait import (
     DEFAULT_PARAMS,
     MAX_LOST,
+    PARAM_NAMES,
     PARAM_RANGES,
+    STUMBLE_LAG_M,
     GaitSkill,
     decode,
     planned_velocity,
@@ -147,6 +149,99 @@ def test_travel_lost_integrates_the_velocity_error_within_its_bound():
     assert (skill.lost == 0).all()
 
 
+def with_params(**physical: float) -> GaitSkill:
+    """The test skill with some parameters set in physical units."""
+    skill = make_skill()
+    params = skill.params01.clone()
+    for name, value in physical.items():
+        lo, hi = PARAM_RANGES[name]
+        params[PARAM_NAMES.index(name)] = (value - lo) / (hi - lo)
+    skill.set_params(params)
+    return skill
+
+
+def joint_obs(feet: torch.Tensor, gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)
+              ) -> torch.Tensor:
+    """An observation [1, 44] whose joint angles put the feet [4, 3] where given."""
+    obs = torch.zeros(1, 44)
+    obs[0, 0:3] = torch.tensor(gravity)
+    q = leg_angles(feet.double()).reshape(12) - torch.as_tensor(c.DEFAULT_JOINT_POS)
+    obs[0, 3:15] = q.float()
+    return obs
+
+
+def feet_after(skill: GaitSkill, first: torch.Tensor, second_feet_shift: torch.Tensor,
+               phase: float, lost_x_m: float = 0.0,
+               second_gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)) -> torch.Tensor:
+    """Planned feet [4, 3] of the second of two steps: the first from ``first``, the second
+    with the joints where the first step sent the feet, shifted by ``second_feet_shift``."""
+    skill.reset(1)
+    skill(first)
+    skill.phase[:] = phase
+    skill.lost[:, 0] = lost_x_m
+    skill(joint_obs(skill.last_feet[0] + second_feet_shift, second_gravity))
+    return skill.last_feet[0]
+
+
+def swing_arc(skill: GaitSkill, phase: float) -> torch.Tensor:
+    """[4] sin(pi s_swing) of each leg at a gait phase (0 in stance)."""
+    leg_phase = torch.remainder(phase + skill.offsets, 1.0)
+    s = ((leg_phase - skill.duty) / (1 - skill.duty)).clamp(0.0, 1.0)
+    return torch.where(leg_phase < skill.duty, 0.0, torch.sin(torch.pi * s))
+
+
+def test_stumble_lifts_only_a_swing_foot_held_back_past_the_lag():
+    upright = joint_obs(torch.tensor([[0.18, -0.13, -0.25]]).repeat(4, 1))
+    phase = 0.125  # two legs in swing, a quarter of the way (sin = 0.71), two in stance
+    reference = make_skill()
+    arc = swing_arc(reference, phase)
+    swing = int(arc.argmax())
+    for lag_m, lifted in ((STUMBLE_LAG_M + 0.01, True), (STUMBLE_LAG_M - 0.01, False)):
+        shift = torch.zeros(4, 3, dtype=torch.float64)
+        shift[:, 0] = -lag_m  # every foot behind where it was sent; only a swing foot counts
+        plain = feet_after(make_skill(), upright, shift, phase)
+        reflex = feet_after(with_params(stumble_lift_m=0.1), upright, shift, phase)
+        extra = reflex[:, 2] - plain[:, 2]
+        expected = torch.zeros(4, dtype=torch.float64)
+        if lifted:
+            expected = torch.where(arc > 0, 0.1 * arc.clamp(min=0.5), 0.0)
+        torch.testing.assert_close(extra, expected)
+        assert (extra[swing] > 0.07) == lifted
+        torch.testing.assert_close(reflex[:, :2], plain[:, :2])
+
+
+def test_stall_lift_raises_every_swing_when_the_travel_lost_is_full():
+    upright = joint_obs(torch.tensor([[0.18, -0.13, -0.25]]).repeat(4, 1))
+    phase, none = 0.125, torch.zeros(4, 3, dtype=torch.float64)
+    arc = swing_arc(make_skill(), phase)
+    for lost_m, held in ((MAX_LOST[0].item(), 1.0), (0.75 * MAX_LOST[0].item(), 0.5),
+                         (0.4 * MAX_LOST[0].item(), 0.0)):
+        plain = feet_after(make_skill(), upright, none, phase, lost_m)
+        reflex = feet_after(with_params(stall_lift_m=0.08), upright, none, phase, lost_m)
+        # the step adds 0.6 m/s * 0.02 s of travel lost before it is read (bounded)
+        lost_now = min(lost_m + 0.6 * c.POLICY_DT_S, MAX_LOST[0].item()) / MAX_LOST[0].item()
+        share = min(max((lost_now - 0.5) / 0.5, 0.0), 1.0)
+        assert share == pytest.approx(held, abs=0.09)
+        torch.testing.assert_close(reflex[:, 2] - plain[:, 2], 0.08 * share * arc)
+
+
+def test_sway_feedback_acts_on_the_roll_away_from_the_low_passed_ground():
+    from rsg.skills.gait import SLOPE_FILTER
+    from rsg.skills.kinematics import SIDE
+
+    upright = joint_obs(torch.tensor([[0.18, -0.13, -0.25]]).repeat(4, 1))
+    roll = 0.1
+    rolled = (0.0, -math.sin(roll), -math.cos(roll))
+    none = torch.zeros(4, 3, dtype=torch.float64)
+    plain = feet_after(make_skill(), upright, none, 0.0, second_gravity=rolled)
+    sway = feet_after(with_params(k_roll_sway=0.3), upright, none, 0.0, second_gravity=rolled)
+    ground = torch.tensor([0.0, 0.0, -1.0]) + SLOPE_FILTER * (torch.tensor(rolled)
+                                                              - torch.tensor([0.0, 0.0, -1.0]))
+    ground_roll = math.atan2(-ground[1].item(), -ground[2].item())  # 0.005 rad: the slope so far
+    expected = 0.3 * (roll - ground_roll) * SIDE
+    torch.testing.assert_close(sway[:, 2] - plain[:, 2], expected)
+
+
 def test_residual_changes_nothing_until_trained():
     plain, residual = make_skill(), make_skill(residual=True)
     obs = torch.randn(4, 44)
@@ -216,7 +311,7 @@ def test_a_skill_of_another_parameter_count_is_refused(tmp_path):
     record = json.loads(manifest.read_text())
     record["skills"][0]["meta"]["params"] = record["skills"][0]["meta"]["params"][:16]
     manifest.write_text(json.dumps(record))  # as written before k_heading and k_position
-    with pytest.raises(LibraryError, match=r"16 parameters, a GaitSkill has 18.*rebuild"):
+    with pytest.raises(LibraryError, match=r"16 parameters, a GaitSkill has 21.*rebuild"):
         SkillLibrary(tmp_path / "lib").load("test")
 
 

@@ -16,10 +16,18 @@ stance foot lags its target, so this is what makes the robot go at the commanded
 integral removes what rate feedback alone leaves: a steady drift, or a steady yaw torque (as
 on a slope) that turns the robot off its course;
 attitude feedback lengthens or shortens legs by ``k_pitch pitch s_x + k_roll roll s_y`` (s_x,
-s_y the +-1 of front/rear and left/right), and
+s_y the +-1 of front/rear and left/right), plus ``k_roll_sway`` times the trunk's roll away
+from the ground's (from the low-passed gravity below), so a cross slope is followed while a
+sway about it is met; and
 on a slope the feet move by ``gravity_align h (g_x, g_y) / -g_z`` (g the projected gravity,
 h the body height) towards the point straight below the trunk, so the support stays under
 the centre of mass when the trunk tilts with the ground.
+Two reflexes meet step edges a blind walk cannot see: a swing foot that lags where it was sent
+the step before by more than ``STUMBLE_LAG_M`` (stopped by a riser) is lifted
+``stumble_lift_m`` more until it lands (the stumble-correction reflex), and while the travel
+lost exceeds ``STALL_START`` of ``MAX_LOST`` (the robot held at a step) every swing rises up to
+``stall_lift_m`` higher. At their neutral values (``REFLEXES_OFF``) they and the sway
+feedback change nothing.
 Feet are placed in the trunk frame and turned into joint targets by ``leg_angles``.
 
 The PD loop is soft (Kp 28): a stance leg holding its share of the weight ``W`` sags by
@@ -44,7 +52,13 @@ from typing import ClassVar
 import torch
 
 from rsg.skills.base import Skill, SkillMeta, decode_params, smoothstep
-from rsg.skills.kinematics import HIP_OFFSETS_M, SIDE, foot_jacobians, leg_angles
+from rsg.skills.kinematics import (
+    HIP_OFFSETS_M,
+    SIDE,
+    foot_jacobians,
+    foot_positions,
+    leg_angles,
+)
 from sim import constants as c
 from sim.rewards import leg_phase_offsets
 
@@ -75,6 +89,9 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     "gravity_align": (0.0, 1.5),  # feet shifted towards the point below the trunk on slopes
     "k_heading": (0.0, 3.0),  # stride turn (rad/s) per rad of heading lost
     "k_position": (0.0, 3.0),  # stride velocity (m/s) per m of travel lost
+    "stumble_lift_m": (0.0, 0.1),  # extra lift of a swing foot held back by a step edge
+    "stall_lift_m": (0.0, 0.1),  # extra swing height while the robot is held at a step
+    "k_roll_sway": (-0.3, 0.3),  # m/rad of roll away from the ground's
 }
 PARAM_NAMES = tuple(PARAM_RANGES)
 # k_heading and k_position of the warm starts (1 rad/s per rad, 1 m/s per m). Added to skills
@@ -83,12 +100,13 @@ PARAM_NAMES = tuple(PARAM_RANGES)
 # Sidestep Right Slow on Indoor Floor from 27 % to 5 % tracking error (it drifted backwards at
 # 0.07 m/s), Forward Walking pushed on Indoor Floor from 0.89 to 0.97, no fall either way.
 INTEGRAL_START = (0.33, 0.33)
+REFLEXES_OFF = (0.0, 0.0, 0.5)  # no stumble or stall lift, no sway feedback
 # Forward Walking on Indoor Floor after 30 CMA-ES generations on the tracking terms, then 15
 # with random pushes (a 3.7 Hz trot with 4-5 cm steps; 0 falls in 20 pushed episodes): the
 # warm start of every gait skill.
 DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864, 0.892,
                   0.5557, 0.5087, 0.7152, 0.5959, 0.0, 0.0008, 0.0915,
-                  *INTEGRAL_START)
+                  *INTEGRAL_START, *REFLEXES_OFF)
 # Four-beat walks for climbing and descending (stairs, steep marble), found by CMA-ES (16 per
 # generation, about 50 generations from DEFAULT_PARAMS with a taller body and higher swing) on
 # the distance walked in 10 s over floor-then-stairs worlds of 8-13 cm steps, a fall costing
@@ -97,16 +115,30 @@ DEFAULT_PARAMS = (0.8674, 0.0393, 0.0766, 0.4665, 0.1586, 0.3715, 0.639, 0.0864,
 # 9 of 10. The warm starts of gait skills on those classes.
 WALK_UP_PARAMS = (0.309, 0.306, 0.0036, 0.3172, 0.1607, 0.9392, 0.0517, 0.0097, 0.5474,
                   0.5656, 0.577, 0.6381, 0.873, 0.1808, 0.0242, 0.1738,
-                  *INTEGRAL_START)
+                  *INTEGRAL_START, *REFLEXES_OFF)
 WALK_DOWN_PARAMS = (0.4635, 0.5704, 0.2574, 0.6126, 0.0099, 0.996, 0.0456, 0.1662, 0.2121,
                     0.2364, 0.3865, 0.7247, 0.7356, 0.0117, 0.0268, 0.3824,
-                    *INTEGRAL_START)
+                    *INTEGRAL_START, *REFLEXES_OFF)
+# Forward Walking on UpStairs, with the reflexes: CMA-ES (30 generations of 12, sigma 0.15)
+# from the walk a climb budget had tuned out of WALK_UP_PARAMS (25 generations on 10 class
+# instances and 4 floor-then-stairs worlds), on the distance walked over the command (at most
+# 1) less 1 per fall, over 12 class instances and 4 such worlds. On unseen instances (seeds
+# 100-189) it falls in 2 of 90 episodes and walks 0.88 of its command; WALK_UP_PARAMS fell in
+# 13 of 30. Kept at full precision: a blind climb is chaotic in the parameters.
+CLIMB_PARAMS = (0.6974434680362633, 0.013859716202585243, 0.11026143112807847, 0.14445018261152076,
+                0.6192873465062216, 0.9679082278227721, 0.13638324559704304, 0.012090535285843728,
+                0.1232451866578888, 0.581315506091069, 0.7133678878203734, 0.9871889419333291,
+                0.579114286949383, 0.21482468489428358, 0.07848337685051915, 0.09226946134457914,
+                0.43818702402535487, 0.026901694326473373,
+                0.42209335138728843, 0.2954032030254835, 0.4060960027191348)
 WEIGHT_N = c.TOTAL_MASS_KG * 9.81
 NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
 SLOPE_FILTER = 0.05  # weight of a new gravity reading in the slope's low-pass (about 0.4 s)
 # bounds of the travel and heading lost (no wind-up while pushed or fallen): m, m, rad
 MAX_LOST = torch.tensor([0.3, 0.3, 0.5], dtype=torch.float64)
+STUMBLE_LAG_M = 0.05  # a swing foot this far from its last target (x-z) is held back
+STALL_START = 0.5  # share of MAX_LOST's travel at which the stall lift begins
 MAX_PLANNED = torch.tensor([2.5, 2.5, 6.0], dtype=torch.float64)  # m/s, m/s, rad/s
 
 
@@ -127,6 +159,12 @@ def planned_velocity(command: torch.Tensor, velocity: torch.Tensor, lost: torch.
     integral = torch.stack([p["k_position"], p["k_position"], p["k_heading"]], dim=1)
     planned = command + gains * (command - velocity) + integral * lost
     return planned.clamp(-MAX_PLANNED, MAX_PLANNED)
+
+
+def _roll_pitch(gravity: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Roll and pitch [N] (rad) of the trunk from the projected gravity [N, 3]."""
+    return (torch.atan2(-gravity[:, 1], -gravity[:, 2]),
+            torch.asin(gravity[:, 0].clamp(-1.0, 1.0)))
 
 
 def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
@@ -150,6 +188,8 @@ class GaitSkill(Skill):
         "velocity": ((3,), 0.0),  # low-passed (vx, vy, wz)
         "last_q": ((4, 3), float("nan")),  # last planned joint angles (none yet)
         "slope_gravity": ((3,), float("nan")),  # low-passed projected gravity (none yet)
+        "last_feet": ((4, 3), float("nan")),  # last planned feet, trunk frame (none yet)
+        "stumbled": ((4,), 0.0),  # 1 for a swing foot held back by an edge, until it lands
         "lost": ((3,), 0.0),  # integral of the velocity error (m, m, rad), v_cmd - v
     }
 
@@ -165,8 +205,7 @@ class GaitSkill(Skill):
         n = obs.shape[0]
         p = decode(self.params01.expand(n, -1))
         gravity, ang_vel, lin_vel = obs[:, 0:3], obs[:, 39:42], obs[:, 42:44]
-        roll = torch.atan2(-gravity[:, 1], -gravity[:, 2])
-        pitch = torch.asin(gravity[:, 0].clamp(-1.0, 1.0))
+        roll, pitch = _roll_pitch(gravity)
         cmd = self.command.expand(n, -1)
         measured = torch.cat([lin_vel, ang_vel[:, 2:3]], dim=1)
         self.velocity = self.velocity + VELOCITY_FILTER * (measured - self.velocity)
@@ -198,21 +237,32 @@ class GaitSkill(Skill):
         s_move = ((s_swing - delay) / (1.0 - delay)).clamp(0.0, 1.0)
         swing_xy = stride * (smoothstep(s_move) - 0.5)[..., None]
         xy = torch.where(in_stance[..., None], stance_xy, swing_xy)
-        lift = torch.where(in_stance, 0.0, p["swing_height_m"][:, None]
-                           * torch.sin(torch.pi * s_swing))
+        q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
+        lag = torch.nan_to_num((self.last_feet - foot_positions(q_meas))[..., [0, 2]]
+                               .norm(dim=-1))
+        self.stumbled = torch.where(in_stance, 0.0,
+                                    torch.maximum(self.stumbled, (lag > STUMBLE_LAG_M).double()))
+        held = ((self.lost[:, :2].norm(dim=1) / MAX_LOST[0] - STALL_START)
+                / (1.0 - STALL_START)).clamp(0.0, 1.0)
+        arc = torch.sin(torch.pi * s_swing)
+        height = (p["swing_height_m"] + p["stall_lift_m"] * held)[:, None]
+        lift = torch.where(in_stance, 0.0, height * arc + p["stumble_lift_m"][:, None]
+                           * self.stumbled * arc.clamp(min=0.5))
         sign_x = torch.tensor(c.LEG_FRONT, dtype=obs.dtype)
+        ground_roll, _ = _roll_pitch(self.slope_gravity)
         attitude = (p["k_pitch"][:, None] * pitch[:, None] * sign_x
-                    + p["k_roll"][:, None] * roll[:, None] * side)
+                    + (p["k_roll"] * roll + p["k_roll_sway"] * (roll - ground_roll))[:, None]
+                    * side)
         feet = nominal.clone()
         feet[..., :2] = nominal[..., :2] + xy
         feet[..., 2] = -p["body_height_m"][:, None] + lift + attitude
+        self.last_feet = feet
         q = leg_angles(feet)
         planned_qd = torch.nan_to_num((q - self.last_q) / c.POLICY_DT_S)  # 0 at the start
         self.last_q = q
         push = stance_forces(p["load_comp"], in_stance, self.slope_gravity)
         torque = (foot_jacobians(q).transpose(-1, -2) @ push[..., None])[..., 0]
         damping = (c.KD + c.JOINT_DAMPING) * planned_qd * p["lead"][:, None, None]
-        q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
         q = q_meas + p["stiffness"][:, None, None] * (q - q_meas)
         q = (q + (torque + damping) / c.KP).reshape(n, 12)
         self.phase = torch.remainder(self.phase + p["freq_hz"] * c.POLICY_DT_S, 1.0)
