@@ -90,12 +90,13 @@ def _library_action(args: argparse.Namespace) -> int:
             only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
                     ("Forward Walking", "Grassland")]
         if args.rebuild:
-            tasks = {t.lower() for t in TASKS}
-            names = {get_task(n).name if n.strip().lower() in tasks else get_env_class(n).name
-                     for n in args.rebuild}
             stale = SkillLibrary(args.path)
+            tasks = {t.lower() for t in TASKS}
+            ids = {n for n in args.rebuild if n in stale.ids}
+            names = {get_task(n).name if n.strip().lower() in tasks else get_env_class(n).name
+                     for n in args.rebuild if n not in ids}
             stale.remove([r.meta.id for r in stale.manifest.skills
-                          if {r.meta.env_class, r.meta.task} & names])
+                          if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
         library = build_library(str(args.path), config, only=only)
         print(f"{len(library)} skills in {args.path}")
         return 0
@@ -159,8 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=int, default=2, help="build, report: processes")
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
-                         help="build: drop the skills of this env class or task first "
-                              "(repeatable)")
+                         help="build: drop this skill (id), or the skills of this env class "
+                              "or task, first (repeatable)")
     library.add_argument("--json", action="store_true")
     library.add_argument("--episodes", type=int, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append", help="report: only these skill ids")
@@ -214,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="graph: the embedding")
     train.add_argument("--steps", type=int, help="graph: optimiser steps")
     train.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
+    train.add_argument("--refit", action="append", default=[], metavar="SKILL_ID",
+                       help="graph: refit only this rebuilt skill's vector, all else kept "
+                            "(repeatable)")
     train.set_defaults(func=_by_what("train"))
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
     evaluate.add_argument("what", choices=["perception", "graph"])

@@ -208,6 +208,25 @@ def test_a_grown_skill_is_found_first_for_its_own_contexts(trained, env, task,
         graph.grow(train.skills[0], train.env[0], train.task[0])
 
 
+def test_a_refit_skill_moves_alone(trained):
+    graph = copy_of(trained[0])
+    info = graph.contexts.skills[3]
+    renewed, held = synthetic(envs=(info.env_class,), tasks=(info.task,), m=40,
+                              seed=11).split(0.25, seed=2)
+    before = graph.model.skills.detach().clone()
+    nodes = graph.structure.graph.number_of_nodes()
+    graph.refit(info.id, renewed.env[0], renewed.task[0])
+    others = torch.arange(graph.model.n_skills) != 3
+    assert torch.equal(graph.model.skills[others], before[others])
+    assert not torch.equal(graph.model.skills[3], before[3])
+    assert np.array_equal(graph.contexts.env[3], renewed.env[0])
+    assert not np.array_equal(trained[0].contexts.env[3], renewed.env[0])  # a copy changed
+    assert graph.structure.graph.number_of_nodes() == nodes
+    assert own_hits(graph, held) >= 0.9
+    with pytest.raises(ValueError, match="not in the graph"):
+        graph.refit("no_such_skill", renewed.env[0], renewed.task[0])
+
+
 def test_sbm_scores_one_at_a_skills_centroid():
     ctx = synthetic(m=10)
     sbm = SimilarityRanker(ctx)
@@ -262,3 +281,29 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
     assert main(["graph", "info", "--path", str(tmp_path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["skills_per_task"] == {"Forward Walking": 2,
                                                                        "Crawl": 2}
+
+
+def test_refit_from_the_command_line_keeps_every_other_vector(tmp_path, capsys):
+    ctx = synthetic(envs=("Indoor Floor", "Grassland"), tasks=("Forward Walking", "Crawl"),
+                    m=20)
+    library = SkillLibrary(tmp_path)
+    for k, info in enumerate(ctx.skills):
+        library.add(make_skill(info.task, info.env_class),
+                    {"env_contexts": ctx.env[k].astype(np.float32),
+                     "task_contexts": ctx.task[k].astype(np.float32)})
+    assert main(["train", "graph", "--path", str(tmp_path), "--steps", "200"]) == 0
+    before = TrainedGraph.load(tmp_path, GraphContexts.from_library(library))
+    rebuilt = "crawl--grassland"  # new contexts for one skill, as a rebuild records them
+    renewed = synthetic(envs=("Grassland",), tasks=("Crawl",), m=20, seed=3)
+    library.add(library.load(rebuilt), {"env_contexts": renewed.env[0].astype(np.float32),
+                                        "task_contexts": renewed.task[0].astype(np.float32)})
+    assert main(["train", "graph", "--path", str(tmp_path), "--refit", rebuilt]) == 0
+    after = TrainedGraph.load(tmp_path, GraphContexts.from_library(SkillLibrary(tmp_path)))
+    ids = [s.id for s in after.contexts.skills]
+    assert ids == [s.id for s in before.contexts.skills]
+    moved = [i for i in ids if not torch.equal(after.model.skills[ids.index(i)],
+                                               before.model.skills[ids.index(i)])]
+    assert moved == [rebuilt]
+    capsys.readouterr()
+    assert main(["train", "graph", "--path", str(tmp_path), "--refit", "no_such_skill"]) == 2
+    assert "no skill no_such_skill" in capsys.readouterr().err

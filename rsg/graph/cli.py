@@ -86,6 +86,19 @@ def train(args: argparse.Namespace) -> int:
     from rsg.graph.model import EmbeddingConfig
     from rsg.graph.training import TrainConfig
 
+    if args.refit:
+        graph = load_graph(args.path)  # with the library's contexts, the rebuilt skills' too
+        unknown = sorted(set(args.refit) - {s.id for s in graph.contexts.skills})
+        if unknown:
+            print(f"rsg train graph: no skill {', '.join(unknown)} in {args.path}",
+                  file=sys.stderr)
+            return 2
+        for skill_id in args.refit:
+            renewed = graph.contexts.subset([skill_id])
+            graph.refit(skill_id, renewed.env[0], renewed.task[0])
+        folder = graph.save(args.path)
+        print(f"refit {', '.join(args.refit)}, the other skills kept; saved to {folder}")
+        return 0
     config = replace(TrainConfig(), embedding=EmbeddingConfig(transh=args.method == "transh"))
     if args.steps:
         config = replace(config, steps=args.steps)

@@ -60,7 +60,7 @@ class GraphLoadError(ValueError):
 
 
 class TrainedGraph:
-    """Structure + embedding; ``infer`` ranks skills, ``grow`` adds one."""
+    """Structure + embedding; ``infer`` ranks skills, ``grow`` adds one, ``refit`` renews one."""
 
     def __init__(self, contexts: GraphContexts, model: GraphEmbedding, scale: ContextScale,
                  config: TrainConfig, train_seconds: float | None = None) -> None:
@@ -99,33 +99,66 @@ class TrainedGraph:
         """
         if any(s.id == info.id for s in self.contexts.skills):
             raise ValueError(f"skill {info.id!r} is already in the graph")
-        m = self.contexts.env.shape[1]
-        env, task = np.asarray(env, dtype=np.float64), np.asarray(task, dtype=np.float64)
-        if env.shape != (m, 3) or task.shape != (m, *self.contexts.task.shape[2:]):
-            raise ValueError(f"a new skill needs {m} environment and {m} task contexts")
+        env, task = self._checked(env, task)
         self.contexts = GraphContexts((*self.contexts.skills, info),
                                       np.concatenate([self.contexts.env, env[None]]),
                                       np.concatenate([self.contexts.task, task[None]]))
         self.structure.add_skill(info, env, task)
-        old = self.model.n_skills
+        with torch.no_grad():
+            self.model.skills = torch.nn.Parameter(
+                torch.cat([self.model.skills, self._landing(env, task)[None]]))
+        self._fit_vector(self.model.n_skills - 1, steps)
+        if fine_tune_steps:
+            optimise(self.model, Tensors.of(self.contexts, self.scale),
+                     replace(self.config, lr=self.config.lr / 3), np.asarray(self.scale.env_max),
+                     progress=False, steps=fine_tune_steps, focus=self.model.n_skills - 1)
+
+    def refit(self, skill_id: str, env: np.ndarray, task: np.ndarray, steps: int = 300) -> None:
+        """Replace a rebuilt skill's contexts ([M, 3], [M, 11, 7]) and refit its vector alone
+        (``grow``'s fit): every other skill's scores stay exactly as they were, so a change
+        to one skill cannot move another across a mode threshold."""
+        index = next((k for k, s in enumerate(self.contexts.skills) if s.id == skill_id), None)
+        if index is None:
+            raise ValueError(f"skill {skill_id!r} is not in the graph")
+        env, task = self._checked(env, task)
+        all_env, all_task = self.contexts.env.copy(), self.contexts.task.copy()
+        all_env[index], all_task[index] = env, task
+        self.contexts = GraphContexts(self.contexts.skills, all_env, all_task)
+        info = self.contexts.skills[index]
+        self.structure.graph.remove_nodes_from(
+            [n for n in self.structure.graph.predecessors(f"skill:{skill_id}")]
+            + [f"skill:{skill_id}"])
+        self.structure.add_skill(info, env, task)
+        with torch.no_grad():
+            self.model.skills[index] = self._landing(env, task)
+        self._fit_vector(index, steps)
+
+    def _checked(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = self.contexts.env.shape[1]
+        env, task = np.asarray(env, dtype=np.float64), np.asarray(task, dtype=np.float64)
+        if env.shape != (m, 3) or task.shape != (m, *self.contexts.task.shape[2:]):
+            raise ValueError(f"a skill needs {m} environment and {m} task contexts")
+        return env, task
+
+    def _landing(self, env: np.ndarray, task: np.ndarray) -> torch.Tensor:
+        """Where a skill's contexts land, both relations' ``mean(h_perp) + d`` averaged [D]."""
         with torch.no_grad():
             e = self.model.encode_env(torch.as_tensor(self.scale.env(env), dtype=torch.float32))
             t = self.model.encode_task(torch.as_tensor(self.scale.task(task),
                                                        dtype=torch.float32))
-            start = torch.stack([_landing(self.model, e, 0), _landing(self.model, t, 1)]).mean(0)
-            self.model.skills = torch.nn.Parameter(torch.cat([self.model.skills, start[None]]))
+            return torch.stack([_landing(self.model, e, 0), _landing(self.model, t, 1)]).mean(0)
+
+    def _fit_vector(self, index: int, steps: int) -> None:
+        """Fit skill ``index``'s vector with the loss of eq. (7), all else fixed."""
         data = Tensors.of(self.contexts, self.scale)
-        env_max = np.asarray(self.scale.env_max)
-        handle = self.model.skills.register_hook(lambda g: torch.cat(
-            [torch.zeros_like(g[:old]), g[old:]]))
+        free = torch.zeros(self.model.n_skills, 1)
+        free[index] = 1.0
+        handle = self.model.skills.register_hook(lambda g: g * free)
         try:
-            optimise(self.model, data, self.config, env_max, progress=False,
-                     parameters=[self.model.skills], steps=steps, focus=old)
+            optimise(self.model, data, self.config, np.asarray(self.scale.env_max),
+                     progress=False, parameters=[self.model.skills], steps=steps, focus=index)
         finally:
             handle.remove()
-        if fine_tune_steps:
-            optimise(self.model, data, replace(self.config, lr=self.config.lr / 3), env_max,
-                     progress=False, steps=fine_tune_steps, focus=old)
 
     # ------------------------------------------------------------------ persistence
     def save(self, library_root: Path) -> Path:
