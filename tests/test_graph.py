@@ -198,10 +198,12 @@ def test_a_grown_skill_is_found_first_for_its_own_contexts(trained, env, task,
                                                            fine_tune_steps, share):
     graph = copy_of(trained[0])
     train, held = synthetic(envs=(env,), tasks=(task,), m=40, seed=5).split(0.25, seed=2)
-    before = graph.model.skills.detach().clone()
+    before = {k: v.clone() for k, v in graph.model.state_dict().items()}
     graph.grow(train.skills[0], train.env[0], train.task[0], fine_tune_steps=fine_tune_steps)
-    if not fine_tune_steps:
-        assert torch.equal(graph.model.skills[:-1], before)  # the others are untouched
+    if not fine_tune_steps:  # the others, encoders and relations are untouched
+        after = graph.model.state_dict()
+        assert torch.equal(after["skills"][:-1], before["skills"])
+        assert all(torch.equal(after[k], v) for k, v in before.items() if k != "skills")
     assert graph.model.n_skills == len(graph.contexts.skills) == 10
     assert own_hits(graph, held) >= share
     with pytest.raises(ValueError, match="already"):
@@ -213,12 +215,15 @@ def test_a_refit_skill_moves_alone(trained):
     info = graph.contexts.skills[3]
     renewed, held = synthetic(envs=(info.env_class,), tasks=(info.task,), m=40,
                               seed=11).split(0.25, seed=2)
-    before = graph.model.skills.detach().clone()
+    before = {k: v.clone() for k, v in graph.model.state_dict().items()}
     nodes = graph.structure.graph.number_of_nodes()
     graph.refit(info.id, renewed.env[0], renewed.task[0])
+    after = graph.model.state_dict()
     others = torch.arange(graph.model.n_skills) != 3
-    assert torch.equal(graph.model.skills[others], before[others])
-    assert not torch.equal(graph.model.skills[3], before[3])
+    assert torch.equal(after["skills"][others], before["skills"][others])
+    assert not torch.equal(after["skills"][3], before["skills"][3])
+    # encoders, normals and translations exactly as they were: other skills score the same
+    assert all(torch.equal(after[k], v) for k, v in before.items() if k != "skills")
     assert np.array_equal(graph.contexts.env[3], renewed.env[0])
     assert not np.array_equal(trained[0].contexts.env[3], renewed.env[0])  # a copy changed
     assert graph.structure.graph.number_of_nodes() == nodes

@@ -113,7 +113,10 @@ def optimise(model: GraphEmbedding, data: Tensors, config: TrainConfig, env_max:
     only ``parameters``; minibatches half made of the ``focus`` skill's facts if given)."""
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    opt = torch.optim.Adam(parameters or list(model.parameters()), lr=config.lr)
+    parameters = parameters or list(model.parameters())
+    # re-orthonormalising normals that are not trained would still move them by rounding
+    renormalise = any(p is model.normals for p in parameters)
+    opt = torch.optim.Adam(parameters, lr=config.lr)
     steps = steps or config.steps
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps, eta_min=config.lr / 30)
     history = []
@@ -126,7 +129,8 @@ def optimise(model: GraphEmbedding, data: Tensors, config: TrainConfig, env_max:
             loss.backward()
             opt.step()
             schedule.step()
-            model.normalise_()
+            if renormalise:
+                model.normalise_()
             if step % 50 == 0 or step == steps - 1:
                 history.append({"step": step, "loss": float(loss.detach()),
                                 **{k: float(v.detach()) for k, v in terms.items()}})
