@@ -81,6 +81,17 @@ def test_held_out_choice_ranks_falls_then_tracking_then_return():
                            np.array([1.0, 2.0])) == 1
 
 
+def test_warm_starts_per_pair_class_and_anchor(tmp_path):
+    from rsg.skills.collect import warm_start
+    from rsg.skills.gait import CLIMB_PARAMS, WALK_UP_PARAMS
+
+    empty = SkillLibrary(tmp_path)
+    assert warm_start("Forward Walking", "UpStairs", empty) == list(CLIMB_PARAMS)
+    assert warm_start("Backward Walking", "UpStairs", empty) == list(WALK_UP_PARAMS)
+    assert warm_start("Forward Walking", "Indoor Floor", empty) is None
+    assert warm_start("Forward Walking", "Grassland", empty) is None  # no anchor built yet
+
+
 def test_budget_per_family_and_class():
     from rsg.skills.collect import FOCUS, budget
 
@@ -98,6 +109,8 @@ def test_budget_per_family_and_class():
         config.hard.generations)
     assert budget("Pace", "UpStairs", True, config).tune.generations == (
         config.hard.generations)
+    # Forward Walking on UpStairs keeps the start searched for it
+    assert budget("Forward Walking", "UpStairs", True, config).tune.generations == 0
     easy = budget("Forward Walking", "Grassland", True, config)
     assert (easy.tune.generations, easy.instances, easy.held_out) == (
         config.transfer.generations, 1, 4)

@@ -63,10 +63,10 @@ def test_the_shipped_graph_answers_a_query():
     assert scores == sorted(scores, reverse=True) and np.isfinite(scores).all()
 
 
-@pytest.mark.parametrize(("env_class", "at_least"), [("UpStairs", 5), ("DownStairs", 9)])
+@pytest.mark.parametrize(("env_class", "at_least"), [("UpStairs", 8), ("DownStairs", 9)])
 def test_the_shipped_stair_walks_take_five_steps_of_10_cm(env_class, at_least):
-    """In ``at_least`` of 10 seeded episodes (measured: 5 and 10; `rsg library report`
-    gives 12 and 19 of 20)."""
+    """In ``at_least`` of 10 seeded episodes (measured: 9 and 10; `rsg library report`
+    gives 18 and 20 of 20)."""
     from rsg.skills.report import stair_steps
 
     skill = SkillLibrary(DEFAULT_LIBRARY).load(f"forward_walking--{env_class.lower()}")

@@ -2,7 +2,8 @@
 
 For each pair the skill's parameters are optimised with CMA-ES (``rsg.skills.tune``) on the
 task's reward over instances of the class, warm-started from the same task's skill on the
-anchor environment (Indoor Floor, built first; where trots fail, from a walk), then its
+anchor environment (Indoor Floor, built first; where trots fail, from a walk; a few pairs from
+a start searched for them, ``PAIR_STARTS``), then its
 contexts are recorded:
 ``env_contexts`` [K, 3] instances (friction, flatness, slope) sampled from the class and
 ``task_contexts`` [K, 11, 7] eq.-(3) vectors of K rollouts on the anchor environment.
@@ -34,7 +35,13 @@ from rich.progress import Progress
 
 from rsg.contexts import PROFILE_STEPS, task_vector
 from rsg.skills.base import Skill, SkillMeta
-from rsg.skills.gait import DEFAULT_PARAMS, WALK_DOWN_PARAMS, WALK_UP_PARAMS, GaitSkill
+from rsg.skills.gait import (
+    CLIMB_PARAMS,
+    DEFAULT_PARAMS,
+    WALK_DOWN_PARAMS,
+    WALK_UP_PARAMS,
+    GaitSkill,
+)
 from rsg.skills.library import SkillLibrary
 from rsg.skills.motion import (
     JUMP_DEFAULT_PARAMS,
@@ -114,10 +121,13 @@ def make_skill(task_name: str, env_class: str, params: list[float] | None = None
 
 
 def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[float] | None:
-    """The parameters a skill's tuning starts from: its task's anchor skill, or the walk of
-    ``WALK_CLASSES``; None for an anchor skill (tuned from the family's defaults)."""
+    """The parameters a skill's tuning starts from: its own of ``PAIR_STARTS``, the walk of
+    ``WALK_CLASSES`` or its task's anchor skill; None for an anchor skill (tuned from the
+    family's defaults)."""
     if env_class == ANCHOR_ENV:
         return None
+    if (get_task(task_name).name, env_class) in PAIR_STARTS:
+        return list(PAIR_STARTS[get_task(task_name).name, env_class])
     if env_class in WALK_CLASSES and get_task(task_name).kind == "locomotion":
         return list(WALK_CLASSES[env_class])
     anchor_id = skill_id(task_name, ANCHOR_ENV)
@@ -142,8 +152,14 @@ class Budget(NamedTuple):
 # UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes with pushes
 # choose does not carry over there.
 FOCUS = Budget(TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True), 3, 16)
+# A start searched for one pair offline, kept as it is: no budget of the build judges a climb
+# (the hard budget's candidates never beat WALK_UP_PARAMS, which fell in 13 of 30 episodes on
+# unseen instances; CLIMB_PARAMS falls in 2 of 90).
+KEEP = Budget(TuneConfig(generations=0), 1, 4)
+PAIR_STARTS = {("Forward Walking", "UpStairs"): CLIMB_PARAMS}
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
-                ("Jump Backward", "Marble Slope Uphill"): FOCUS}
+                ("Jump Backward", "Marble Slope Uphill"): FOCUS,
+                ("Forward Walking", "UpStairs"): KEEP}
 
 
 @dataclass(frozen=True)
