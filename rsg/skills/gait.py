@@ -24,7 +24,8 @@ h the body height) towards the point straight below the trunk, so the support st
 the centre of mass when the trunk tilts with the ground.
 Two reflexes meet step edges a blind walk cannot see: a swing foot that lags where it was sent
 the step before by more than ``STUMBLE_LAG_M`` (stopped by a riser) is lifted
-``stumble_lift_m`` more until it lands (the stumble-correction reflex), and while the travel
+``stumble_lift_m`` more until it lands (on the swing's arc, at least half of it to the end:
+aimed at the step above; the stumble-correction reflex), and while the travel
 lost exceeds ``STALL_START`` of ``MAX_LOST`` (the robot held at a step) every swing rises up to
 ``stall_lift_m`` higher. At their neutral values (``REFLEXES_OFF``) they and the sway
 feedback change nothing.
