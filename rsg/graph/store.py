@@ -45,6 +45,11 @@ class SkillGraph:
                                 values=[float(v) for v in np.ravel(values)])
             self.graph.add_edge(f"task:{info.id}:{j}", node, relation=RELATIONS[1])
 
+    def remove_skill(self, skill_id: str) -> None:
+        """A skill node and its context nodes."""
+        node = f"skill:{skill_id}"
+        self.graph.remove_nodes_from([*self.graph.predecessors(node), node])
+
     @property
     def skills(self) -> list[SkillInfo]:
         return [SkillInfo(n.removeprefix("skill:"), a["task"], a["env_class"])

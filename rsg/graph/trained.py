@@ -125,9 +125,7 @@ class TrainedGraph:
         all_env[index], all_task[index] = env, task
         self.contexts = GraphContexts(self.contexts.skills, all_env, all_task)
         info = self.contexts.skills[index]
-        self.structure.graph.remove_nodes_from(
-            [n for n in self.structure.graph.predecessors(f"skill:{skill_id}")]
-            + [f"skill:{skill_id}"])
+        self.structure.remove_skill(skill_id)
         self.structure.add_skill(info, env, task)
         with torch.no_grad():
             self.model.skills[index] = self._landing(env, task)
