@@ -183,19 +183,14 @@ def feet_after(skill: GaitSkill, first: torch.Tensor, second_feet_shift: torch.T
     return skill.last_feet[0]
 
 
-def swing_arc(skill: GaitSkill, phase: float) -> torch.Tensor:
-    """[4] sin(pi s_swing) of each leg at a gait phase (0 in stance)."""
-    leg_phase = torch.remainder(phase + skill.offsets, 1.0)
-    s = ((leg_phase - skill.duty) / (1 - skill.duty)).clamp(0.0, 1.0)
-    return torch.where(leg_phase < skill.duty, 0.0, torch.sin(torch.pi * s))
+# The trot at phase 0.125: FL and RR (offset 0.5) a quarter into their swing (duty 0.5), so
+# sin(pi / 4) of the swing's arc; FR and RL in stance.
+QUARTER_SWING_ARC = torch.tensor([math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5)], dtype=torch.float64)
 
 
 def test_stumble_lifts_only_a_swing_foot_held_back_past_the_lag():
     upright = joint_obs(torch.tensor([[0.18, -0.13, -0.25]]).repeat(4, 1))
-    phase = 0.125  # two legs in swing, a quarter of the way (sin = 0.71), two in stance
-    reference = make_skill()
-    arc = swing_arc(reference, phase)
-    swing = int(arc.argmax())
+    phase, arc, swing = 0.125, QUARTER_SWING_ARC, 0  # front left swings
     for lag_m, lifted in ((STUMBLE_LAG_M + 0.01, True), (STUMBLE_LAG_M - 0.01, False)):
         shift = torch.zeros(4, 3, dtype=torch.float64)
         shift[:, 0] = -lag_m  # every foot behind where it was sent; only a swing foot counts
@@ -212,8 +207,7 @@ def test_stumble_lifts_only_a_swing_foot_held_back_past_the_lag():
 
 def test_stall_lift_raises_every_swing_when_the_travel_lost_is_full():
     upright = joint_obs(torch.tensor([[0.18, -0.13, -0.25]]).repeat(4, 1))
-    phase, none = 0.125, torch.zeros(4, 3, dtype=torch.float64)
-    arc = swing_arc(make_skill(), phase)
+    phase, arc, none = 0.125, QUARTER_SWING_ARC, torch.zeros(4, 3, dtype=torch.float64)
     for lost_m, held in ((MAX_LOST[0].item(), 1.0), (0.75 * MAX_LOST[0].item(), 0.5),
                          (0.4 * MAX_LOST[0].item(), 0.0)):
         plain = feet_after(make_skill(), upright, none, phase, lost_m)
