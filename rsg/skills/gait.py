@@ -162,10 +162,9 @@ def planned_velocity(command: torch.Tensor, velocity: torch.Tensor, lost: torch.
     return planned.clamp(-MAX_PLANNED, MAX_PLANNED)
 
 
-def _roll_pitch(gravity: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Roll and pitch [N] (rad) of the trunk from the projected gravity [N, 3]."""
-    return (torch.atan2(-gravity[:, 1], -gravity[:, 2]),
-            torch.asin(gravity[:, 0].clamp(-1.0, 1.0)))
+def _roll(gravity: torch.Tensor) -> torch.Tensor:
+    """Roll [N] (rad) of the trunk from the projected gravity [N, 3]."""
+    return torch.atan2(-gravity[:, 1], -gravity[:, 2])
 
 
 def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
@@ -206,7 +205,7 @@ class GaitSkill(Skill):
         n = obs.shape[0]
         p = decode(self.params01.expand(n, -1))
         gravity, ang_vel, lin_vel = obs[:, 0:3], obs[:, 39:42], obs[:, 42:44]
-        roll, pitch = _roll_pitch(gravity)
+        roll, pitch = _roll(gravity), torch.asin(gravity[:, 0].clamp(-1.0, 1.0))
         cmd = self.command.expand(n, -1)
         measured = torch.cat([lin_vel, ang_vel[:, 2:3]], dim=1)
         self.velocity = self.velocity + VELOCITY_FILTER * (measured - self.velocity)
@@ -239,18 +238,20 @@ class GaitSkill(Skill):
         swing_xy = stride * (smoothstep(s_move) - 0.5)[..., None]
         xy = torch.where(in_stance[..., None], stance_xy, swing_xy)
         q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
-        lag = torch.nan_to_num((self.last_feet - foot_positions(q_meas))[..., [0, 2]]
-                               .norm(dim=-1))
-        self.stumbled = torch.where(in_stance, 0.0,
-                                    torch.maximum(self.stumbled, (lag > STUMBLE_LAG_M).double()))
         held = ((self.lost[:, :2].norm(dim=1) / MAX_LOST[0] - STALL_START)
                 / (1.0 - STALL_START)).clamp(0.0, 1.0)
         arc = torch.sin(torch.pi * s_swing)
         height = (p["swing_height_m"] + p["stall_lift_m"] * held)[:, None]
-        lift = torch.where(in_stance, 0.0, height * arc + p["stumble_lift_m"][:, None]
-                           * self.stumbled * arc.clamp(min=0.5))
+        lift = torch.where(in_stance, 0.0, height * arc)
+        if p["stumble_lift_m"].any():  # its forward kinematics cost 15 % of a step: only if on
+            lag = torch.nan_to_num((self.last_feet - foot_positions(q_meas))[..., [0, 2]]
+                                   .norm(dim=-1))
+            self.stumbled = torch.where(in_stance, 0.0, torch.maximum(
+                self.stumbled, (lag > STUMBLE_LAG_M).double()))
+            lift = lift + torch.where(in_stance, 0.0, p["stumble_lift_m"][:, None]
+                                      * self.stumbled * arc.clamp(min=0.5))
         sign_x = torch.tensor(c.LEG_FRONT, dtype=obs.dtype)
-        ground_roll, _ = _roll_pitch(self.slope_gravity)
+        ground_roll = _roll(self.slope_gravity)
         attitude = (p["k_pitch"][:, None] * pitch[:, None] * sign_x
                     + (p["k_roll"] * roll + p["k_roll_sway"] * (roll - ground_roll))[:, None]
                     * side)
