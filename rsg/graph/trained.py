@@ -106,7 +106,7 @@ class TrainedGraph:
         self.structure.add_skill(info, env, task)
         with torch.no_grad():
             self.model.skills = torch.nn.Parameter(
-                torch.cat([self.model.skills, self._landing(env, task)[None]]))
+                torch.cat([self.model.skills, self._start_vector(env, task)[None]]))
         self._fit_vector(self.model.n_skills - 1, steps)
         if fine_tune_steps:
             optimise(self.model, Tensors.of(self.contexts, self.scale),
@@ -128,7 +128,7 @@ class TrainedGraph:
         self.structure.remove_skill(skill_id)
         self.structure.add_skill(info, env, task)
         with torch.no_grad():
-            self.model.skills[index] = self._landing(env, task)
+            self.model.skills[index] = self._start_vector(env, task)
         self._fit_vector(index, steps)
 
     def _checked(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +138,7 @@ class TrainedGraph:
             raise ValueError(f"a skill needs {m} environment and {m} task contexts")
         return env, task
 
-    def _landing(self, env: np.ndarray, task: np.ndarray) -> torch.Tensor:
+    def _start_vector(self, env: np.ndarray, task: np.ndarray) -> torch.Tensor:
         """Where a skill's contexts land, both relations' ``mean(h_perp) + d`` averaged [D]."""
         with torch.no_grad():
             e = self.model.encode_env(torch.as_tensor(self.scale.env(env), dtype=torch.float32))

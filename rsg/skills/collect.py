@@ -126,9 +126,10 @@ def warm_start(task_name: str, env_class: str, library: SkillLibrary) -> list[fl
     family's defaults)."""
     if env_class == ANCHOR_ENV:
         return None
-    if (get_task(task_name).name, env_class) in PAIR_STARTS:
-        return list(PAIR_STARTS[get_task(task_name).name, env_class])
-    if env_class in WALK_CLASSES and get_task(task_name).kind == "locomotion":
+    task = get_task(task_name)
+    if (task.name, env_class) in PAIR_STARTS:
+        return list(PAIR_STARTS[task.name, env_class])
+    if env_class in WALK_CLASSES and task.kind == "locomotion":
         return list(WALK_CLASSES[env_class])
     anchor_id = skill_id(task_name, ANCHOR_ENV)
     return library.record(anchor_id).meta.params if anchor_id in library.ids else None
