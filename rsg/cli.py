@@ -101,6 +101,13 @@ def _library_action(args: argparse.Namespace) -> int:
         print(f"{len(library)} skills in {args.path}")
         return 0
     library = SkillLibrary(args.path)
+    if args.action == "contexts":
+        from rsg.skills.collect import record_task_contexts
+
+        record_task_contexts(library, args.skill or None, args.workers)
+        print(f"task contexts recorded anew for {len(args.skill or library.ids)} skills in "
+              f"{args.path}; retrain the graph with `rsg train graph`")
+        return 0
     if args.action == "info":
         records = library.manifest.skills
         info = {"n_skills": len(records), "tasks": sorted({r.meta.task for r in records}),
@@ -155,16 +162,18 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
     library = sub.add_parser("library", help="build, describe or evaluate the skill library")
-    library.add_argument("action", choices=["build", "info", "report"])
+    library.add_argument("action", choices=["build", "info", "report", "contexts"])
     library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
-    library.add_argument("--workers", type=int, default=2, help="build, report: processes")
+    library.add_argument("--workers", type=int, default=2,
+                         help="build, report, contexts: processes")
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
                          help="build: drop this skill (id), or the skills of this env class "
                               "or task, first (repeatable)")
     library.add_argument("--json", action="store_true")
     library.add_argument("--episodes", type=int, default=20, help="report: episodes per skill")
-    library.add_argument("--skill", action="append", help="report: only these skill ids")
+    library.add_argument("--skill", action="append",
+                         help="report, contexts: only these skill ids")
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
     library.add_argument("--plot", help="report: write the return heat map to this file")
     library.set_defaults(func=_library)

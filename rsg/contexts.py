@@ -7,7 +7,10 @@
 
 A task instance is a rollout's CoM (trunk) velocity reduced to ``PROFILE_POINTS`` x 7: at
 each time of ``PROFILE_TIMES_S``, ``[vx/|v|, vy/|v|, vz/|v|, |v|, 1(w >= 0), 1(w < 0), |w|]``
-with v the body-frame linear velocity (m/s) and w the yaw rate (rad/s).
+with v the body-frame linear velocity (m/s) and w the yaw rate (rad/s), each averaged over
+the ``PROFILE_WINDOW_S`` before that time. Read at one instant, they carry the gait cycle's
+sway instead of the motion: a stair walk that goes straight reads as turning at 1.1 rad/s
+(``docs/design.md``, "Task contexts").
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ PROFILE_TIMES_S = tuple(1.0 + 0.2 * k for k in range(11))  # after the first sec
 PROFILE_POINTS = len(PROFILE_TIMES_S)
 TASK_FEATURES = 7
 PROFILE_STEPS = tuple(round(t / POLICY_DT_S) for t in PROFILE_TIMES_S)
+PROFILE_WINDOW_S = 0.4  # a gait cycle at 2.5 Hz; the 11 windows overlap by half
+PROFILE_WINDOW_STEPS = round(PROFILE_WINDOW_S / POLICY_DT_S)
 ENV_FEATURES = 3  # friction, flatness, slope (rad)
 
 
@@ -41,9 +46,12 @@ def profile_rows(lin_vel: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
 
 def task_vector(lin_vel: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
     """Eq. (3): [..., T, 3] body-frame velocities and [..., T] yaw rates sampled at every
-    policy step from reset -> [..., 11, 7] (T must reach the last profile time)."""
-    return profile_rows(np.asarray(lin_vel)[..., PROFILE_STEPS, :],
-                        np.asarray(yaw_rate)[..., PROFILE_STEPS])
+    policy step from reset -> [..., 11, 7], each profile row from the mean velocity and yaw
+    rate of the ``PROFILE_WINDOW_STEPS`` steps up to and including its profile step (T must
+    reach the last profile step)."""
+    window = np.asarray(PROFILE_STEPS)[:, None] - np.arange(PROFILE_WINDOW_STEPS)[None]
+    return profile_rows(np.asarray(lin_vel)[..., window, :].mean(axis=-2),
+                        np.asarray(yaw_rate)[..., window].mean(axis=-1))
 
 
 QuerySource = Literal["user", "llm", "offline", "fused"]

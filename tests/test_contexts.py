@@ -1,23 +1,37 @@
-"""The task vector of eq. (3) against a hand-built trajectory."""
+"""The task vector of eq. (3) against hand-built trajectories."""
 
 import numpy as np
 
-from rsg.contexts import PROFILE_STEPS, task_vector
+from rsg.contexts import PROFILE_STEPS, PROFILE_WINDOW_STEPS, task_vector
 
 
 def test_task_vector_of_a_hand_built_trajectory():
+    assert PROFILE_WINDOW_STEPS == 20  # 0.4 s at 50 Hz
     steps = PROFILE_STEPS[-1] + 1
     lin = np.zeros((steps, 3))
     lin[:, 0] = 0.3
     lin[:, 1] = 0.4  # |v| = 0.5
     yaw = np.full(steps, -0.8)
-    lin[PROFILE_STEPS[3]] = 0.0  # a standstill at the fourth point
-    yaw[PROFILE_STEPS[5]] = 0.0
+    # a standstill for the last 10 of the 20 steps up to the fourth point: half the speed
+    lin[PROFILE_STEPS[3] - 9: PROFILE_STEPS[3] + 1] = 0.0
+    # no turning for the whole window of the sixth point
+    yaw[PROFILE_STEPS[5] - 19: PROFILE_STEPS[5] + 1] = 0.0
     vec = task_vector(lin, yaw)
     assert vec.shape == (11, 7)
     np.testing.assert_allclose(vec[0], [0.6, 0.8, 0.0, 0.5, 0.0, 1.0, 0.8])
-    np.testing.assert_allclose(vec[3], [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.8])
+    np.testing.assert_allclose(vec[3], [0.6, 0.8, 0.0, 0.25, 0.0, 1.0, 0.8])
     np.testing.assert_allclose(vec[5], [0.6, 0.8, 0.0, 0.5, 1.0, 0.0, 0.0])
+
+
+def test_a_gait_cycles_sway_averages_out():
+    """A trunk that yaws at +-1 rad/s on alternate steps and bobs at +-0.2 m/s goes straight:
+    over a window of 20 steps both average to exactly zero."""
+    steps = PROFILE_STEPS[-1] + 1
+    sway = np.where(np.arange(steps) % 2 == 0, 1.0, -1.0)
+    lin = np.stack([np.full(steps, 0.6), np.zeros(steps), 0.2 * sway], axis=1)
+    vec = task_vector(lin, sway)
+    np.testing.assert_allclose(vec, np.tile([1.0, 0.0, 0.0, 0.6, 1.0, 0.0, 0.0], (11, 1)),
+                               atol=1e-12)
 
 
 def test_task_vector_batches():

@@ -3,8 +3,8 @@ added to the graph with the growth step (section 3.4, "RSG evolution").
 
 Its environment contexts are ``count`` instances around the query's environment (the
 instance it was adapted on, jittered by ``ENV_JITTER``: it is a skill for that place, not for
-a whole class); its task contexts are its own rollouts on the anchor environment, as for
-every skill (``rsg.skills.collect.task_contexts``).
+a whole class); its task contexts are its own rollouts on the first of those instances, as
+for every skill (``rsg.skills.collect.task_contexts``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from rsg.adapt.target import target_task
 from rsg.contexts import EnvQuery
 from rsg.graph.data import SkillInfo
 from rsg.graph.trained import TrainedGraph
-from rsg.skills.collect import task_contexts
+from rsg.skills.collect import context_instances, task_contexts
 from rsg.skills.library import SkillLibrary
 from sim.terrain import nearest_class
 
@@ -40,7 +40,8 @@ def add_new_skill(graph: TrainedGraph, library: SkillLibrary, policy: CompositeP
     rng = np.random.default_rng(seed)
     contexts = graph.contexts.env.shape[1]
     env_ctx = env_instances(env, contexts, rng)
-    task_ctx = task_contexts(policy, contexts, seed, task=target_task(task_name))
+    task_ctx = task_contexts(policy, context_instances(env_ctx, env_class), contexts, seed,
+                             task=target_task(task_name))
     policy.named(skill_id, task_name, env_class, train_return)
     library.add(policy, {"env_contexts": env_ctx.astype(np.float32),
                          "task_contexts": task_ctx.astype(np.float32)})

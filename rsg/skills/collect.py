@@ -6,7 +6,10 @@ anchor environment (Indoor Floor, built first; where trots fail, from a walk; a 
 a start searched for them, ``PAIR_STARTS``), then its
 contexts are recorded:
 ``env_contexts`` [K, 3] instances (friction, flatness, slope) sampled from the class and
-``task_contexts`` [K, 11, 7] eq.-(3) vectors of K rollouts on the anchor environment.
+``task_contexts`` [K, 11, 7] eq.-(3) vectors of K rollouts on the first ``CONTEXT_WORLDS`` of
+those instances: what the skill does where it is meant to run (the paper rolls out on the
+anchor environment; there a stair walk that stalls at every riser records a perfect walk,
+``docs/design.md``, "Task contexts").
 
 Objective. CMA-ES maximises the task's goal terms with each step's reward floored at zero
 (legged_gym's ``only_positive_rewards``); the regularisers (``REGULARISERS``: torques, action
@@ -72,6 +75,7 @@ WALK_CLASSES = {"UpStairs": WALK_UP_PARAMS, "Marble Slope Uphill": WALK_UP_PARAM
 MOTION_FITNESS = {"roll": "roll_turns", "standup": "standing_s"}  # what tunes them
 HELD_OUT_SEED = 7919  # offset of the held-out instances' episode seeds
 TRACKING_TOLERANCE = 0.15  # relative tracking error below which held-out choices ignore it
+CONTEXT_WORLDS = 5  # instances of its class a skill's task contexts are rolled out on
 
 
 def excluded(task: Task, env_class: str) -> str | None:
@@ -218,19 +222,33 @@ def objective(task: Task) -> tuple[str, ...]:
     return tuple(k for k in task.reward_scales if k not in REGULARISERS)
 
 
-def task_contexts(skill: Skill, count: int, seed: int, task: Task | None = None
-                  ) -> np.ndarray:
-    """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts on the anchor environment (the
-    sim stepped directly, so a robot that falls is recorded falling, not reset); ``task``
-    for a skill whose own task is not in the table (a composite)."""
-    sim = skill_sim(skill, get_env_class(ANCHOR_ENV).midpoint(), count, seed, task=task)
-    lin, yaw = [], []
-    for step in range(PROFILE_STEPS[-1] + 1):
-        lin.append(sim.state.base_lin_vel.copy())
-        yaw.append(sim.state.base_ang_vel[:, 2].copy())
-        if step < PROFILE_STEPS[-1]:
-            act(skill, sim)
-    return task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1))
+def context_instances(env_contexts: np.ndarray, env_class: str | None,
+                      worlds: int = CONTEXT_WORLDS) -> list[EnvParams]:
+    """The instances task contexts are rolled out on: the first ``worlds`` rows of a skill's
+    environment contexts [K, 3] (friction, flatness, slope)."""
+    return [EnvParams(env_class=env_class, friction=float(f), flatness=float(fl),
+                      slope_rad=float(sl)) for f, fl, sl in np.asarray(env_contexts)[:worlds]]
+
+
+def task_contexts(skill: Skill, instances: list[EnvParams], count: int, seed: int,
+                  task: Task | None = None) -> np.ndarray:
+    """[count, 11, 7] eq.-(3) vectors of ``count`` rollouts, split evenly over ``instances``
+    in order (the sim stepped directly, so a robot that falls is recorded falling, not
+    reset); ``task`` for a skill whose own task is not in the table (a composite)."""
+    shares = np.diff(np.linspace(0, count, len(instances) + 1).round().astype(int))
+    vectors = []
+    for k, (params, n) in enumerate(zip(instances, shares, strict=True)):
+        if n == 0:
+            continue
+        sim = skill_sim(skill, params, int(n), seed + k, task=task)
+        lin, yaw = [], []
+        for step in range(PROFILE_STEPS[-1] + 1):
+            lin.append(sim.state.base_lin_vel.copy())
+            yaw.append(sim.state.base_ang_vel[:, 2].copy())
+            if step < PROFILE_STEPS[-1]:
+                act(skill, sim)
+        vectors.append(task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1)))
+    return np.concatenate(vectors)
 
 
 def held_out_choice(falls: np.ndarray, error: np.ndarray, returns: np.ndarray) -> int:
@@ -296,8 +314,10 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
                                                "train_return": float(full_return[0])})
     env_contexts = np.array([[p.friction, p.flatness, p.slope_rad]
                              for p in (cls.sample(rng) for _ in range(config.contexts))])
+    task_ctx = task_contexts(skill, context_instances(env_contexts, cls.name), config.contexts,
+                             seed)
     extra = {"env_contexts": env_contexts.astype(np.float32),
-             "task_contexts": task_contexts(skill, config.contexts, seed).astype(np.float32),
+             "task_contexts": task_ctx.astype(np.float32),
              "objective_history": np.asarray(history, dtype=np.float32)}
     return skill, extra
 
@@ -315,10 +335,45 @@ def build_library(root: str, config: BuildConfig = BuildConfig(),
             futures = {}
             for task, env in stage:
                 start = warm_start(task, env, library)
-                job_seed = (seed + zlib.crc32(skill_id(task, env).encode())) % 2**31
-                futures[pool.submit(build_skill, task, env, start, config, job_seed)] = task
+                futures[pool.submit(build_skill, task, env, start, config,
+                                    job_seed(task, env, seed))] = task
             for future in as_completed(futures):
                 skill, extra = future.result()
                 library.add(skill, extra)
                 bar.update(job, advance=1, description=f"skills ({skill.meta.id})")
     return library
+
+
+def job_seed(task_name: str, env_class: str, seed: int = 0) -> int:
+    """The seed of one skill's build job (its tuning, instances and contexts)."""
+    return (seed + zlib.crc32(skill_id(task_name, env_class).encode())) % 2**31
+
+
+def _rerecorded(root: str, skill_id_: str, count: int, seed: int
+                ) -> tuple[str, np.ndarray]:
+    """One skill's task contexts recorded anew (runs in a worker)."""
+    torch.set_num_threads(1)
+    library = SkillLibrary(root)
+    skill = library.load(skill_id_)
+    env = library.arrays(skill_id_)["env_contexts"]
+    meta = skill.meta
+    return skill_id_, task_contexts(skill, context_instances(env, meta.env_class), count,
+                                    job_seed(meta.task, meta.env_class, seed))
+
+
+def record_task_contexts(library: SkillLibrary, ids: list[str] | None = None, workers: int = 2,
+                         seed: int = 0) -> None:
+    """Record the task contexts of the library's skills (or of ``ids``) anew, as a build
+    does, keeping their parameters and environment contexts: after a change to how task
+    contexts are measured. Composites (their own tasks are not in the table) are skipped."""
+    ids = [i for i in (ids or library.ids) if library.record(i).meta.family != "composite"]
+    with Progress() as bar, ProcessPoolExecutor(workers) as pool:
+        job = bar.add_task("task contexts", total=len(ids))
+        futures = [pool.submit(_rerecorded, str(library.root), i,
+                               len(library.arrays(i)["task_contexts"]), seed) for i in ids]
+        for future in as_completed(futures):
+            sid, task_ctx = future.result()
+            arrays = library.arrays(sid)
+            extra = {k: v for k, v in arrays.items() if not k.startswith("state/")}
+            library.add(library.load(sid), {**extra, "task_contexts": task_ctx.astype(np.float32)})
+            bar.update(job, advance=1, description=f"task contexts ({sid})")
