@@ -36,12 +36,12 @@ from agent.intents import TaskIntent
 from agent.perception_worker import PerceptionWorker
 from agent.profiles import intent_profile
 from perception.models import TerrainModel
-from rsg.adapt.compose import ComposeConfig, compose
-from rsg.adapt.composite import CompositePolicy, score_x, vertex_x
-from rsg.adapt.target import target_objective
-from rsg.contexts import EnvQuery
-from rsg.graph.inference import Inference, Thresholds
+from rsg.adapt.composite import CompositePolicy
+from rsg.adapt.realize import PolicyRealizer, RealizeConfig
+from rsg.contexts import EnvQuery, TaskQuery
+from rsg.graph.inference import Inference, Thresholds, env_scores
 from rsg.graph.trained import TrainedGraph
+from rsg.skills.collect import skill_id
 from rsg.skills.library import SkillLibrary
 from sim.cameras import camera_frame
 from sim.constants import POLICY_DT_S
@@ -49,6 +49,7 @@ from sim.core import SimConfig
 from sim.course import Course
 from sim.env import QuadrupedEnv
 from sim.files import atomic_path, write_json
+from sim.terrain import ANCHOR_ENV
 from sim.video import VideoWriter, overlay
 
 FALL_HEIGHT_M = 0.12
@@ -227,49 +228,26 @@ class Agent:
                  config: AgentConfig = AgentConfig(), fallback: TerrainModel | None = None):
         self.graph, self.library, self.terrain = graph, library, terrain
         self.config, self.fallback = config, fallback
-        self._skills: dict[str, torch.nn.Module] = {}
-        self._composed: dict[str, CompositePolicy] = {}
+        self.realizer = PolicyRealizer(library, RealizeConfig(
+            k=config.k, compose_evaluations=config.compose_evaluations,
+            compose_episode_s=config.compose_episode_s, allow_finetune=config.allow_finetune,
+            thresholds=config.thresholds))
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
-
-    def _skill(self, skill_id: str) -> torch.nn.Module:
-        if skill_id not in self._skills:
-            self._skills[skill_id] = self.library.load(skill_id)
-        return self._skills[skill_id]
 
     def _standup(self, env_class: str | None) -> torch.nn.Module:
         ids = self.library.ids
-        for cls in (env_class, "Indoor Floor"):
-            sid = f"standup--{(cls or '').lower().replace(' ', '_')}"
+        for cls in (env_class, ANCHOR_ENV):
+            sid = skill_id("Standup", cls) if cls else None
             if sid in ids:
-                return self._skill(sid)
+                return self.realizer.skill(sid)
         raise ValueError("the library has no stand-up skill to recover with")
 
-    def _choose(self, inference: Inference, env: EnvQuery, intent: TaskIntent, profile,
-                skip: set[str]) -> _Active:
+    def _choose(self, inference: Inference, env: EnvQuery, intent: TaskIntent,
+                profile: TaskQuery, skip: set[str]) -> _Active:
         """The skill (or composite) to act for an inference, skipping stalled skills."""
-        ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
-        top = ranked[0]
-        mode = self.config.thresholds.mode(top.score)
-        if mode == "finetune" and not self.config.allow_finetune:
-            mode = "compose"  # fine-tuning is slow: compose instead unless allowed
-        if mode == "execute" or len(ranked) == 1:
-            return _Active(self._skill(top.skill), top.skill, "execute", top.score, (top.skill,))
-        top_k = ranked[: self.config.k]
-        parts = tuple(r.skill for r in top_k)
-        key = json.dumps([env.env_class, round(env.friction, 1), round(env.flatness),
-                          round(env.slope_rad, 2), intent.task, intent.command, parts])
-        if key not in self._composed:
-            scores = [r.score for r in top_k]
-            policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
-            objective = target_objective(policy, [env.instance()], profile.array(),
-                                         self.config.compose_episode_s)
-            starts = np.vstack([score_x(scores), vertex_x(len(parts))])
-            result = compose(objective, starts, "bo",
-                             ComposeConfig(evaluations=self.config.compose_evaluations))
-            policy.set_params(result.best_x)
-            self._composed[key] = policy
-        name = "+".join(sid.split("--")[0] for sid in parts)
-        return _Active(self._composed[key], f"composite({name})", mode, top.score, parts)
+        purpose = json.dumps([intent.task, intent.command])
+        chosen = self.realizer.realize(inference, env, profile, purpose, skip)
+        return _Active(chosen.policy, chosen.name, chosen.mode, chosen.score, chosen.parts)
 
     def run(self, intents: list[TaskIntent], course: Course, seed: int = 0,
             out: Path | None = None, knock_at_s: float | None = None,
@@ -385,7 +363,8 @@ class Agent:
     def _ask(self, run: _Run, t: float, x: float, here: str) -> None:
         """Query the graph for the active intent and the perceived terrain; switch skills."""
         cfg = self.config
-        profile = intent_profile(run.intent, self.graph.contexts)
+        profile = intent_profile(run.intent, self.graph.contexts,
+                                 env_scores(self.graph.ranker(), run.env_query))
         inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
                                      thresholds=cfg.thresholds)
         chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)

@@ -53,10 +53,9 @@ def _run(module: str, name: str):
     return handler
 
 
-def _by_what(name: str):
-    """``rsg train|eval perception|graph``: the handler of the named part."""
-    modules = {"perception": "perception.cli", "graph": "rsg.graph.cli"}
-    return lambda args: _run(modules[args.what], name)(args)
+def _by_what(handlers: dict[str, tuple[str, str]]):
+    """``rsg train|eval WHAT``: the (module, function) handler of the named part."""
+    return lambda args: _run(*handlers[args.what])(args)
 
 
 DEFAULT_LIBRARY = Path(__file__).parent / "data" / "library"
@@ -227,15 +226,21 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--refit", action="append", default=[], metavar="SKILL_ID",
                        help="graph: refit only this rebuilt skill's vector, all else kept "
                             "(repeatable)")
-    train.set_defaults(func=_by_what("train"))
+    train.set_defaults(func=_by_what({"perception": ("perception.cli", "train"),
+                                      "graph": ("rsg.graph.cli", "train")}))
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
-    evaluate.add_argument("what", choices=["perception", "graph"])
+    evaluate.add_argument("what", choices=["perception", "graph", "choice"])
     evaluate.add_argument("--per-class", type=int, default=20, help="perception: frames per class")
     evaluate.add_argument("--steps", type=int, help="graph: optimiser steps")
     evaluate.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
+    evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
+    evaluate.add_argument("--episodes", type=int, default=20, help="choice: per skill")
+    evaluate.add_argument("--workers", type=int, default=2, help="choice: processes")
     evaluate.add_argument("--json", action="store_true")
-    evaluate.set_defaults(func=_by_what("evaluate"))
+    evaluate.set_defaults(func=_by_what({"perception": ("perception.cli", "evaluate"),
+                                         "graph": ("rsg.graph.cli", "evaluate"),
+                                         "choice": ("rsg.graph.cli", "choice")}))
     return parser
 
 

@@ -201,8 +201,11 @@ def test_ppo_from_scratch_has_the_tables_actor():
 
 
 def tiny_graph(root):
-    """A library of five default skills with synthetic contexts and a briefly trained graph
-    (a spin among them, so that yaw rates are normalised by a real range)."""
+    """A library of five default skills with synthetic contexts and a graph trained until its
+    ranking is clear (a spin among them, so that yaw rates are normalised by a real range).
+    With 300 steps of 64 every task score was about 2e-5 and the order noise a different CPU
+    flipped; with 1000 of 128 Forward Walking on Indoor Floor scores 0.99, the next skill 0.56
+    (``assert_clear_ranking``)."""
     from rsg.graph.data import GraphContexts, SkillInfo
     from rsg.graph.trained import TrainedGraph
     from rsg.graph.training import TrainConfig
@@ -230,8 +233,22 @@ def tiny_graph(root):
     order = np.argsort([i.id for i in infos])  # the library's order
     contexts = GraphContexts(tuple(infos[k] for k in order), np.array(env)[order],
                              np.array(task)[order])
-    graph = TrainedGraph.train(contexts, TrainConfig(steps=300, batch=64), progress=False)
+    graph = TrainedGraph.train(contexts, TrainConfig(steps=1000, batch=128), progress=False)
     return graph, library
+
+
+def assert_clear_ranking(graph, env_class: str, task: str, first: str, margin: float = 0.2):
+    """The graph ranks ``first`` first for (class midpoint, named task) by at least
+    ``margin``: tests that expect a skill first must not ride on rounding."""
+    from rsg.contexts import EnvQuery, TaskQuery
+    from rsg.graph.data import named_task_profile
+    from sim.terrain import get_env_class
+
+    env = EnvQuery(**get_env_class(env_class).midpoint().model_dump())
+    query = TaskQuery.from_array(named_task_profile(graph.contexts, task), task)
+    ranked = graph.infer(env, query, k=2).ranked
+    assert ranked[0].skill == first, ranked
+    assert ranked[0].score - ranked[1].score >= margin, ranked
 
 
 def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
@@ -331,6 +348,6 @@ def test_a_composed_skill_joins_the_graph_and_is_found_first_for_its_query(tmp_p
     reloaded = load_graph(tmp_path)  # saved with the library
     own_task = TaskQuery.from_array(library.arrays(info.id)["task_contexts"].mean(0))
     top = reloaded.infer(env, own_task, k=1).ranked[0]
-    # found first (a 5-skill graph trained for 300 steps: the issue's 0.9 is measured on
+    # found first (a 5-skill graph trained for 1000 steps: the issue's 0.9 is measured on
     # the shipped graph)
     assert top.skill == "walk_blend--new" and top.score >= 0.8

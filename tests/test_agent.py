@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from test_adapt import tiny_graph
+from test_adapt import assert_clear_ranking, tiny_graph
 
 from agent.intents import parse_command
 from agent.loop import Agent, AgentConfig, steered_command
@@ -30,6 +30,9 @@ COURSE = Course(name="short", width_m=4.0, spawn_x_m=1.0, segments=[
 def small(tmp_path_factory):
     root = tmp_path_factory.mktemp("lib")
     graph, library = tiny_graph(root)
+    assert_clear_ranking(graph, "Indoor Floor", "Forward Walking", "forward_walking--indoor_floor")
+    assert_clear_ranking(graph, "Marble Slope Uphill", "Forward Walking",
+                         "forward_walking--marble_slope_uphill")
     library.add(make_skill("Standup", "Indoor Floor"))
     from rsg.graph.data import GraphContexts
 
@@ -85,7 +88,7 @@ def test_compose_mode_builds_and_caches_a_composite(small):
     summary = agent.run(parse_command("walk forward").intents, COURSE, seed=1)
     assert summary["modes_used"] == ["compose"]
     assert summary["skills_used"][0].startswith("composite(")
-    assert len(agent._composed) == 1 and np.isfinite(summary["distance_m"])
+    assert agent.realizer.n_composed == 1 and np.isfinite(summary["distance_m"])
 
 
 def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_path):

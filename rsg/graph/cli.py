@@ -49,7 +49,6 @@ def query(args: argparse.Namespace) -> int:
     import numpy as np
 
     from rsg.contexts import EnvQuery, TaskQuery
-    from rsg.graph.data import named_task_profile
     from rsg.graph.inference import Thresholds
     from sim.terrain import get_env_class
 
@@ -62,7 +61,7 @@ def query(args: argparse.Namespace) -> int:
     else:
         raise ValueError("give --env CLASS, or --friction, --flatness and --slope")
     if args.task:
-        task = TaskQuery.from_array(named_task_profile(graph.contexts, args.task), args.task)
+        task = graph.named_task(args.task, env)
     elif args.task_profile:
         text = Path(args.task_profile).read_text()
         task = TaskQuery.model_validate_json(text) if text.lstrip().startswith("{") else \
@@ -130,6 +129,28 @@ def evaluate(args: argparse.Namespace) -> int:
         print(f"{name:8s} {m['top1']:6.3f} {m['top5']:6.3f} {m['group_top1']:10.3f} "
               f"{m['self_median']:11.3f} {m['other_median']:12.3f}")
     print(f"{result['held_out_pairs']} held-out pairs; plots in {out}")
+    return 0
+
+
+def choice(args: argparse.Namespace) -> int:
+    from rsg.graph.choice import evaluate_choice, plot_choice
+    from sim.files import write_json
+
+    graph = load_graph(args.path)
+    result = evaluate_choice(graph.ranker(), graph.contexts, args.path, args.task,
+                             args.episodes, workers=args.workers, progress=not args.json)
+    out = Path(args.out)
+    write_json(out / "choice.json", result)
+    plot_choice(result, out / "choice.png")
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    for r in result["classes"]:
+        first, best = r["candidates"][r["first"]], r["candidates"][r["best"]]
+        print(f"{r['env']:26s} first {r['first']:40s} {first['distance_m']:5.2f} m "
+              f"{first['falls']:2d} falls | best {r['best']:40s} {best['distance_m']:5.2f} m "
+              f"{best['falls']:2d} falls | {'ok' if r['passed'] else 'MISS'}")
+    print(f"{result['passed']} of {result['n_classes']} classes pass; plot in {out}")
     return 0
 
 

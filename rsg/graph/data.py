@@ -95,9 +95,18 @@ def _flatten(values: np.ndarray, skill_label: np.ndarray) -> ContextArrays:
     return ContextArrays(values.reshape(k * m, *values.shape[2:]), skill, skill_label[skill])
 
 
-def named_task_profile(contexts: GraphContexts, task: str) -> np.ndarray:
-    """The [11, 7] profile of a named task: the mean task context of its skill on the anchor
-    environment (where task contexts are recorded), else of all its skills."""
+TASK_ENV_TEMPERATURE = 0.05  # of the softmax over S_env that weights a task's skills
+
+
+def named_task_profile(contexts: GraphContexts, task: str, s_env: np.ndarray | None = None
+                       ) -> np.ndarray:
+    """The [11, 7] profile of a named task as meant on an environment: the mean task context
+    of each of its skills, weighted by ``softmax(S_env / TASK_ENV_TEMPERATURE)`` over those
+    skills, with ``s_env`` [N] the environment scores of the query for every skill of
+    ``contexts`` (``rsg.graph.inference.env_scores``). Walking forward on stairs then means
+    the stair walk's profile, not the floor walk's; between classes the profiles blend.
+    Without ``s_env``: the mean task context of its skill on the anchor environment (else
+    of all its skills)."""
     from sim.tasks import get_task
     from sim.terrain import ANCHOR_ENV
 
@@ -105,5 +114,10 @@ def named_task_profile(contexts: GraphContexts, task: str) -> np.ndarray:
     rows = [k for k, s in enumerate(contexts.skills) if s.task == name]
     if not rows:
         raise ValueError(f"the graph has no skill for the task {name!r}")
-    anchor = [k for k in rows if contexts.skills[k].env_class == ANCHOR_ENV]
-    return contexts.task[anchor or rows].reshape(-1, *contexts.task.shape[2:]).mean(axis=0)
+    means = contexts.task[rows].mean(axis=1)  # [R, 11, 7]
+    if s_env is not None:
+        logits = np.asarray(s_env, dtype=np.float64)[rows] / TASK_ENV_TEMPERATURE
+        weights = np.exp(logits - logits.max())
+        return np.tensordot(weights / weights.sum(), means, axes=1)
+    anchor = [i for i, k in enumerate(rows) if contexts.skills[k].env_class == ANCHOR_ENV]
+    return means[anchor or list(range(len(rows)))].mean(axis=0)

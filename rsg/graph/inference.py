@@ -15,8 +15,8 @@ import numpy as np
 import torch
 from pydantic import BaseModel
 
-from rsg.contexts import ContextScale, EnvQuery, TaskQuery
-from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.contexts import PROFILE_POINTS, TASK_FEATURES, ContextScale, EnvQuery, TaskQuery
+from rsg.graph.data import GraphContexts, SkillInfo, named_task_profile
 from rsg.graph.model import GraphEmbedding
 
 Mode = Literal["execute", "compose", "finetune"]
@@ -110,6 +110,23 @@ class Inference(BaseModel):
 
     ranked: list[RankedSkill]
     mode: Mode
+
+
+def env_scores(ranker: Ranker, env: EnvQuery) -> np.ndarray:
+    """S_env [N] of one environment query for every skill of the ranker."""
+    env_x = np.array([[env.friction, env.flatness, env.slope_rad]])
+    s_env, _ = ranker.scores(env_x, np.zeros((1, PROFILE_POINTS, TASK_FEATURES)))
+    return s_env[0]
+
+
+def named_task_query(ranker: Ranker, contexts: GraphContexts, task: str, env: EnvQuery
+                     ) -> TaskQuery:
+    """A named task's query as meant on ``env`` (``rsg.graph.data.named_task_profile``
+    weighted by the ranker's own environment scores); ``contexts`` in the ranker's order."""
+    if [s.id for s in contexts.skills] != [s.id for s in ranker.skills]:
+        raise ValueError("the contexts are not the ranker's skills in its order")
+    profile = named_task_profile(contexts, task, env_scores(ranker, env))
+    return TaskQuery.from_array(profile, task)
 
 
 def infer(ranker: Ranker, env: EnvQuery, task: TaskQuery, k: int = 5,

@@ -29,7 +29,13 @@ from pydantic import BaseModel, ConfigDict
 
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery
 from rsg.graph.data import GraphContexts, SkillInfo
-from rsg.graph.inference import EmbeddingRanker, Inference, Thresholds, infer
+from rsg.graph.inference import (
+    EmbeddingRanker,
+    Inference,
+    Thresholds,
+    infer,
+    named_task_query,
+)
 from rsg.graph.model import EmbeddingConfig, GraphEmbedding
 from rsg.graph.scoring import project
 from rsg.graph.store import SkillGraph
@@ -85,6 +91,10 @@ class TrainedGraph:
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
               thresholds: Thresholds = Thresholds()) -> Inference:
         return infer(self.ranker(), env, task, k, thresholds)
+
+    def named_task(self, task: str, env: EnvQuery) -> TaskQuery:
+        """A named task's query as meant on ``env`` (``inference.named_task_query``)."""
+        return named_task_query(self.ranker(), self.contexts, task, env)
 
     def grow(self, info: SkillInfo, env: np.ndarray, task: np.ndarray, steps: int = 300,
              fine_tune_steps: int = 0) -> None:

@@ -18,7 +18,13 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
 * ``steps_10cm`` (forward gait skills of the stair classes): steps of 10 cm climbed (or
   descended) in an episode that starts on floor 1 m before a staircase of slope
   ``STAIR_TEST_SLOPE_RAD``, mean over episodes; ``stairs_5_steps``: episodes with at least 5;
+* ``distance_m`` (locomotion with a planar command): metres travelled along the command's
+  direction, mean over episodes;
 * ``return``: the mean episode return of the task's full reward.
+
+``evaluate`` can also run a skill on another class's instances and under another task's
+command direction and reward (``env_class``, ``task``): how ``rsg eval choice`` compares the
+skills a graph might choose for one intent on one class.
 """
 
 from __future__ import annotations
@@ -50,12 +56,14 @@ STAIR_TEST_STEP_M = 0.10
 STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
 
 
-def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
-    """The figures of one skill (see the module docstring)."""
-    task = get_task(skill.meta.task)
-    cls = get_env_class(skill.meta.env_class)
+def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False,
+             env_class: str | None = None, task_name: str | None = None) -> dict:
+    """The figures of one skill (see the module docstring) on instances of its own class
+    doing its own task, or of ``env_class`` under ``task_name``."""
+    task = get_task(task_name or skill.meta.task)
+    cls = get_env_class(env_class or skill.meta.env_class)
     figures = {"id": skill.meta.id, "task": task.name, "env": cls.name, "episodes": episodes}
-    per_episode = [_episode(skill, cls.sample(np.random.default_rng(k)), k, pushes)
+    per_episode = [_episode(skill, cls.sample(np.random.default_rng(k)), k, pushes, task.name)
                    for k in range(episodes)]
     falls = np.array([e["fell"] for e in per_episode])
     figures["falls"] = int(falls.sum())
@@ -65,10 +73,11 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
         velocity = np.mean([e["velocity"] for e in per_episode], axis=0)
         if np.linalg.norm(cmd[:2]) > 0:
             figures["distance_ratio"] = float(np.mean([e["distance_ratio"] for e in per_episode]))
+            figures["distance_m"] = float(np.mean([e["distance_m"] for e in per_episode]))
         figures["tracking_error"] = float(tracking_error(velocity, cmd))
-    if (skill.meta.family == "locomotion" and skill.meta.env_class in STAIR_TEST_SLOPE_RAD
+    if (skill.meta.family == "locomotion" and cls.name in STAIR_TEST_SLOPE_RAD
             and cmd[0] > 0 and cmd[1] == 0 and cmd[2] == 0):
-        steps = [stair_steps(skill, k) for k in range(episodes)]
+        steps = [stair_steps(skill, k, cls.name, task.name) for k in range(episodes)]
         figures["steps_10cm"] = float(np.mean(steps))
         figures["stairs_5_steps"] = int(sum(s >= 5 for s in steps))
     if skill.meta.family == "jump":
@@ -81,9 +90,10 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False) -> dict:
     return figures
 
 
-def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
+def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> dict:
     """One seeded episode on one instance (the sim stepped directly: no auto-reset)."""
-    sim = skill_sim(skill, params, 1, seed, pushes)
+    task = get_task(task_name)
+    sim = skill_sim(skill, params, 1, seed, pushes, task=task)
     st = sim.state
     start = st.base_pos[0].copy()
     total, fell, stood, velocity = 0.0, False, False, np.zeros(3)
@@ -104,23 +114,25 @@ def _episode(skill: Skill, params, seed: int, pushes: bool) -> dict:
         if terminated[0] or truncated[0]:
             fell = bool(terminated[0])
             break
-    cmd = np.array(get_task(skill.meta.task).command[:2])
+    cmd = np.array(task.command[:2])
     commanded = np.linalg.norm(cmd) * sim.config.max_steps * POLICY_DT_S
     along = float((st.base_pos[0] - start)[:2] @ cmd) / max(np.linalg.norm(cmd), 1e-9)
     return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
-            "distance_ratio": along / commanded if commanded > 0 else 0.0,
+            "distance_ratio": along / commanded if commanded > 0 else 0.0, "distance_m": along,
             "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8),
             "stood": stood, "roll_rad": roll - start_roll}
 
 
-def stair_steps(skill: Skill, seed: int) -> float:
+def stair_steps(skill: Skill, seed: int, env_class: str | None = None,
+                task_name: str | None = None) -> float:
     """Steps of ``STAIR_TEST_STEP_M`` the skill climbs (or descends) in one 10 s episode from
-    floor 1 m before a staircase of its class (until the end or a fall)."""
-    env_class = skill.meta.env_class
+    floor 1 m before a staircase of its class (or ``env_class``; until the end or a fall),
+    doing its task (or ``task_name``)."""
+    env_class = env_class or skill.meta.env_class
     course = approach_course(Segment(
         env_class=env_class, length_m=10.0, flatness=STAIR_TEST_STEP_M
         / FLATNESS_M_PER_UNIT["stairs"], slope_rad=STAIR_TEST_SLOPE_RAD[env_class]))
-    sim = course_sim(course, get_task(skill.meta.task), 1, seed)
+    sim = course_sim(course, get_task(task_name or skill.meta.task), 1, seed)
     skill.reset(1)
     z0 = float(sim.state.base_pos[0, 2])
     for _ in range(sim.config.max_steps):

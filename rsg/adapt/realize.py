@@ -1,0 +1,106 @@
+"""The mode -> policy step of skill inference (appendix algorithm 2): an inference result
+becomes the policy that acts.
+
+* execute (top score >= alpha_high): the top skill;
+* compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
+  by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
+  from the scores' weights and from each skill alone;
+* fine-tune (below): PPO is minutes of work and is not run inside this step: the policy is
+  the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
+  (``rsg bench adapt sketch`` runs the fine-tuning itself).
+
+``PolicyRealizer`` keeps the loaded skills and the composites it built (keyed by the query
+rounded to the resolution perception reports, the purpose and the parts), so the same
+question never costs a second optimisation. The agent and the decision benchmark use it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from rsg.adapt.compose import ComposeConfig, compose
+from rsg.adapt.composite import CompositePolicy, score_x, vertex_x
+from rsg.adapt.target import target_objective
+from rsg.contexts import EnvQuery, TaskQuery
+from rsg.graph.inference import Inference, Mode, Thresholds
+from rsg.skills.library import SkillLibrary
+
+
+@dataclass(frozen=True)
+class RealizeConfig:
+    k: int = 3  # skills a composite combines
+    compose_evaluations: int = 12
+    compose_episode_s: float = 2.0
+    allow_finetune: bool = False
+    thresholds: Thresholds = field(default_factory=Thresholds)
+
+
+@dataclass(frozen=True)
+class Realized:
+    """The policy for one inference: ``name`` (a skill id, or ``composite(a+b+c)``), the
+    ``mode`` used, the top ``score`` and the library skills acting (``parts``)."""
+
+    policy: torch.nn.Module
+    name: str
+    mode: Mode
+    score: float
+    parts: tuple[str, ...]
+
+
+class PolicyRealizer:
+    """Inference -> policy (module docstring), with its caches."""
+
+    def __init__(self, library: SkillLibrary, config: RealizeConfig = RealizeConfig()) -> None:
+        self.library, self.config = library, config
+        self._skills: dict[str, torch.nn.Module] = {}
+        self._composed: dict[str, CompositePolicy] = {}
+
+    @property
+    def n_composed(self) -> int:
+        """Composites built so far (each one BO run)."""
+        return len(self._composed)
+
+    def skill(self, skill_id: str) -> torch.nn.Module:
+        """The library's skill, loaded once."""
+        if skill_id not in self._skills:
+            self._skills[skill_id] = self.library.load(skill_id)
+        return self._skills[skill_id]
+
+    def mode(self, score: float) -> Mode:
+        """The mode a top score selects, fine-tuning replaced by composition unless allowed."""
+        mode = self.config.thresholds.mode(score)
+        return "compose" if mode == "finetune" and not self.config.allow_finetune else mode
+
+    def realize(self, inference: Inference, env: EnvQuery, profile: TaskQuery,
+                purpose: str = "", skip: frozenset[str] | set[str] = frozenset()) -> Realized:
+        """The policy for ``inference`` on ``env`` doing ``profile`` (``purpose`` names the
+        intent in the composite cache), skipping the skills in ``skip`` while any is left."""
+        ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
+        top = ranked[0]
+        mode = self.mode(top.score)
+        if mode == "execute" or len(ranked) == 1:
+            return Realized(self.skill(top.skill), top.skill, "execute", top.score,
+                            (top.skill,))
+        top_k = ranked[: self.config.k]
+        parts = tuple(r.skill for r in top_k)
+        key = json.dumps([env.env_class, round(env.friction, 1), round(env.flatness),
+                          round(env.slope_rad, 2), purpose, parts])
+        if key not in self._composed:
+            self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile)
+        name = "+".join(sid.split("--")[0] for sid in parts)
+        return Realized(self._composed[key], f"composite({name})", mode, top.score, parts)
+
+    def _compose(self, parts: tuple[str, ...], scores: list[float], env: EnvQuery,
+                 profile: TaskQuery) -> CompositePolicy:
+        policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
+        objective = target_objective(policy, [env.instance()], profile.array(),
+                                     self.config.compose_episode_s)
+        starts = np.vstack([score_x(scores), vertex_x(len(parts))])
+        result = compose(objective, starts, "bo",
+                         ComposeConfig(evaluations=self.config.compose_evaluations))
+        policy.set_params(result.best_x)
+        return policy
