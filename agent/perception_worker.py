@@ -8,6 +8,9 @@ Two ways to hand answers over:
 * scheduled (``latency_steps=L``): the answer to a frame taken at step k is used from step
   k + L on, the loop waiting for the thread only if it is not ready by then. Runs with the
   same seed are then the same run, whatever the machine's load.
+
+Every answer, the model's or the fallback's, goes through the consistency rule
+(``perception.consistency.consistent``) here, where it becomes the query the agent uses.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import threading
 from collections import deque
 from collections.abc import Sequence
 
+from perception.consistency import consistent
 from perception.errors import PerceptionError
 from perception.models import TerrainModel
 from rsg.contexts import EnvQuery
@@ -98,12 +102,16 @@ class PerceptionWorker:
                 self._lock.notify_all()
 
     def _perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery | None:
-        """The model's answer, the fallback's when it fails (None without a fallback)."""
+        """The model's answer, the fallback's when it fails (None without a fallback), made
+        consistent."""
         try:
-            return self.model.perceive(frames)
+            answer = self.model.perceive(frames)
         except PerceptionError as err:
             self.failures.append(str(err))
-            return None if self.fallback is None else self.fallback.perceive(frames)
+            if self.fallback is None:
+                return None
+            answer = self.fallback.perceive(frames)
+        return consistent(answer)
 
     def close(self) -> None:
         with self._lock:

@@ -41,8 +41,9 @@ class FallbackTerrainModel:
 
 
 class FusedTerrainModel:
-    """The LLM's class and friction with the slope and flatness measured in the depth frames
-    (clamped into that class's ranges); the LLM's values when no depth can be fitted."""
+    """The LLM's class and friction with the slope and flatness measured in the depth frames,
+    made consistent (a measured slope that contradicts the LLM's class changes it, see
+    ``perception.consistency``); the LLM's values when no depth can be fitted."""
 
     def __init__(self, llm: TerrainModel, clamp: bool = True) -> None:
         self.llm, self.clamp = llm, clamp

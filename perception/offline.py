@@ -7,7 +7,9 @@
   roughness read as flatness with the class's rule (``sim.terrain.FLATNESS_M_PER_UNIT``);
 * friction: a camera cannot see it, so the middle of the class's range.
 
-Values are clamped into the class's ranges like any model's answer (``clamp=False`` keeps
+The measured values meet the class in ``perception.consistency.consistent`` before anything
+is clamped: a measured slope that contradicts the classifier's class changes the class, and
+the values are then clamped into its ranges (``clamp=False`` keeps the classifier's class and
 the measured slope and flatness, for scenes outside the table).
 """
 
@@ -19,8 +21,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from perception.consistency import consistent
 from perception.ground import GroundFit, measure_ground
-from perception.parsing import fit_to_class
 from rsg.contexts import EnvQuery, QuerySource
 from sim.cameras import CameraFrame
 from sim.files import atomic_path
@@ -126,7 +128,9 @@ def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySour
                       clamp: bool = True, friction: float | None = None,
                       corrections: Sequence[str] = ()) -> EnvQuery:
     """The query of a class with the measured slope and flatness (the class's midpoints when
-    nothing was measured), friction given or the middle of the class's range."""
+    nothing was measured), friction given or the middle of the class's range; with ``clamp``
+    made consistent (``perception.consistency.consistent``) while the measured values are
+    still unclamped, so a contradiction between them and the class can be seen."""
     notes = list(corrections)
     if ground is None:
         notes.append("no depth to measure: slope and flatness are the class's midpoints")
@@ -135,9 +139,11 @@ def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySour
         slope = ground.slope_rad
         flatness = flatness_from_roughness(cls, ground.roughness_m)
     friction = sum(cls.friction) / 2 if friction is None else friction
-    if clamp:
-        friction, flatness, slope = fit_to_class(cls, (friction, flatness, slope), notes)
-    else:  # only into the physical bounds of an instance
-        slope, flatness = min(max(slope, -0.6), 0.6), min(max(flatness, 0.0), 30.0)
-    return EnvQuery(env_class=cls.name, friction=friction, flatness=flatness, slope_rad=slope,
-                    source=source, corrections=tuple(notes))
+    bounded = min(max(slope, -0.6), 0.6), min(max(flatness, 0.0), 30.0)  # an instance's bounds
+    for field, value, kept in zip(("slope_rad", "flatness"), (slope, flatness), bounded,
+                                  strict=True):
+        if clamp and kept != value:
+            notes.append(f"measured {field} {value:.4g} clamped to {kept:g} (physical bound)")
+    query = EnvQuery(env_class=cls.name, friction=friction, flatness=bounded[1],
+                     slope_rad=bounded[0], source=source, corrections=tuple(notes))
+    return consistent(query) if clamp else query

@@ -1,0 +1,104 @@
+"""The consistency rule: a terrain answer whose slope contradicts its class is corrected, not
+used as is (``consistent``, a pure function)."""
+
+from __future__ import annotations
+
+from rsg.contexts import EnvQuery
+from sim.terrain import ENV_CLASSES, EnvClass
+
+SLOPE_TOL_RAD = 0.05  # level ground is |slope| <= this; the slack on every slope range
+_EPS = 1e-9
+_FIELDS = ("friction", "flatness", "slope_rad")
+SPANS = tuple(max(getattr(c, f)[1] for c in ENV_CLASSES.values())
+              - min(getattr(c, f)[0] for c in ENV_CLASSES.values())
+              for f in _FIELDS)  # each property's span over the table, as nearest_class scales
+
+
+def slope_range(cls: EnvClass) -> tuple[float, float]:
+    """The class's slope range less the level band |slope| < 0.05: stairs that neither climb
+    nor descend are level ground (``sim.terrain`` builds them flat), so UpStairs is
+    [0.05, 0.4] and DownStairs [-0.26, -0.05]; every other range is the table's."""
+    lo, hi = cls.slope_rad
+    if lo >= 0.0 < hi:
+        return max(lo, SLOPE_TOL_RAD), hi
+    if hi <= 0.0 > lo:
+        return lo, min(hi, -SLOPE_TOL_RAD)
+    return lo, hi
+
+
+def slope_window(cls: EnvClass) -> tuple[float, float]:
+    """The slopes that fit ``cls``: ``slope_range`` widened by 0.05 rad each way, but never
+    across level: [-0.05, 0.05] for the level classes, e.g. [0.1, 0.3] for Marble Slope
+    Uphill, [0.05, 0.45] for UpStairs."""
+    lo, hi = slope_range(cls)
+    lo = max(lo - SLOPE_TOL_RAD, SLOPE_TOL_RAD) if lo > 0.0 else lo - SLOPE_TOL_RAD
+    hi = min(hi + SLOPE_TOL_RAD, -SLOPE_TOL_RAD) if hi < 0.0 else hi + SLOPE_TOL_RAD
+    return lo, hi
+
+
+def _fits(cls: EnvClass, slope: float) -> bool:
+    lo, hi = slope_window(cls)
+    return lo - _EPS <= slope <= hi + _EPS
+
+
+def _rank(cls: EnvClass, query: EnvQuery) -> tuple[float, float]:
+    """``sim.terrain.nearest_class``'s distance (to each range, over the table's span,
+    squared) on friction and slope, then on flatness to break ties."""
+    d_friction, d_flatness, d_slope = (
+        (max(lo - v, 0.0, v - hi) / span) ** 2
+        for v, (lo, hi), span in zip((query.friction, query.flatness, query.slope_rad),
+                                     (cls.friction, cls.flatness, cls.slope_rad), SPANS,
+                                     strict=True))
+    return d_friction + d_slope, d_flatness
+
+
+def consistent(query: EnvQuery) -> EnvQuery:
+    """The query with its class and values made to agree: the class follows the slope, the
+    other values follow the class.
+
+    * The slope fits a class when it lies within 0.05 rad of the class's range and on the
+      class's side of level ground (``slope_window``): |slope| <= 0.05 for the six level
+      classes, >= 0.05 with the range's sign for the stairs and slopes (the table's stair
+      ranges reach 0 only as the limit where the stairs are flat ground).
+    * A slope that fits the named class keeps it. One that contradicts it selects, among
+      the classes it fits, the nearest on friction and slope (``nearest_class``'s scaled
+      distance without flatness; flatness breaks ties): the surface's material as the
+      answer gave it, the geometry as measured. Only a slope that fits no class (above 0.45
+      or below -0.35 rad) keeps the named class.
+    * Friction and flatness never change the class: no camera measures friction (the
+      offline estimator takes the class's middle, an LLM's is clamped into its class by the
+      parser), and the depth fit reads flatness 12 to 40 wherever one plane spans a change of
+      slope (every segment change of the default course), which would rank UpStairs, the
+      inclined class with the largest flatness range, first at the crest of a slope.
+    * Every value is then clamped into the chosen class's ranges (the slope into
+      ``slope_range``).
+
+    Each change is one line appended to ``corrections``. A query with nothing to change is
+    returned as it is; one with no class passes through (its class is the nearest already).
+    """
+    if query.env_class is None:
+        return query
+    named = ENV_CLASSES[query.env_class]
+    chosen, notes = named, []
+    if not _fits(named, query.slope_rad):
+        lo, hi = slope_window(named)
+        why = (f"{named.name} contradicted by slope_rad {query.slope_rad:.4g} "
+               f"(fits {lo:.4g} to {hi:.4g})")
+        fitting = [c for c in ENV_CLASSES.values() if _fits(c, query.slope_rad)]
+        if fitting:
+            chosen = min(fitting, key=lambda c: _rank(c, query))
+            notes.append(f"{why}: read as {chosen.name}, the nearest class it fits")
+        else:
+            notes.append(f"{why}, and no class fits it: {named.name} kept")
+    values = {}
+    ranges = (chosen.friction, chosen.flatness, slope_range(chosen))
+    for field, (lo, hi) in zip(_FIELDS, ranges, strict=True):
+        value = getattr(query, field)
+        values[field] = min(max(value, lo), hi)
+        if values[field] != value:
+            notes.append(f"{field} {value:.4g} clamped to {values[field]:g} "
+                         f"(range {lo:g} to {hi:g})")
+    if not notes:
+        return query
+    return query.model_copy(update={"env_class": chosen.name, **values,
+                                    "corrections": (*query.corrections, *notes)})
