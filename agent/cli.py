@@ -100,3 +100,29 @@ def bench(args: argparse.Namespace) -> int:
                          "real_time_factor": round(summary["sim_s"] / summary["wall_s"], 2)}
     print(json.dumps(figures) if args.json else json.dumps(figures, indent=2))
     return 0
+
+
+def decisions(args: argparse.Namespace) -> int:
+    """``rsg eval decisions``: regret of the agent's choices per ranker (``agent.decisions``)."""
+    from dataclasses import replace
+
+    from agent.decisions import DecisionConfig, evaluate_decisions, plot_regret
+    from sim.files import write_json
+
+    config = DecisionConfig.quick() if args.quick else DecisionConfig()
+    config = replace(config, workers=args.workers)
+    result = evaluate_decisions(Path(args.path), config, progress=not args.json)
+    out = Path(args.out)
+    write_json(out / "decisions.json", result)
+    plot_regret(result, out / "decisions.png")
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{'ranker':8s} {'median regret':>13s} {'within 0.10':>11s} {'worse falls':>11s}")
+    for name, figures in (*((r, result[r]) for r in ("rsg", "sbm", "lookup")),
+                          *((f"{r} (out)", result["out_of_range"][r]) for r in
+                            ("rsg", "lookup"))):
+        print(f"{name:14s} {figures['median_regret']:7.3f} {figures['within_0_10']:11.2f} "
+              f"{figures['worse_falls']:11d}  ({figures['pairs']} pairs)")
+    print(f"pairs and plot in {out}")
+    return 0

@@ -229,18 +229,21 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_by_what({"perception": ("perception.cli", "train"),
                                       "graph": ("rsg.graph.cli", "train")}))
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
-    evaluate.add_argument("what", choices=["perception", "graph", "choice"])
+    evaluate.add_argument("what", choices=["perception", "graph", "choice", "decisions"])
     evaluate.add_argument("--per-class", type=int, default=20, help="perception: frames per class")
     evaluate.add_argument("--steps", type=int, help="graph: optimiser steps")
     evaluate.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
     evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
     evaluate.add_argument("--episodes", type=int, default=20, help="choice: per skill")
-    evaluate.add_argument("--workers", type=int, default=2, help="choice: processes")
+    evaluate.add_argument("--workers", type=int, default=2, help="choice, decisions: processes")
+    evaluate.add_argument("--quick", action="store_true",
+                          help="decisions: 3 instances per class, 5 tasks, 4 out of range")
     evaluate.add_argument("--json", action="store_true")
     evaluate.set_defaults(func=_by_what({"perception": ("perception.cli", "evaluate"),
                                          "graph": ("rsg.graph.cli", "evaluate"),
-                                         "choice": ("rsg.graph.cli", "choice")}))
+                                         "choice": ("rsg.graph.cli", "choice"),
+                                         "decisions": ("agent.cli", "decisions")}))
     return parser
 
 

@@ -5,7 +5,7 @@ This is the machinery under both :class:`sim.env.QuadrupedEnv` (N = 1, gymnasium
 ``MjModel`` copy (domain randomisation changes masses and gains) and ``MjData``; everything
 after the physics step is numpy over the batch.
 
-Actor observation (44, DESIGN.md "Observations"), in SI units:
+Actor observation (44; the paper's actor terms), in SI units:
 ``[projected gravity (3), q - q_default (12), qd (12), previous action (12),
 base angular velocity (3), base linear velocity xy (2)]``.
 Privileged observation (computed on demand, :meth:`QuadrupedSim.privileged_obs`): the

@@ -18,6 +18,7 @@ Flatness is mapped to heights by one rule (``FLATNESS_M_PER_UNIT``):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from typing import Literal
@@ -101,7 +102,7 @@ _CLASSES: tuple[EnvClass, ...] = (
 )
 
 ENV_CLASSES: dict[str, EnvClass] = {c.name: c for c in _CLASSES}
-ANCHOR_ENV = "Indoor Floor"  # where task contexts are recorded (DESIGN.md, "Contexts")
+ANCHOR_ENV = "Indoor Floor"  # where skills are first built; named tasks default to its skills
 
 
 def get_env_class(name: str) -> EnvClass:
@@ -138,9 +139,9 @@ class EnvParams(BaseModel):
         return get_env_class(self.env_class) if self.env_class else nearest_class(self)
 
 
-def nearest_class(params: EnvParams) -> EnvClass:
-    """The class whose ranges are nearest to ``params`` (distance to each range, scaled by the
-    span of that property over all classes)."""
+def nearest_class(params: EnvParams, among: Sequence[EnvClass] = _CLASSES) -> EnvClass:
+    """The class (of ``among``) whose ranges are nearest to ``params`` (distance to each
+    range, scaled by the span of that property over all classes)."""
     spans = [
         max(getattr(c, attr)[1] for c in _CLASSES) - min(getattr(c, attr)[0] for c in _CLASSES)
         for attr in ("friction", "flatness", "slope_rad")
@@ -154,7 +155,7 @@ def nearest_class(params: EnvParams) -> EnvClass:
             for v, (lo, hi), span in zip(values, ranges, spans, strict=True)
         )
 
-    return min(_CLASSES, key=dist)
+    return min(among, key=dist)
 
 
 def step_height_m(params: EnvParams) -> float:

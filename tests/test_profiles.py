@@ -73,3 +73,29 @@ def test_intent_profiles_named_and_free():
     np.testing.assert_allclose(free.array(), constant_profile(0.2, 0.2, -0.3))
     with pytest.raises(ValueError, match="no skill for the task"):
         intent_profile(TaskIntent(task="Crawl"), contexts)
+
+
+def test_a_named_task_means_its_skills_weighted_by_the_environment_scores():
+    """Two Forward Walking skills, on the floor at 0.6 m/s and on stairs at 0.3 m/s, and a
+    spin: with S_env = (0.9, 0.8, 1.0) the weights are softmax((0.9, 0.8) / 0.05) =
+    (e^2, 1) / (e^2 + 1) = (0.8808, 0.1192); the spin's score does not count."""
+    floor, stairs = constant_profile(0.6, 0.0, 0.0), constant_profile(0.3, 0.0, 0.0)
+    spin = constant_profile(0.0, 0.0, 4.0)
+    contexts = GraphContexts(
+        (SkillInfo("fw-floor", "Forward Walking", "Indoor Floor"),
+         SkillInfo("fw-stairs", "Forward Walking", "UpStairs"),
+         SkillInfo("spin", "Spin Counter-clockwise", "Indoor Floor")),
+        np.zeros((3, 2, 3)), np.stack([np.repeat(p[None], 2, axis=0)
+                                       for p in (floor, stairs, spin)]))
+    named = intent_profile(TaskIntent(task="Forward Walking"), contexts,
+                           np.array([0.9, 0.8, 1.0])).array()
+    w = np.exp(2.0) / (np.exp(2.0) + 1.0)
+    np.testing.assert_allclose(w, 0.880797, atol=1e-6)
+    np.testing.assert_allclose(named[:, 3], w * 0.6 + (1 - w) * 0.3)  # the speeds blend
+    np.testing.assert_allclose(named[:, :3], [[1.0, 0.0, 0.0]] * 11)
+    stairs_first = intent_profile(TaskIntent(task="Forward Walking"), contexts,
+                                  np.array([0.2, 0.95, 1.0])).array()
+    np.testing.assert_allclose(stairs_first[:, 3], 0.3, atol=1e-6)  # e^-15: the floor is gone
+    # without scores: the anchor class's skill
+    np.testing.assert_allclose(intent_profile(TaskIntent(task="Forward Walking"),
+                                              contexts).array(), floor)

@@ -9,9 +9,12 @@ becomes the policy that acts.
   the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
   (``rsg bench adapt sketch`` runs the fine-tuning itself).
 
-``PolicyRealizer`` keeps the loaded skills and the composites it built (keyed by the query
-rounded to the resolution perception reports, the purpose and the parts), so the same
-question never costs a second optimisation. The agent and the decision benchmark use it.
+``PolicyRealizer`` keeps the loaded skills and the composites it built, keyed by the
+perceived class, the purpose and the parts: a composite tuned on one instance of a class
+serves the next segment or instance of that class that infers the same parts, so the same
+question never stops the robot for a second optimisation (keyed by the query's values, the
+default course composed at almost every perception answer on its stairs). The agent and the
+decision benchmark use it.
 """
 
 from __future__ import annotations
@@ -87,8 +90,7 @@ class PolicyRealizer:
                             (top.skill,))
         top_k = ranked[: self.config.k]
         parts = tuple(r.skill for r in top_k)
-        key = json.dumps([env.env_class, round(env.friction, 1), round(env.flatness),
-                          round(env.slope_rad, 2), purpose, parts])
+        key = json.dumps([env.env_class, purpose, parts])
         if key not in self._composed:
             self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile)
         name = "+".join(sid.split("--")[0] for sid in parts)

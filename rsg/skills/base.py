@@ -1,7 +1,8 @@
 """The one interface every skill has: a torch policy with a Gaussian action distribution.
 
 A skill maps the actor observation [N, 44] to the mean and standard deviation [N, 12] of the
-joint-position action (DESIGN.md "Skills"), so the composition of appendix B,
+joint-position action (docs/design.md, "Specification decisions"), so the composition of
+appendix B,
 ``a* = sum_i w_i a_i + b ~ N(sum_i w_i mu_i + b, sum_i (w_i sigma_i)^2)``, treats all skills
 alike. Structured skills (gaits, phase-based motions) keep their clock inside and are reset
 per episode; an optional residual MLP, zero at initialisation, lets PPO refine any of them.

@@ -1,0 +1,343 @@
+"""``rsg eval decisions``: what the agent's skill choices achieve, against the best the library
+could have done.
+
+For every class and every task with a skill on it, on held-out instances of the class
+(seeds ``DECISION_SEED + k``, apart from every seed a build, a report or perception training
+uses), the agent's own decision path runs: the first-person frame rendered on the instance
+goes through the offline perception, the named task becomes its query as meant on the
+perceived environment, the ranker infers, the mode is chosen and the policy realised
+(``rsg.adapt.realize``: a composite where the mode composes), and the policy acts in MuJoCo.
+Rankers: RSG (the trained graph), SBM (appendix F) and ``lookup`` (the skill of the perceived
+class and the named task; where that class has none, of the class nearest the perceived
+values that has one). Out-of-range instances (slopes of 0.3-0.45 rad, frictions between the
+classes' ranges, steps of 11-14 cm on 0.40-0.45 rad stairs) have no label: each is its own
+pair group, with the tasks of the class whose look it has.
+
+Every candidate (every skill of the task, the top ``oracle_top`` of RSG and of SBM, and the
+chosen policies) runs on the same instance with the same seed (common random numbers), one
+robot each, for ``EPISODE_S`` of the task's kind. The performance of an episode
+(``performance``) is the task's measure: the share of the commanded distance walked (or of
+the commanded yaw turned, spins), capped at 1; a jump's longest flight (s) when it lands
+upright; a roll's share of a full turn; 1 for a stand-up that ends standing; 0 for any
+episode that ends in a fall. The oracle of a pair is the library skill with the best mean
+performance over the pair's instances; ``regret = 1 - chosen / oracle`` (0 when the oracle
+scores 0).
+"""
+
+from __future__ import annotations
+
+import zlib
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rsg.contexts import EnvQuery
+from rsg.skills.rollout import roll_change, standing
+from sim.constants import POLICY_DT_S
+from sim.state import roll_pitch
+from sim.tasks import Task, get_task
+from sim.terrain import ENV_CLASSES, EnvParams, nearest_class
+
+DECISION_SEED = 20_000
+RANKERS = ("rsg", "sbm", "lookup")
+WITHIN = 0.10  # a pair's regret counted as small
+QUICK_TASKS = ("Forward Walking", "Sidestep Left", "Spin Clockwise Slow", "Jump Forward",
+               "Standup")
+
+
+EPISODE_S = {"locomotion": 4.0, "jump": 3.0, "roll": 5.0, "standup": 5.0}  # by task kind
+
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    instances_per_class: int = 5
+    out_of_range: int = 20
+    episode_scale: float = 1.0  # of ``EPISODE_S``
+    oracle_top: int = 10
+    tasks: tuple[str, ...] | None = None  # None: every task
+    workers: int = 2
+
+    @classmethod
+    def quick(cls) -> DecisionConfig:
+        return cls(instances_per_class=3, out_of_range=4, episode_scale=0.75, oracle_top=3,
+                   tasks=QUICK_TASKS)
+
+
+@dataclass(frozen=True)
+class Instance:
+    """A held-out terrain: its values (rendered and simulated), its class label (None out
+    of range), the class whose look and tasks it has, and its seed."""
+
+    params: EnvParams
+    label: str | None
+    group: str  # the pair group: the class, or ``out of range k``
+    seed: int
+
+
+def in_range_instances(per_class: int) -> list[Instance]:
+    out = []
+    for name, cls in ENV_CLASSES.items():
+        for k in range(per_class):
+            seed = DECISION_SEED + k
+            params = cls.sample(np.random.default_rng([seed, zlib.crc32(name.encode())]))
+            out.append(Instance(params, name, name, seed))
+    return out
+
+
+def out_of_range_instances(count: int) -> list[Instance]:
+    """``count`` instances outside every class's ranges, in four kinds taken in turn."""
+    kinds = (("Marble Slope Uphill", {"slope_rad": (0.30, 0.45)}),
+             ("Marble Slope Downhill", {"slope_rad": (-0.45, -0.31)}),
+             ("Grassland", {"friction": (0.15, 0.28)}),  # between pebbles' 0.1 and sand's 0.3
+             ("UpStairs", {"flatness": (11.0, 14.0), "slope_rad": (0.41, 0.45)}))
+    out = []
+    for k in range(count):
+        name, ranges = kinds[k % len(kinds)]
+        rng = np.random.default_rng([DECISION_SEED + 500 + k, zlib.crc32(name.encode())])
+        values = ENV_CLASSES[name].sample(rng).model_dump()
+        values.update({key: float(rng.uniform(*r)) for key, r in ranges.items()})
+        out.append(Instance(EnvParams(**values), None, f"out of range {k}",
+                            DECISION_SEED + 500 + k))
+    return out
+
+
+def performance(task: Task, outcome: dict) -> np.ndarray:
+    """Per robot [R], the task's measure of one episode (module docstring)."""
+    vx, vy, _, _, _, wz = task.command
+    if task.kind == "roll":
+        return np.minimum(np.abs(outcome["roll_rad"]) / (2 * np.pi), 1.0)
+    if task.kind == "standup":
+        return outcome["standing_at_end"].astype(float)
+    if task.kind == "jump":
+        value = outcome["airborne_s"] * outcome["upright_at_end"]
+    elif vx or vy:
+        planar = np.array([vx, vy])
+        commanded = np.linalg.norm(planar) * outcome["duration_s"]
+        value = np.clip(outcome["displacement"] @ planar / np.linalg.norm(planar) / commanded,
+                        0.0, 1.0)
+    else:
+        value = np.clip(outcome["mean_yaw_rate"] * np.sign(wz) / abs(wz), 0.0, 1.0)
+    return np.where(outcome["fell"], 0.0, value)
+
+
+def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task, seed: int,
+                 episode_s: float) -> dict[str, np.ndarray]:
+    """One episode per policy, one robot each, on one instance with one seed (common random
+    numbers, pushes off); per robot [R]: fell, displacement [R, 2] (m, world x-y),
+    mean_yaw_rate (rad/s after the first second), airborne_s, roll_rad, upright_at_end,
+    standing_at_end, and the episode's duration_s."""
+    from sim.core import QuadrupedSim, SimConfig
+    from sim.course import single_env_course
+    from sim.world import build_world
+
+    n = len(policies)
+    sim = QuadrupedSim(build_world(single_env_course(params), seed=seed), task, n,
+                       SimConfig(episode_length_s=episode_s, pushes=False))
+    sim.reset(np.arange(n), np.random.default_rng(seed), seeds=np.full(n, seed))
+    for policy in policies:
+        policy.reset(1)
+    st = sim.state
+    start = st.base_pos[:, :2].copy()
+    alive = np.ones(n, dtype=bool)
+    fell = np.zeros(n, dtype=bool)
+    flight, airborne, roll, yaw_sum = (np.zeros(n) for _ in range(4))
+    judged = 0
+    prev_roll = roll_pitch(st.projected_gravity)[:, 0]
+    for step in range(sim.config.max_steps):
+        obs = torch.from_numpy(sim.obs.astype(np.float32))
+        with torch.no_grad():
+            actions = torch.cat([p(obs[i: i + 1])[0] for i, p in enumerate(policies)])
+        _, _, terminated, _, _ = sim.step(actions.numpy())
+        fell |= terminated & alive
+        alive &= ~terminated
+        flight = np.where(st.foot_contact.any(axis=1), 0.0, flight + POLICY_DT_S)
+        airborne = np.maximum(airborne, flight * alive)
+        now = roll_pitch(st.projected_gravity)[:, 0]
+        roll += roll_change(prev_roll, now) * alive
+        prev_roll = now
+        if step >= round(1.0 / POLICY_DT_S):
+            yaw_sum += st.base_ang_vel[:, 2] * alive
+            judged += 1
+    return {"fell": fell, "displacement": st.base_pos[:, :2] - start,
+            "mean_yaw_rate": yaw_sum / max(judged, 1), "airborne_s": airborne,
+            "roll_rad": roll, "upright_at_end": st.projected_gravity[:, 2] < -0.8,
+            "standing_at_end": standing(st) & alive,
+            "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}
+
+
+def lookup_skill(ids: set[str], task: str, query: EnvQuery) -> str:
+    """The skill of the perceived class and the task, else of the class nearest the
+    perceived values among those that have the task."""
+    from rsg.skills.collect import skill_id
+
+    own = skill_id(task, query.env_class) if query.env_class else None
+    if own in ids:
+        return own
+    having = [c for c in ENV_CLASSES.values() if skill_id(task, c.name) in ids]
+    if not having:
+        raise ValueError(f"the library has no skill for the task {task!r}")
+    values = EnvParams(friction=query.friction, flatness=query.flatness,
+                       slope_rad=query.slope_rad)
+    return skill_id(task, nearest_class(values, having).name)
+
+
+class _Worker:
+    """What a worker process keeps: the graph, its rankers, the library, perception."""
+
+    def __init__(self, library_root: str, config: DecisionConfig) -> None:
+        from perception.offline import OfflineTerrainModel
+        from rsg.adapt.realize import PolicyRealizer, RealizeConfig
+        from rsg.graph.cli import load_graph
+        from rsg.graph.inference import SimilarityRanker
+        from rsg.skills.library import SkillLibrary
+
+        torch.set_num_threads(1)
+        self.graph = load_graph(Path(library_root))
+        self.library = SkillLibrary(library_root)
+        self.rankers = {"rsg": self.graph.ranker(), "sbm": SimilarityRanker(self.graph.contexts)}
+        self.realizer = PolicyRealizer(self.library, RealizeConfig())
+        self.perception = OfflineTerrainModel()
+        self.config = config
+
+    def evaluate(self, instance: Instance) -> list[dict]:
+        """Rows (one per task on the instance) of candidates' and choices' figures."""
+        from perception.evaluate import FRAME_SIZE
+        from rsg.graph.inference import infer, named_task_query
+        from sim.cameras import render_ego
+
+        frame = render_ego(instance.params, seed=instance.seed, width=FRAME_SIZE[0],
+                           height=FRAME_SIZE[1])
+        query = self.perception.perceive([frame])
+        ids = set(self.library.ids)
+        look = instance.params.env_class
+        tasks = [s.task for s in self.graph.contexts.skills if s.env_class == look
+                 and (self.config.tasks is None or s.task in self.config.tasks)]
+        rows = []
+        for task in tasks:
+            chosen: dict[str, tuple[str, str, torch.nn.Module]] = {}
+            candidates = {s.id for s in self.graph.contexts.skills if s.task == task}
+            for name, ranker in self.rankers.items():
+                profile = named_task_query(ranker, self.graph.contexts, task, query)
+                inference = infer(ranker, query, profile, k=self.config.oracle_top)
+                candidates |= {r.skill for r in inference.ranked}
+                realized = self.realizer.realize(inference, query, profile, task)
+                chosen[name] = (realized.name, realized.mode, realized.policy)
+            pick = lookup_skill(ids, task, query)
+            chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))
+            order = sorted(candidates | {pick})
+            extra = list({c[0]: c for c in chosen.values()
+                          if c[0] not in candidates | {pick}}.values())  # composites, once
+            policies = [self.realizer.skill(sid) for sid in order] + [c[2] for c in extra]
+            kind = get_task(task).kind
+            outcome = run_policies(policies, instance.params, get_task(task), instance.seed,
+                                   EPISODE_S[kind] * self.config.episode_scale)
+            perf = performance(get_task(task), outcome)
+            names = order + [c[0] for c in extra]
+            by_name = {nm: (float(p), bool(f)) for nm, p, f in
+                       zip(names, perf, outcome["fell"], strict=True)}
+            rows.append({"group": instance.group, "label": instance.label, "task": task,
+                         "seed": instance.seed, "perceived": query.env_class,
+                         "candidates": {sid: by_name[sid] for sid in order},
+                         "chosen": {r: {"policy": c[0], "mode": c[1],
+                                        "performance": by_name[c[0]][0],
+                                        "fell": by_name[c[0]][1]}
+                                    for r, c in chosen.items()}})
+        return rows
+
+
+_WORKER: _Worker | None = None
+
+
+def _start_worker(library_root: str, config: DecisionConfig) -> None:
+    global _WORKER
+    _WORKER = _Worker(library_root, config)
+
+
+def _evaluate(instance: Instance) -> list[dict]:
+    assert _WORKER is not None, "the worker was not started"
+    return _WORKER.evaluate(instance)
+
+
+def pair_figures(rows: list[dict]) -> list[dict]:
+    """Per (group, task) pair and ranker: regret against the oracle and the falls."""
+    pairs: dict[tuple[str, str], list[dict]] = {}
+    for row in rows:
+        pairs.setdefault((row["group"], row["task"]), []).append(row)
+    out = []
+    for (group, task), runs in sorted(pairs.items()):
+        ids = sorted(set.intersection(*(set(r["candidates"]) for r in runs)))
+        mean = {sid: np.mean([r["candidates"][sid][0] for r in runs]) for sid in ids}
+        oracle = max(ids, key=lambda sid: mean[sid])
+        oracle_falls = sum(r["candidates"][oracle][1] for r in runs)
+        figures = {"group": group, "task": task, "episodes": len(runs), "oracle": oracle,
+                   "oracle_performance": float(mean[oracle])}
+        for ranker in RANKERS:
+            chosen = float(np.mean([r["chosen"][ranker]["performance"] for r in runs]))
+            falls = sum(r["chosen"][ranker]["fell"] for r in runs)
+            figures[ranker] = {
+                "regret": 1.0 - chosen / mean[oracle] if mean[oracle] > 0 else 0.0,
+                "performance": chosen, "falls": int(falls), "oracle_falls": int(oracle_falls),
+                "policies": sorted({r["chosen"][ranker]["policy"] for r in runs}),
+                "modes": sorted({r["chosen"][ranker]["mode"] for r in runs})}
+        out.append(figures)
+    return out
+
+
+def summarise(pairs: list[dict], rankers: tuple[str, ...] = RANKERS) -> dict:
+    """median_regret, within_0_10 (share of pairs), pairs, worse_falls (pairs whose chosen
+    policy falls in more episodes than the oracle's by more than 1 in 5) per ranker."""
+    out = {}
+    for ranker in rankers:
+        regret = np.array([p[ranker]["regret"] for p in pairs])
+        worse = sum((p[ranker]["falls"] - p[ranker]["oracle_falls"]) / p["episodes"] > 0.2
+                    for p in pairs)
+        out[ranker] = {"median_regret": float(np.median(regret)) if len(regret) else 0.0,
+                       "within_0_10": float(np.mean(regret <= WITHIN)) if len(regret) else 0.0,
+                       "pairs": len(pairs), "worse_falls": int(worse)}
+    return out
+
+
+def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
+                       progress: bool = True) -> dict:
+    """The benchmark's JSON (module docstring): per ranker in range, RSG and lookup out of
+    range, and the per-pair rows."""
+    from rich.progress import track
+
+    instances = (in_range_instances(config.instances_per_class)
+                 + out_of_range_instances(config.out_of_range))
+    with ProcessPoolExecutor(config.workers, initializer=_start_worker,
+                             initargs=(str(library_root), config)) as pool:
+        rows = [row for rows in track(pool.map(_evaluate, instances), total=len(instances),
+                                      description="decisions", disable=not progress)
+                for row in rows]
+    pairs = pair_figures(rows)
+    inside = [p for p in pairs if not p["group"].startswith("out of range")]
+    outside = [p for p in pairs if p["group"].startswith("out of range")]
+    return {**summarise(inside), "out_of_range": summarise(outside, ("rsg", "sbm", "lookup")),
+            "config": asdict(config), "pairs": pairs}
+
+
+def plot_regret(result: dict, path: Path) -> None:
+    """Mean regret per class (and out of range, pooled) for each ranker."""
+    from rsg.plots import pyplot, save_figure
+
+    plt = pyplot()
+    groups = sorted({p["group"] for p in result["pairs"] if not p["group"].startswith("out")})
+    groups.append("out of range")
+    fig, ax = plt.subplots(figsize=(10, 4))
+    x = np.arange(len(groups))
+    for k, ranker in enumerate(RANKERS):
+        means = [np.mean([p[ranker]["regret"] for p in result["pairs"]
+                          if p["group"] == g or (g == "out of range"
+                                                 and p["group"].startswith("out of range"))])
+                 for g in groups]
+        ax.bar(x + (k - 1) * 0.27, means, 0.27, label=ranker)
+    ax.set_xticks(x, groups, rotation=45, ha="right", fontsize=7)
+    ax.set_ylabel("mean regret (1 - chosen / oracle)")
+    ax.set_title("what the agent's skill choices lose against the library's best, per class")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)

@@ -1,0 +1,114 @@
+"""The decision benchmark's measures and its regret figures, on hand-built outcomes; the
+choice evaluation's verdict; the label lookup."""
+
+import numpy as np
+import pytest
+
+from agent.decisions import (
+    lookup_skill,
+    out_of_range_instances,
+    pair_figures,
+    performance,
+    summarise,
+)
+from rsg.contexts import EnvQuery
+from rsg.graph.choice import _row
+from sim.tasks import get_task
+from sim.terrain import ENV_CLASSES
+
+
+def _outcome(**values):
+    n = len(next(iter(values.values())))
+    base = {"fell": np.zeros(n, bool), "displacement": np.zeros((n, 2)),
+            "mean_yaw_rate": np.zeros(n), "airborne_s": np.zeros(n), "roll_rad": np.zeros(n),
+            "upright_at_end": np.ones(n, bool), "standing_at_end": np.zeros(n, bool),
+            "duration_s": np.full(n, 4.0)}
+    return {**base, **{k: np.asarray(v) for k, v in values.items()}}
+
+
+def test_each_task_kind_is_measured_by_its_own_figure():
+    # Forward Walking commands 0.6 m/s: 2.4 m in 4 s; 1.2 m is half, 3 m is capped at 1,
+    # walking backwards is 0, a fall is 0 whatever it walked
+    walk = _outcome(displacement=[[1.2, 0.3], [3.0, 0.0], [-1.0, 0.0], [2.4, 0.0]],
+                    fell=[False, False, False, True])
+    np.testing.assert_allclose(performance(get_task("Forward Walking"), walk),
+                               [0.5, 1.0, 0.0, 0.0])
+    # Sidestep Left (vy = 0.6): only the leftward part counts
+    side = _outcome(displacement=[[1.0, 1.2]])
+    np.testing.assert_allclose(performance(get_task("Sidestep Left"), side), [0.5])
+    # Spin Clockwise Slow (-0.8 rad/s): -0.4 is half, turning the other way is 0
+    spin = _outcome(mean_yaw_rate=[-0.4, 0.5])
+    np.testing.assert_allclose(performance(get_task("Spin Clockwise Slow"), spin), [0.5, 0.0])
+    # a jump: its flight when it lands upright
+    jump = _outcome(airborne_s=[0.3, 0.3], upright_at_end=[True, False])
+    np.testing.assert_allclose(performance(get_task("Jump Forward"), jump), [0.3, 0.0])
+    roll = _outcome(roll_rad=[np.pi, -3 * np.pi])
+    np.testing.assert_allclose(performance(get_task("Roll"), roll), [0.5, 1.0])
+    stand = _outcome(standing_at_end=[True, False])
+    np.testing.assert_allclose(performance(get_task("Standup"), stand), [1.0, 0.0])
+
+
+def _row_of(group, task, candidates, chosen):
+    return {"group": group, "task": task, "candidates": candidates,
+            "chosen": {r: {"policy": p, "mode": "execute", "performance": perf, "fell": fell}
+                       for r, (p, perf, fell) in chosen.items()}}
+
+
+def test_regret_against_the_oracle_over_a_pairs_instances():
+    """Two instances of one pair: skill a scores (0.8, 0.6), b (1.0, 0.0, a fall): the oracle
+    is a (mean 0.7, against b's 0.5). RSG picks a both times: regret 0; SBM picks b: regret
+    1 - 0.5 / 0.7 = 0.2857, one fall more than the oracle in 2 episodes (> 1 in 5)."""
+    rows = [
+        _row_of("Grassland", "Forward Walking", {"a": (0.8, False), "b": (1.0, False)},
+                {"rsg": ("a", 0.8, False), "sbm": ("b", 1.0, False),
+                 "lookup": ("a", 0.8, False)}),
+        _row_of("Grassland", "Forward Walking", {"a": (0.6, False), "b": (0.0, True)},
+                {"rsg": ("a", 0.6, False), "sbm": ("b", 0.0, True),
+                 "lookup": ("b", 0.0, True)})]
+    [pair] = pair_figures(rows)
+    assert pair["oracle"] == "a" and pair["oracle_performance"] == pytest.approx(0.7)
+    assert pair["rsg"]["regret"] == pytest.approx(0.0)
+    assert pair["sbm"]["regret"] == pytest.approx(1 - 0.5 / 0.7)
+    assert pair["lookup"]["regret"] == pytest.approx(1 - 0.4 / 0.7)
+    assert pair["sbm"]["falls"] == 1 and pair["sbm"]["oracle_falls"] == 0
+    figures = summarise([pair])
+    assert figures["rsg"] == {"median_regret": 0.0, "within_0_10": 1.0, "pairs": 1,
+                              "worse_falls": 0}
+    assert figures["sbm"]["within_0_10"] == 0.0 and figures["sbm"]["worse_falls"] == 1
+
+
+def test_an_oracle_that_scores_nothing_leaves_no_regret():
+    rows = [_row_of("UpStairs", "Standup", {"a": (0.0, False)},
+                    {r: ("a", 0.0, False) for r in ("rsg", "sbm", "lookup")})]
+    assert pair_figures(rows)[0]["rsg"]["regret"] == 0.0
+
+
+def test_lookup_takes_the_perceived_class_or_the_nearest_that_has_the_task():
+    ids = {"forward_walking--upstairs", "forward_walking--indoor_floor",
+           "jump_forward--indoor_floor", "jump_forward--marble_slope_uphill"}
+    stairs = EnvQuery(env_class="UpStairs", friction=1.3, flatness=8.0, slope_rad=0.3)
+    assert lookup_skill(ids, "Forward Walking", stairs) == "forward_walking--upstairs"
+    # no jump on stairs: of the classes with a jump, Marble Slope Uphill is nearest a
+    # 0.3 rad slope
+    assert lookup_skill(ids, "Jump Forward", stairs) == "jump_forward--marble_slope_uphill"
+    with pytest.raises(ValueError, match="no skill for the task"):
+        lookup_skill(ids, "Crawl", stairs)
+
+
+def test_out_of_range_instances_lie_outside_every_class():
+    for instance in out_of_range_instances(8):
+        assert instance.label is None
+        assert not any(c.contains(instance.params) for c in ENV_CLASSES.values())
+
+
+def test_the_choice_verdict():
+    """First-ranked 'a' walks 4.6 m against the best 'b' 5.0 (0.92 of it) with the same falls:
+    passed; 4.4 m (0.88) fails, as does 4.8 m with one fall more."""
+    def row(first_m, first_falls):
+        figures = {"a": {"distance_m": first_m, "falls": first_falls, "episodes": 20},
+                   "b": {"distance_m": 5.0, "falls": 0, "episodes": 20}}
+        return _row("Grassland", "a", figures)
+
+    assert row(4.6, 0)["passed"] and row(4.6, 0)["best"] == "b"
+    assert row(4.6, 0)["distance_share"] == pytest.approx(0.92)
+    assert not row(4.4, 0)["passed"] and not row(4.8, 1)["passed"]
