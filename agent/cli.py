@@ -10,13 +10,17 @@ from pathlib import Path
 FLAT_COURSE_M = 30.0
 
 
-def _course(name: str | None, default: str):
-    from sim.course import Course, Segment, load_course
+def _course(name: str | None, default: str, seed: int = 0):
+    """``flat``, ``random`` (``sim.course.random_course(seed)``), a shipped course's name or
+    a course JSON file."""
+    from sim.course import Course, Segment, load_course, random_course
 
     name = name or default
     if name == "flat":
         return Course(name="flat", width_m=6.0, spawn_x_m=1.5,
                       segments=[Segment(env_class="Indoor Floor", length_m=FLAT_COURSE_M)])
+    if name == "random":
+        return random_course(seed)
     return load_course(name)
 
 

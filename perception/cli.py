@@ -54,7 +54,45 @@ def train(args: argparse.Namespace) -> int:
     return 0
 
 
+def courses_of(name: str, n: int) -> list:
+    """``random``: ``sim.course.random_course(seed)`` for seeds 0 to n - 1; else the shipped
+    course of that name or a course JSON file."""
+    from sim.course import load_course, random_course
+
+    if name == "random":
+        if n < 1:
+            raise ValueError(f"--courses must be at least 1, got {n}")
+        return [random_course(seed) for seed in range(n)]
+    return [load_course(name)]
+
+
+def evaluate_on_courses(args: argparse.Namespace) -> int:
+    """``rsg eval perception --course default|random|FILE``: the offline estimator along
+    courses (``perception.evaluate.evaluate_courses``)."""
+    from perception.evaluate import evaluate_courses
+    from perception.offline import OfflineTerrainModel
+    from sim.files import write_json
+
+    courses = courses_of(args.course, args.courses)
+    result = evaluate_courses(OfflineTerrainModel(), courses, progress=not args.json)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "perception_courses.json", result)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    for row in result["courses"]:
+        print(f"{row['course']:12s} {row['frames']:4d} frames  {row['right']:6.1%} right")
+    for key, n in result["miss_counts"].items():
+        print(f"  missed {n:3d}x  {key}")
+    print(f"{result['right']:.1%} of {result['frames']} frames name the ground within "
+          f"{result['ahead_m']:g} m ahead; the misses in {out / 'perception_courses.json'}")
+    return 0
+
+
 def evaluate(args: argparse.Namespace) -> int:
+    if getattr(args, "course", None):
+        return evaluate_on_courses(args)
     from perception.evaluate import evaluate, format_confusion, plot_confusion
     from perception.offline import OfflineTerrainModel
 

@@ -3,6 +3,8 @@ used as is (``consistent``, a pure function)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from rsg.contexts import EnvQuery
 from sim.terrain import ENV_CLASSES, EnvClass
 
@@ -52,7 +54,8 @@ def _rank(cls: EnvClass, query: EnvQuery) -> tuple[float, float]:
     return d_friction + d_slope, d_flatness
 
 
-def consistent(query: EnvQuery) -> EnvQuery:
+def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
+               ) -> EnvQuery:
     """The query with its class and values made to agree: the class follows the slope, the
     other values follow the class.
 
@@ -65,6 +68,13 @@ def consistent(query: EnvQuery) -> EnvQuery:
       distance without flatness; flatness breaks ties): the surface's material as the
       answer gave it, the geometry as measured. Only a slope that fits no class (above 0.45
       or below -0.35 rad) keeps the named class.
+    * With ``probabilities`` (class name -> probability, the offline classifier's; missing
+      classes count 0) the contradicted class is replaced by the most probable class the
+      slope fits instead, the ranking above breaking ties: the offline estimator's friction
+      is only its class's midpoint, so the nearest on friction is the class nearest the
+      wrong class (flat floor read as UpStairs would become Uneven Terrains, friction 1.2,
+      where the classifier's runner-up, Indoor Floor, is right). Without them (an LLM's
+      answer, whose friction is its own reading) the ranking above decides.
     * Friction and flatness never change the class: no camera measures friction (the
       offline estimator takes the class's middle, an LLM's is clamped into its class by the
       parser), and the depth fit reads flatness 12 to 40 wherever one plane spans a change of
@@ -85,7 +95,12 @@ def consistent(query: EnvQuery) -> EnvQuery:
         why = (f"{named.name} contradicted by slope_rad {query.slope_rad:.4g} "
                f"(fits {lo:.4g} to {hi:.4g})")
         fitting = [c for c in ENV_CLASSES.values() if _fits(c, query.slope_rad)]
-        if fitting:
+        if fitting and probabilities is not None:
+            chosen = max(fitting, key=lambda c: (probabilities.get(c.name, 0.0),
+                                                 tuple(-d for d in _rank(c, query))))
+            notes.append(f"{why}: read as {chosen.name}, the most probable class it fits "
+                         f"(p {probabilities.get(chosen.name, 0.0):.3g})")
+        elif fitting:
             chosen = min(fitting, key=lambda c: _rank(c, query))
             notes.append(f"{why}: read as {chosen.name}, the nearest class it fits")
         else:

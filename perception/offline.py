@@ -8,14 +8,15 @@
 * friction: a camera cannot see it, so the middle of the class's range.
 
 The measured values meet the class in ``perception.consistency.consistent`` before anything
-is clamped: a measured slope that contradicts the classifier's class changes the class, and
-the values are then clamped into its ranges (``clamp=False`` keeps the classifier's class and
-the measured slope and flatness, for scenes outside the table).
+is clamped: a measured slope that contradicts the classifier's class changes the class (to
+the most probable one the slope fits), and the values are then clamped into its ranges
+(``clamp=False`` keeps the classifier's class and the measured slope and flatness, for
+scenes outside the table).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import cv2
@@ -111,26 +112,35 @@ class OfflineTerrainModel:
 
     def classify(self, frames: Sequence[CameraFrame]) -> tuple[str, np.ndarray]:
         """The most likely class over the frames (summed log-probabilities) and the
-        per-class probabilities of the last frame [C]."""
+        per-class probabilities of the frames together [C] (the normalised product of each
+        frame's; one frame's own), in the order of ``self.classes``."""
         probs = class_probabilities(np.stack([rgb_features(f.rgb) for f in frames]),
                                     self.weights)
-        best = int(np.log(np.maximum(probs, 1e-12)).sum(axis=0).argmax())
-        return self.classes[best], probs[-1]
+        log_p = np.log(np.maximum(probs, 1e-12)).sum(axis=0)
+        together = np.exp(log_p - log_p.max())
+        return self.classes[int(log_p.argmax())], together / together.sum()
 
     def perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery:
+        """The query of the frames: the classifier's class, the measured slope and flatness;
+        a class the slope contradicts is replaced by the most probable class it fits."""
         if not frames:
             raise ValueError("no frames to perceive")
-        cls = ENV_CLASSES[self.classify(frames)[0]]
-        return query_from_ground(cls, measure_ground(list(frames)), "offline", self.clamp)
+        name, probs = self.classify(frames)
+        return query_from_ground(ENV_CLASSES[name], measure_ground(list(frames)), "offline",
+                                 self.clamp,
+                                 probabilities=dict(zip(self.classes, probs.tolist(),
+                                                        strict=True)))
 
 
 def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySource,
                       clamp: bool = True, friction: float | None = None,
-                      corrections: Sequence[str] = ()) -> EnvQuery:
+                      corrections: Sequence[str] = (),
+                      probabilities: Mapping[str, float] | None = None) -> EnvQuery:
     """The query of a class with the measured slope and flatness (the class's midpoints when
     nothing was measured), friction given or the middle of the class's range; with ``clamp``
-    made consistent (``perception.consistency.consistent``) while the measured values are
-    still unclamped, so a contradiction between them and the class can be seen."""
+    made consistent (``perception.consistency.consistent``, given the classifier's
+    ``probabilities`` when there are some) while the measured values are still unclamped,
+    so a contradiction between them and the class can be seen."""
     notes = list(corrections)
     if ground is None:
         notes.append("no depth to measure: slope and flatness are the class's midpoints")
@@ -146,4 +156,4 @@ def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySour
             notes.append(f"measured {field} {value:.4g} clamped to {kept:g} (physical bound)")
     query = EnvQuery(env_class=cls.name, friction=friction, flatness=bounded[1],
                      slope_rad=bounded[0], source=source, corrections=tuple(notes))
-    return consistent(query) if clamp else query
+    return consistent(query, probabilities) if clamp else query

@@ -231,6 +231,10 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
     evaluate.add_argument("what", choices=["perception", "graph", "choice", "decisions"])
     evaluate.add_argument("--per-class", type=int, default=20, help="perception: frames per class")
+    evaluate.add_argument("--course", help="perception: along a course instead (default, "
+                          "random, or a course JSON file)")
+    evaluate.add_argument("--courses", type=int, default=10,
+                          help="perception --course random: seeds 0 to N - 1")
     evaluate.add_argument("--steps", type=int, help="graph: optimiser steps")
     evaluate.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")

@@ -4,12 +4,14 @@ A course is data (a JSON file validated by :class:`Course`); a segment names a t
 its length and optionally its instance values (missing ones are drawn from the class with
 the course seed). A single-class training world is a one-segment course
 (:func:`single_env_course`); a world that starts on flat floor before a class's terrain is
-:func:`approach_course`.
+:func:`approach_course`; a course of random segments named by its seed is
+:func:`random_course`.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from importlib import resources
@@ -19,10 +21,25 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from scipy.ndimage import map_coordinates
 
-from sim.terrain import ANCHOR_ENV, EnvParams, get_env_class, height_map
+from sim.terrain import (
+    ANCHOR_ENV,
+    ENV_CLASSES,
+    MIN_STEP_HEIGHT_M,
+    EnvParams,
+    get_env_class,
+    height_map,
+    step_height_m,
+)
 
 GRID_RESOLUTION_M = 0.04
 APPROACH_SPAWN_X_M = 2.0  # floor behind the robot on an approach course
+RANDOM_SEGMENTS = (6, 10)  # a random course draws this many segments, then its run-out
+RANDOM_LENGTH_M = (1.5, 4.0)  # drawn in steps of 0.1 m
+RANDOM_AHEAD_OF_SPAWN_M = 1.0  # the first segment reaches this far past the spawn point
+RUN_OUT_M = 4.0
+MIN_STAIR_SLOPE_RAD = 0.05  # flatter stairs are level ground with a few low steps
+MIN_TREAD_M = 2 * GRID_RESOLUTION_M  # shorter treads the height map cannot draw
+MIN_RISERS = 2
 
 
 class Segment(BaseModel):
@@ -92,6 +109,71 @@ def approach_course(segment: Segment, floor_m: float = 1.0) -> Course:
     floor = Segment(env_class=ANCHOR_ENV, length_m=APPROACH_SPAWN_X_M + floor_m)
     return Course(name=f"approach to {segment.env_class}", width_m=8.0,
                   spawn_x_m=APPROACH_SPAWN_X_M, segments=[floor, segment])
+
+
+def random_course(seed: int) -> Course:
+    """A course of random segments, deterministic in ``seed`` and named ``random-<seed>``.
+
+    The default course's width and spawn point; 6 to 10 drawn segments, then a flat run-out
+    (4 m of Indoor Floor at friction 0.75, the default's last segment). Each drawn segment's
+    class is uniform over the 12 classes, its length uniform over 1.5 to 4 m in steps of
+    0.1 m, and its friction, flatness and slope uniform in the class's ranges (rounded to
+    3 decimals, which keeps them inside); every value is written into the course. A draw
+    is rejected, and drawn again, when:
+
+    * its class is the previous segment's (the run-out's, for the last): every segment
+      boundary is a change of class;
+    * it is the segment under the spawn point and is a staircase (the robot would start on
+      risers, or at the top of a descending flight with no floor before it), or is shorter
+      than the spawn point plus 1 m: the robot starts with at least 1 m of its first
+      segment ahead, as on an ``approach_course``;
+    * it is a staircase that is no staircase: risers below ``MIN_STEP_HEIGHT_M`` (built as
+      a ramp), a mean slope under 0.05 rad either way (level ground with a few low steps),
+      treads shorter than two grid cells (0.08 m: the 4 cm height map cannot draw them) or
+      fewer than two risers within the segment. Only the values are drawn again.
+
+    Stairs back to back (UpStairs then DownStairs, or the reverse) are kept: each segment
+    starts at the height where the previous one ended, so a flight joins the next one at a
+    landing as wide as the last tread.
+    """
+    default = load_course("default")
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(RANDOM_SEGMENTS[0], RANDOM_SEGMENTS[1] + 1))
+    lo_dm, hi_dm = (round(v * 10) for v in RANDOM_LENGTH_M)
+    first_dm = max(lo_dm, round((default.spawn_x_m + RANDOM_AHEAD_OF_SPAWN_M) * 10))
+    segments: list[Segment] = []
+    previous = None
+    for k in range(n):
+        banned = {previous} | ({ANCHOR_ENV} if k == n - 1 else set())
+        names = [name for name, cls in ENV_CLASSES.items() if name not in banned
+                 and not (k == 0 and cls.surface == "stairs")]
+        cls = ENV_CLASSES[names[int(rng.integers(len(names)))]]
+        length = int(rng.integers(first_dm if k == 0 else lo_dm, hi_dm + 1)) / 10
+        while True:
+            drawn = cls.sample(rng)
+            params = EnvParams(env_class=cls.name, friction=round(drawn.friction, 3),
+                               flatness=round(drawn.flatness, 3),
+                               slope_rad=round(drawn.slope_rad, 3))
+            if cls.surface != "stairs" or is_staircase(params, length):
+                break
+        segments.append(Segment.of(params, length))
+        previous = cls.name
+    run_out = Segment(env_class=ANCHOR_ENV, length_m=RUN_OUT_M, friction=0.75, flatness=0.0,
+                      slope_rad=0.0)
+    return Course(name=f"random-{seed}", width_m=default.width_m,
+                  spawn_x_m=default.spawn_x_m, segments=[*segments, run_out])
+
+
+def is_staircase(params: EnvParams, length_m: float) -> bool:
+    """Whether a stair-class instance over ``length_m`` is built as stairs worth the name:
+    risers of at least ``MIN_STEP_HEIGHT_M``, a mean slope of at least 0.05 rad either way,
+    treads of at least two grid cells and at least two risers in the segment."""
+    step = step_height_m(params)
+    grad = abs(math.tan(params.slope_rad))
+    if step < MIN_STEP_HEIGHT_M or abs(params.slope_rad) < MIN_STAIR_SLOPE_RAD:
+        return False
+    tread = step / grad
+    return tread >= MIN_TREAD_M and length_m / tread >= MIN_RISERS
 
 
 def load_course(name_or_path: str | Path) -> Course:

@@ -5,8 +5,17 @@ import json
 import numpy as np
 import pytest
 
-from sim.course import Course, Segment, approach_course, build_terrain_map, load_course
-from sim.terrain import EnvParams
+from sim.course import (
+    Course,
+    Segment,
+    approach_course,
+    build_terrain_map,
+    is_staircase,
+    load_course,
+    random_course,
+)
+from sim.terrain import ENV_CLASSES, EnvParams
+from sim.world import build_world
 
 
 def test_default_course_has_six_distinct_classes_with_stairs_both_ways():
@@ -66,3 +75,70 @@ def test_bad_course_files_say_what_is_wrong(tmp_path):
         load_course(path)
     with pytest.raises(FileNotFoundError):
         load_course(tmp_path / "missing.json")
+
+
+# ---------------------------------------------------------------- random courses
+SEEDS = range(30)
+
+
+@pytest.fixture(scope="module")
+def random_courses() -> list[Course]:
+    return [random_course(seed) for seed in SEEDS]
+
+
+def test_random_courses_are_named_by_their_seed_and_drawn_the_same_each_time(random_courses):
+    assert [c.name for c in random_courses] == [f"random-{s}" for s in SEEDS]
+    assert random_course(7) == random_courses[7]
+    assert len({c.model_dump_json(exclude={"name"}) for c in random_courses}) == len(SEEDS)
+
+
+def test_random_courses_keep_the_default_frame_and_end_on_a_flat_run_out(random_courses):
+    default = load_course("default")
+    for course in random_courses:
+        assert (course.width_m, course.spawn_x_m) == (4.0, 1.5) == (default.width_m,
+                                                                   default.spawn_x_m)
+        assert 6 <= len(course.segments) - 1 <= 10
+        run_out = course.segments[-1]
+        assert run_out == Segment(env_class="Indoor Floor", length_m=4.0, friction=0.75,
+                                  flatness=0.0, slope_rad=0.0)
+        terrain = build_terrain_map(course, course.instances(0), seed=0)
+        xs = np.linspace(course.length_m - 3.9, course.length_m, 20)
+        heights = terrain.height_at(np.stack([xs, np.zeros_like(xs)]))
+        np.testing.assert_allclose(heights, heights[0], atol=1e-9)  # flat to the end
+
+
+def test_random_segments_hold_values_inside_their_class(random_courses):
+    for course in random_courses:
+        drawn = course.segments[:-1]
+        first = drawn[0]
+        assert first.length_m >= 2.5 and "Stairs" not in first.env_class  # 1 m past spawn
+        instances = course.instances(123)  # every value is given: no seed changes them
+        for seg, nxt, params in zip(drawn, course.segments[1:], instances, strict=False):
+            assert seg.env_class != nxt.env_class
+            assert 1.5 <= seg.length_m <= 4.0 and round(seg.length_m * 10) == seg.length_m * 10
+            assert params == EnvParams(env_class=seg.env_class, friction=seg.friction,
+                                       flatness=seg.flatness, slope_rad=seg.slope_rad)
+            assert ENV_CLASSES[seg.env_class].contains(params, tol=0.0)
+            if "Stairs" in seg.env_class:
+                assert is_staircase(params, seg.length_m)
+    classes = {s.env_class for c in random_courses for s in c.segments[:-1]}
+    assert classes == set(ENV_CLASSES)  # 30 courses meet every class
+
+
+def test_a_staircase_needs_risers_a_slope_treads_and_two_steps():
+    def stairs(flatness, slope):
+        return EnvParams(env_class="UpStairs", friction=1.3, flatness=flatness, slope_rad=slope)
+
+    assert is_staircase(stairs(8.0, 0.3), 3.0)  # 8 cm risers, 0.26 m treads: 11 steps
+    assert not is_staircase(stairs(0.4, 0.3), 3.0)  # 4 mm risers: a ramp
+    assert not is_staircase(stairs(8.0, 0.04), 3.0)  # level: 2 m treads
+    assert not is_staircase(stairs(2.0, 0.4), 3.0)  # 2 cm / tan(0.4) = 4.7 cm treads
+    assert not is_staircase(stairs(13.0, 0.08), 3.0)  # 1.62 m treads: one riser in 3 m
+    assert is_staircase(stairs(13.0, 0.08), 3.3)  # two in 3.3 m
+
+
+def test_every_random_course_builds(random_courses):
+    for course in random_courses:
+        world = build_world(course)
+        assert world.model.ngeom > len(course.segments)
+        assert world.instances == course.instances(0)

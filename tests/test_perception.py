@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from perception.evaluate import HELD_OUT_SEED, evaluate, render_frames
+from perception.evaluate import (
+    AGENT_FRAME_SIZE,
+    HELD_OUT_SEED,
+    classes_ahead,
+    evaluate,
+    evaluate_courses,
+    render_frames,
+)
 from perception.fake import ScriptedTerrainModel
 from perception.ground import fit_ground, level_points, measure_ground
 from perception.models import FusedTerrainModel
@@ -20,6 +27,7 @@ from perception.offline import (
 )
 from rsg.cli import main
 from sim.cameras import CameraFrame, save_png
+from sim.course import Course, Segment, load_course
 
 
 def camera_rotation(pitch_rad: float, yaw_rad: float) -> np.ndarray:
@@ -136,3 +144,68 @@ def test_the_cli_names_the_missing_key(monkeypatch, capsys):
     monkeypatch.delenv("GOOGLE_API_KEY", raising=False)
     assert main(["perceive", "--render", "Grassland", "--model", "gemini"]) == 2
     assert "GEMINI_API_KEY" in capsys.readouterr().err
+
+
+def test_classify_multiplies_the_odds_of_its_frames(held_out):
+    model = OfflineTerrainModel()
+    (_, a), (_, b) = held_out[0], held_out[5]
+    pa, pb = (class_probabilities(rgb_features(f.rgb)[None], model.weights)[0] for f in (a, b))
+    name, p = model.classify([a])
+    np.testing.assert_allclose(p, pa, rtol=1e-9)
+    assert name == model.classes[int(pa.argmax())]
+    _, p = model.classify([a, b])
+    np.testing.assert_allclose(p, pa * pb / (pa * pb).sum(), rtol=1e-6, atol=1e-12)
+
+
+# ---------------------------------------------------------------- along a course
+def test_the_ground_ahead_is_every_class_within_half_a_metre():
+    course = load_course("default")  # edges 0, 4, 8, 11, 12.5, 15.5, ...
+    assert classes_ahead(course, 3.4) == ["Indoor Floor"]
+    assert classes_ahead(course, 3.6) == ["Indoor Floor", "Grassland"]
+    assert classes_ahead(course, 3.5) == ["Indoor Floor", "Grassland"]  # the end counts
+    assert classes_ahead(course, 10.75) == ["UpStairs", "Indoor Floor"]
+    assert classes_ahead(course, 11.0) == ["Indoor Floor"]
+    assert classes_ahead(course, 12.0, ahead_m=4.0) == ["Indoor Floor", "DownStairs",
+                                                        "Grass and Sand"]
+    assert classes_ahead(course, 40.0) == ["Indoor Floor"]  # past the end: the last
+
+
+TINY = Course(name="tiny", spawn_x_m=1.5, segments=[
+    Segment(env_class="Indoor Floor", length_m=2.5, friction=0.75),
+    Segment(env_class="Grassland", length_m=2.5, friction=0.6, flatness=4.0)])
+
+
+def test_a_course_is_scored_frame_by_frame_from_spawn_to_the_goal():
+    # frames at 1.5, 1.75, ..., 4.5 (0.5 m short of the end): 13; an answer that is always
+    # floor is right at 1.5 to 2.25 (the floor ends at 2.5, which is grass)
+    model = ScriptedTerrainModel(["[Indoor Floor, 0.75, 0, 0]"])
+    result = evaluate_courses(model, [TINY], frame_size=(160, 90), progress=False)
+    assert result["frames"] == 13 == len(model.calls)
+    assert result["right"] == pytest.approx(4 / 13)
+    assert result["courses"] == [{"course": "tiny", "frames": 13, "right": 4 / 13}]
+    assert result["misses"][0] == {"course": "tiny", "x_m": 2.5, "true": ["Grassland"],
+                                   "answered": "Indoor Floor"}
+    assert result["miss_counts"] == {"Grassland -> Indoor Floor": 9}
+    # an answer the slope contradicts is made consistent first, as the worker does
+    stairs = ScriptedTerrainModel(["[UpStairs, 1.3, 8, 0]"])
+    result = evaluate_courses(stairs, [TINY], frame_size=(160, 90), progress=False)
+    assert {m["answered"] for m in result["misses"]} == {"Uneven Terrains"}
+
+
+def test_the_agent_sees_frames_of_the_size_measured():
+    from agent.loop import AgentConfig
+
+    assert AgentConfig().video_size == AGENT_FRAME_SIZE
+
+
+def test_the_cli_measures_perception_along_a_course_file(tmp_path, capsys):
+    path = tmp_path / "tiny.json"
+    path.write_text(TINY.model_dump_json())
+    assert main(["eval", "perception", "--course", str(path), "--out", str(tmp_path),
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["frames"] == 13 and result["courses"][0]["course"] == "tiny"
+    assert len(result["misses"]) == round((1 - result["right"]) * 13)
+    assert json.loads((tmp_path / "perception_courses.json").read_text()) == result
+    assert main(["eval", "perception", "--course", "random", "--courses", "0"]) == 2
+    assert "--courses" in capsys.readouterr().err

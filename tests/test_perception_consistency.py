@@ -4,6 +4,7 @@ ranges, and the rule on the paths the agent's queries take (the worker, the dept
 Distances below are ``nearest_class``'s: per property, the distance to the class's range over
 the table's span (friction 1.49, flatness 25.375, slope 0.7), squared and summed."""
 
+import numpy as np
 import pytest
 from test_perception import plane_frame
 
@@ -13,7 +14,7 @@ from perception.errors import ModelUnavailable
 from perception.fake import ScriptedTerrainModel
 from perception.ground import GroundFit
 from perception.models import FusedTerrainModel
-from perception.offline import query_from_ground
+from perception.offline import OfflineTerrainModel, query_from_ground
 from rsg.contexts import EnvQuery
 from sim.terrain import ENV_CLASSES
 
@@ -182,3 +183,56 @@ def test_fusion_of_an_llm_class_with_level_depth_follows_the_depth():
     q = FusedTerrainModel(llm).perceive([plane_frame(0.3, 0.0)])  # level ground, 30 cm below
     assert values(q) == ("Uneven Terrains", 1.2, pytest.approx(0.0, abs=1e-6), 0.0)
     assert q.source == "fused" and q.corrections[0].startswith("UpStairs contradicted by")
+
+
+# ---------------------------------------------------------------- with the classifier's odds
+# Flat floor read as UpStairs (the offline estimator, friction its class's midpoint 1.35):
+# slope 0 fits the six level classes. Ranked on friction, Uneven Terrains is nearest
+# ((1.35 - 1.2) / 1.49)^2 = 0.010, Indoor Floor ((1.35 - 0.9) / 1.49)^2 = 0.091 away; by the
+# classifier's odds Indoor Floor, its runner-up, is the most probable class that fits.
+FLOOR_AS_STAIRS = {"UpStairs": 0.62, "Indoor Floor": 0.25, "DownStairs": 0.08,
+                   "Uneven Terrains": 0.03, "Grassland": 0.02}
+
+
+def test_given_the_odds_the_most_probable_class_the_slope_fits_is_chosen():
+    answer = query("UpStairs", 1.35, 0.5, 0.0)
+    q = consistent(answer, FLOOR_AS_STAIRS)
+    assert values(q) == ("Indoor Floor", 0.9, 0.0, 0.0)
+    assert q.corrections == (
+        "UpStairs contradicted by slope_rad 0 (fits 0.05 to 0.45): read as Indoor Floor, "
+        "the most probable class it fits (p 0.25)",
+        "friction 1.35 clamped to 0.9 (range 0.6 to 0.9)",
+        "flatness 0.5 clamped to 0 (range 0 to 0)")
+    assert consistent(answer).env_class == "Uneven Terrains"  # without them: unchanged
+    # descending, the odds pick Marble Slope Downhill over the nearest, DownStairs
+    odds = {"UpStairs": 0.5, "Marble Slope Downhill": 0.3, "DownStairs": 0.1}
+    assert consistent(query("UpStairs", 1.35, 8.0, -0.2), odds).env_class == \
+        "Marble Slope Downhill"
+    assert consistent(query("UpStairs", 1.35, 8.0, -0.2)).env_class == "DownStairs"
+
+
+def test_the_odds_change_nothing_where_the_slope_fits_and_ties_fall_to_the_ranking():
+    fits = query("UpStairs", 1.35, 8.0, 0.3)
+    assert consistent(fits, {"Indoor Floor": 0.9, "UpStairs": 0.1}) is fits
+    # no fitting class has any probability: the ranking decides, as without odds
+    q = consistent(query("UpStairs", 1.35, 0.5, 0.0), {"UpStairs": 1.0})
+    assert q.env_class == "Uneven Terrains"
+    assert q.corrections[0].endswith("read as Uneven Terrains, the most probable class it "
+                                     "fits (p 0)")
+    # a slope no class fits keeps the named class, odds or not
+    assert consistent(query("UpStairs", 1.3, 8.0, 0.5), FLOOR_AS_STAIRS).env_class == \
+        "UpStairs"
+
+
+def test_the_offline_estimator_hands_its_odds_to_the_rule(monkeypatch):
+    stairs = ENV_CLASSES["UpStairs"]
+    level = GroundFit(0.0, 0.002, 500)
+    assert query_from_ground(stairs, level, "offline").env_class == "Uneven Terrains"
+    q = query_from_ground(stairs, level, "offline", probabilities=FLOOR_AS_STAIRS)
+    assert values(q) == ("Indoor Floor", 0.9, 0.0, 0.0)
+    model = OfflineTerrainModel()
+    odds = np.array([FLOOR_AS_STAIRS.get(c, 0.0) for c in model.classes])
+    monkeypatch.setattr(model, "classify", lambda frames: ("UpStairs", odds / odds.sum()))
+    q = model.perceive([plane_frame(0.3, 0.0)])  # level ground
+    assert q.env_class == "Indoor Floor" and q.source == "offline"
+    assert consistent(q) is q  # the worker's pass leaves it as it is
