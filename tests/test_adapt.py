@@ -138,6 +138,7 @@ def test_a_named_composite_is_stored_and_rebuilt_by_the_library(tmp_path):
     from rsg.adapt.target import target_task
     from rsg.skills.collect import make_skill, task_contexts
     from rsg.skills.library import SkillLibrary
+    from sim.terrain import get_env_class
 
     library = SkillLibrary(tmp_path)
     parts = [make_skill("Forward Walking", "Indoor Floor"), make_skill("Sidestep Left",
@@ -147,8 +148,10 @@ def test_a_named_composite_is_stored_and_rebuilt_by_the_library(tmp_path):
     composite = CompositePolicy(parts, [0.7, 0.3])
     composite.set_params(encode([0.6, 0.4], np.linspace(-0.2, 0.2, 12)))
     composite.named("diagonal--indoor_floor", "Diagonal", "Indoor Floor", train_return=1.5)
-    contexts = task_contexts(composite, 3, seed=0, task=target_task("Diagonal"))
-    assert contexts.shape == (3, 11, 7)
+    floor = get_env_class("Indoor Floor")
+    instances = [floor.midpoint(), floor.sample(np.random.default_rng(0))]
+    contexts = task_contexts(composite, instances, 3, seed=0, task=target_task("Diagonal"))
+    assert contexts.shape == (3, 11, 7)  # two rollouts on the first instance, one on the next
     library.add(composite, {"task_contexts": contexts.astype(np.float32)})
     loaded = library.load("diagonal--indoor_floor")
     assert loaded.meta.parts == [p.meta.id for p in parts] and loaded.meta.family == "composite"

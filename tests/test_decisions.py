@@ -112,3 +112,27 @@ def test_the_choice_verdict():
     assert row(4.6, 0)["passed"] and row(4.6, 0)["best"] == "b"
     assert row(4.6, 0)["distance_share"] == pytest.approx(0.92)
     assert not row(4.4, 0)["passed"] and not row(4.8, 1)["passed"]
+
+
+def test_the_benchmark_runs_the_agents_decision_path_end_to_end(tmp_path):
+    """On the five-skill test graph: one held-out instance per class, Forward Walking only;
+    its skills exist on Indoor Floor and Marble Slope Uphill, so those are the two pairs."""
+    from test_adapt import tiny_graph
+
+    from agent.decisions import DecisionConfig, evaluate_decisions
+
+    graph, _ = tiny_graph(tmp_path)
+    graph.save(tmp_path)
+    config = DecisionConfig(instances_per_class=1, out_of_range=0, episode_scale=0.5,
+                            oracle_top=3, tasks=("Forward Walking",), workers=1)
+    result = evaluate_decisions(tmp_path, config, progress=False)
+    groups = [(p["group"], p["task"]) for p in result["pairs"]]
+    assert groups == [("Indoor Floor", "Forward Walking"),
+                      ("Marble Slope Uphill", "Forward Walking")]
+    floor = result["pairs"][0]
+    assert floor["oracle_performance"] > 0.3  # the floor walk walks (2 s at 0.6 m/s)
+    assert floor["lookup"]["policies"] == ["forward_walking--indoor_floor"]
+    for ranker in ("rsg", "sbm", "lookup"):
+        assert result[ranker]["pairs"] == 2
+        assert all(p[ranker]["regret"] <= 1.0 for p in result["pairs"])
+    assert result["out_of_range"]["rsg"]["pairs"] == 0

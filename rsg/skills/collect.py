@@ -161,10 +161,16 @@ FOCUS = Budget(TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True),
 # (the hard budget's candidates never beat WALK_UP_PARAMS, which fell in 13 of 30 episodes on
 # unseen instances; CLIMB_PARAMS falls in 2 of 90).
 KEEP = Budget(TuneConfig(generations=0), 1, 4)
-PAIR_STARTS = {("Forward Walking", "UpStairs"): CLIMB_PARAMS}
+# The graph cannot tell the three walks of the Forward Walking group apart by their profiles
+# (one command), so on UpStairs all three climb: tuned from WALK_UP_PARAMS, Forward Noise fell
+# in 7 of 20 report episodes and climbed five steps in 11, and was ranked first for Forward
+# Walking; from CLIMB_PARAMS Forward Noise falls in 1 and climbs in 17, Forward Mass in 0
+# and 16.
+CLIMB_TASKS = ("Forward Walking", "Forward Noise", "Forward Mass")
+PAIR_STARTS = {(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS}
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS,
-                ("Forward Walking", "UpStairs"): KEEP}
+                **{(task, "UpStairs"): KEEP for task in CLIMB_TASKS}}
 
 
 @dataclass(frozen=True)
