@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
 
     parsed = parse_intents(args.text, args.llm)  # IntentError -> exit 2, nothing run
     out = Path(args.out)
-    summary = _agent(args).run(parsed.intents, _course(args.course, "flat"), args.seed, out)
+    course = _course(args.course, "flat", args.seed)
+    summary = _agent(args).run(parsed.intents, course, args.seed, out)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     return _report(summary, args)
 
@@ -63,7 +64,7 @@ def parkour(args: argparse.Namespace) -> int:
     from agent.intents import TaskIntent
 
     intent = TaskIntent(task="Forward Walking", text="cross the course")
-    summary = _agent(args).run([intent], _course(args.course, "default"), args.seed,
+    summary = _agent(args).run([intent], _course(args.course, "default", args.seed), args.seed,
                                Path(args.out), knock_at_s=args.knock_at, until_end=True)
     return _report(summary, args)
 

@@ -109,6 +109,7 @@ def plot_choice(result: dict, path: Path) -> None:
     ax.set_xticks(x, [r["env"] for r in rows], rotation=45, ha="right", fontsize=7)
     ax.set_ylabel(f"m along the command in 10 s (mean of {result['episodes']})")
     ax.set_title(f"{result['task']}: the graph's first skill against the best, per class")
-    ax.legend(fontsize=8)
+    ax.set_ylim(0, 1.15 * max(max(first), max(best), 1e-3))
+    ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     save_figure(fig, path)
