@@ -29,6 +29,7 @@ from __future__ import annotations
 import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -308,7 +309,10 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
 
     instances = (in_range_instances(config.instances_per_class)
                  + out_of_range_instances(config.out_of_range))
-    with ProcessPoolExecutor(config.workers, initializer=_start_worker,
+    # spawned, not forked: a fork of a process that has rendered inherits its OpenGL context
+    # and hangs in the next one it makes
+    with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
+                             initializer=_start_worker,
                              initargs=(str(library_root), config)) as pool:
         rows = [row for rows in track(pool.map(_evaluate, instances), total=len(instances),
                                       description="decisions", disable=not progress)
