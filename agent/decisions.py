@@ -36,8 +36,9 @@ import numpy as np
 import torch
 
 from rsg.contexts import EnvQuery
-from rsg.skills.rollout import roll_change, standing
+from rsg.skills.rollout import roll_change, standing, task_sim
 from sim.constants import POLICY_DT_S
+from sim.core import SimConfig
 from sim.state import roll_pitch
 from sim.tasks import Task, get_task
 from sim.terrain import ENV_CLASSES, EnvParams, nearest_class
@@ -130,14 +131,9 @@ def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task,
     numbers, pushes off); per robot [R]: fell, displacement [R, 2] (m, world x-y),
     mean_yaw_rate (rad/s after the first second), airborne_s, roll_rad, upright_at_end,
     standing_at_end, and the episode's duration_s."""
-    from sim.core import QuadrupedSim, SimConfig
-    from sim.course import single_env_course
-    from sim.world import build_world
-
     n = len(policies)
-    sim = QuadrupedSim(build_world(single_env_course(params), seed=seed), task, n,
-                       SimConfig(episode_length_s=episode_s, pushes=False))
-    sim.reset(np.arange(n), np.random.default_rng(seed), seeds=np.full(n, seed))
+    sim = task_sim(params, task, n, seed, config=SimConfig(episode_length_s=episode_s,
+                                                           pushes=False), common_seed=True)
     for policy in policies:
         policy.reset(1)
     st = sim.state
@@ -180,9 +176,7 @@ def lookup_skill(ids: set[str], task: str, query: EnvQuery) -> str:
     having = [c for c in ENV_CLASSES.values() if skill_id(task, c.name) in ids]
     if not having:
         raise ValueError(f"the library has no skill for the task {task!r}")
-    values = EnvParams(friction=query.friction, flatness=query.flatness,
-                       slope_rad=query.slope_rad)
-    return skill_id(task, nearest_class(values, having).name)
+    return skill_id(task, nearest_class(query, having).name)
 
 
 class _Worker:

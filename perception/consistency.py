@@ -6,9 +6,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from rsg.contexts import EnvQuery
-from sim.terrain import ENV_CLASSES, EnvClass
+from sim.terrain import ENV_CLASSES, LEVEL_SLOPE_RAD, EnvClass
 
-SLOPE_TOL_RAD = 0.05  # level ground is |slope| <= this; the slack on every slope range
+SLOPE_TOL_RAD = LEVEL_SLOPE_RAD  # level ground is |slope| <= this; the slack on every range
 _EPS = 1e-9
 _FIELDS = ("friction", "flatness", "slope_rad")
 SPANS = tuple(max(getattr(c, f)[1] for c in ENV_CLASSES.values())

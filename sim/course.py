@@ -24,6 +24,7 @@ from scipy.ndimage import map_coordinates
 from sim.terrain import (
     ANCHOR_ENV,
     ENV_CLASSES,
+    LEVEL_SLOPE_RAD,
     MIN_STEP_HEIGHT_M,
     EnvParams,
     get_env_class,
@@ -37,7 +38,6 @@ RANDOM_SEGMENTS = (6, 10)  # a random course draws this many segments, then its 
 RANDOM_LENGTH_M = (1.5, 4.0)  # drawn in steps of 0.1 m
 RANDOM_AHEAD_OF_SPAWN_M = 1.0  # the first segment reaches this far past the spawn point
 RUN_OUT_M = 4.0
-MIN_STAIR_SLOPE_RAD = 0.05  # flatter stairs are level ground with a few low steps
 MIN_TREAD_M = 2 * GRID_RESOLUTION_M  # shorter treads the height map cannot draw
 MIN_RISERS = 2
 
@@ -170,7 +170,7 @@ def is_staircase(params: EnvParams, length_m: float) -> bool:
     treads of at least two grid cells and at least two risers in the segment."""
     step = step_height_m(params)
     grad = abs(math.tan(params.slope_rad))
-    if step < MIN_STEP_HEIGHT_M or abs(params.slope_rad) < MIN_STAIR_SLOPE_RAD:
+    if step < MIN_STEP_HEIGHT_M or abs(params.slope_rad) < LEVEL_SLOPE_RAD:
         return False
     tread = step / grad
     return tread >= MIN_TREAD_M and length_m / tread >= MIN_RISERS

@@ -33,6 +33,7 @@ Range = tuple[float, float]
 
 FLATNESS_M_PER_UNIT: dict[str, float] = {"stairs": 0.01, "rough": 0.004}
 MIN_STEP_HEIGHT_M = 0.005  # below this a staircase is built as a ramp
+LEVEL_SLOPE_RAD = 0.05  # ground this close to level is level: stairs flatter are no stairs
 
 
 @dataclass(frozen=True)

@@ -22,23 +22,12 @@ from rich.progress import track
 from rsg.contexts import EnvQuery
 from rsg.graph.data import GraphContexts
 from rsg.graph.inference import Ranker, infer, named_task_query
-from sim.tasks import get_task, task_group
+from rsg.skills.report import evaluate_in_worker
+from sim.tasks import TASKS, get_task, task_group
 from sim.terrain import get_env_class
 
 DISTANCE_SHARE = 0.9
 STAIR_SHARE = 0.8  # 16 of 20 episodes with five 10 cm steps
-
-
-def _evaluate_in_worker(root: str, skill_id: str, env_class: str, task: str, episodes: int
-                        ) -> dict:
-    import torch
-
-    from rsg.skills.library import SkillLibrary
-    from rsg.skills.report import evaluate
-
-    torch.set_num_threads(1)
-    return evaluate(SkillLibrary(root).load(skill_id), episodes, env_class=env_class,
-                    task_name=task)
 
 
 def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
@@ -47,32 +36,26 @@ def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
     """Per class, the first skill's figures against the best candidate's (module
     docstring); ``contexts`` are the ranker's skills' (in its order)."""
     group = task_group(get_task(task).name)
-    classes = sorted({s.env_class for s in ranker.skills
-                      if s.task in _tasks_of_group(group)})
+    group_tasks = {t for t in TASKS if task_group(t) == group}
+    classes = sorted({s.env_class for s in ranker.skills if s.task in group_tasks})
     plan: dict[str, tuple[str, list[str]]] = {}
     for env_class in classes:
         env = EnvQuery(**get_env_class(env_class).midpoint().model_dump())
         profile = named_task_query(ranker, contexts, task, env)
         ranked = [r.skill for r in infer(ranker, env, profile, k).ranked]
         own = [s.id for s in ranker.skills
-               if s.env_class == env_class and s.task in _tasks_of_group(group)]
+               if s.env_class == env_class and s.task in group_tasks]
         plan[env_class] = ranked[0], list(dict.fromkeys([*ranked, *own]))
     jobs = [(c, sid) for c, (_, ids) in plan.items() for sid in ids]
     with ProcessPoolExecutor(workers) as pool:
-        futures = [pool.submit(_evaluate_in_worker, str(library_root), sid, c, task, episodes)
-                   for c, sid in jobs]
+        futures = [pool.submit(evaluate_in_worker, str(library_root), sid, episodes, False,
+                               c, task) for c, sid in jobs]
         figures = {job: f.result() for job, f in zip(jobs, track(
             futures, description="evaluating choices", disable=not progress), strict=True)}
     rows = [_row(c, first, {sid: figures[c, sid] for sid in ids})
             for c, (first, ids) in plan.items()]
     return {"task": task, "episodes": episodes, "classes": rows,
             "passed": sum(r["passed"] for r in rows), "n_classes": len(rows)}
-
-
-def _tasks_of_group(group: str) -> set[str]:
-    from sim.tasks import TASKS
-
-    return {t for t in TASKS if task_group(t) == group}
 
 
 def _row(env_class: str, first: str, figures: dict[str, dict]) -> dict:

@@ -355,15 +355,15 @@ def job_seed(task_name: str, env_class: str, seed: int = 0) -> int:
     return (seed + zlib.crc32(skill_id(task_name, env_class).encode())) % 2**31
 
 
-def _rerecorded(root: str, skill_id_: str, count: int, seed: int
-                ) -> tuple[str, np.ndarray]:
-    """One skill's task contexts recorded anew (runs in a worker)."""
+def _rerecorded(root: str, skill_id_: str, seed: int) -> tuple[str, np.ndarray]:
+    """One skill's task contexts recorded anew, as many as it had (runs in a worker)."""
     torch.set_num_threads(1)
     library = SkillLibrary(root)
     skill = library.load(skill_id_)
-    env = library.arrays(skill_id_)["env_contexts"]
+    arrays = library.arrays(skill_id_)
     meta = skill.meta
-    return skill_id_, task_contexts(skill, context_instances(env, meta.env_class), count,
+    instances = context_instances(arrays["env_contexts"], meta.env_class)
+    return skill_id_, task_contexts(skill, instances, len(arrays["task_contexts"]),
                                     job_seed(meta.task, meta.env_class, seed))
 
 
@@ -375,8 +375,7 @@ def record_task_contexts(library: SkillLibrary, ids: list[str] | None = None, wo
     ids = [i for i in (ids or library.ids) if library.record(i).meta.family != "composite"]
     with Progress() as bar, ProcessPoolExecutor(workers) as pool:
         job = bar.add_task("task contexts", total=len(ids))
-        futures = [pool.submit(_rerecorded, str(library.root), i,
-                               len(library.arrays(i)["task_contexts"]), seed) for i in ids]
+        futures = [pool.submit(_rerecorded, str(library.root), i, seed) for i in ids]
         for future in as_completed(futures):
             sid, task_ctx = future.result()
             arrays = library.arrays(sid)

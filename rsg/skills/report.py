@@ -142,11 +142,13 @@ def stair_steps(skill: Skill, seed: int, env_class: str | None = None,
     return abs(float(sim.state.base_pos[0, 2]) - z0) / STAIR_TEST_STEP_M
 
 
-def _evaluate_in_worker(root: str, skill_id: str, episodes: int, pushes: bool) -> dict:
+def evaluate_in_worker(root: str, skill_id: str, episodes: int, pushes: bool = False,
+                       env_class: str | None = None, task_name: str | None = None) -> dict:
+    """``evaluate`` of a library's skill in a worker process (one torch thread)."""
     import torch
 
     torch.set_num_threads(1)
-    return evaluate(SkillLibrary(root).load(skill_id), episodes, pushes)
+    return evaluate(SkillLibrary(root).load(skill_id), episodes, pushes, env_class, task_name)
 
 
 def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 20,
@@ -157,7 +159,7 @@ def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 
         return [evaluate(library.load(i), episodes, pushes) for i in track(
             ids, description="evaluating skills", transient=True, disable=not progress)]
     with ProcessPoolExecutor(workers) as pool:
-        jobs = [pool.submit(_evaluate_in_worker, str(library.root), i, episodes, pushes)
+        jobs = [pool.submit(evaluate_in_worker, str(library.root), i, episodes, pushes)
                 for i in ids]
         return [job.result() for job in track(jobs, description="evaluating skills",
                                               transient=True, disable=not progress)]

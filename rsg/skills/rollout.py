@@ -45,19 +45,22 @@ def tracking_error(velocity: np.ndarray, command: np.ndarray) -> np.ndarray:
     return np.max(errors, axis=0)
 
 
-def course_sim(course: Course, task: Task, n: int, seed: int, pushes: bool = False
-               ) -> QuadrupedSim:
+def course_sim(course: Course, task: Task, n: int, seed: int, pushes: bool = False,
+               config: SimConfig | None = None, common_seed: bool = False) -> QuadrupedSim:
     """``n`` robots doing ``task`` on ``course`` (terrain and robots seeded with ``seed``),
-    reset."""
-    sim = QuadrupedSim(build_world(course, seed=seed), task, n, SimConfig(pushes=pushes))
-    sim.reset(np.arange(n), np.random.default_rng(seed))
+    reset; ``config`` replaces ``SimConfig(pushes=pushes)``; with ``common_seed`` every robot
+    is reset with ``seed`` itself (common random numbers for comparing policies)."""
+    sim = QuadrupedSim(build_world(course, seed=seed), task, n,
+                       config or SimConfig(pushes=pushes))
+    sim.reset(np.arange(n), np.random.default_rng(seed),
+              seeds=np.full(n, seed) if common_seed else None)
     return sim
 
 
-def task_sim(params: EnvParams, task: Task, n: int, seed: int, pushes: bool = False
-             ) -> QuadrupedSim:
+def task_sim(params: EnvParams, task: Task, n: int, seed: int, pushes: bool = False,
+             config: SimConfig | None = None, common_seed: bool = False) -> QuadrupedSim:
     """``course_sim`` on a one-instance world of ``params``."""
-    return course_sim(single_env_course(params), task, n, seed, pushes)
+    return course_sim(single_env_course(params), task, n, seed, pushes, config, common_seed)
 
 
 def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool = False,
