@@ -10,7 +10,7 @@ from pathlib import Path
 FLAT_COURSE_M = 30.0
 
 
-def _course(name: str | None, default: str, seed: int = 0):
+def resolve_course(name: str | None, default: str, seed: int = 0):
     """``flat``, ``random`` (``sim.course.random_course(seed)``), a shipped course's name or
     a course JSON file."""
     from sim.course import Course, Segment, load_course, random_course
@@ -54,18 +54,23 @@ def run(args: argparse.Namespace) -> int:
 
     parsed = parse_intents(args.text, args.llm)  # IntentError -> exit 2, nothing run
     out = Path(args.out)
-    course = _course(args.course, "flat", args.seed)
+    course = resolve_course(args.course, "flat", args.seed)
     summary = _agent(args).run(parsed.intents, course, args.seed, out)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     return _report(summary, args)
 
 
-def parkour(args: argparse.Namespace) -> int:
+def parkour_intents() -> list:
+    """What ``rsg parkour`` asks: walk forward until the course's end."""
     from agent.intents import TaskIntent
 
-    intent = TaskIntent(task="Forward Walking", text="cross the course")
-    summary = _agent(args).run([intent], _course(args.course, "default", args.seed), args.seed,
-                               Path(args.out), knock_at_s=args.knock_at, until_end=True)
+    return [TaskIntent(task="Forward Walking", text="cross the course")]
+
+
+def parkour(args: argparse.Namespace) -> int:
+    course = resolve_course(args.course, "default", args.seed)
+    summary = _agent(args).run(parkour_intents(), course, args.seed, Path(args.out),
+                               knock_at_s=args.knock_at, until_end=True)
     return _report(summary, args)
 
 
@@ -100,10 +105,32 @@ def bench(args: argparse.Namespace) -> int:
     figures = {}
     for name, hz in (("perception_off", 0.0), ("perception_2hz", 2.0)):
         agent = Agent(graph, library, OfflineTerrainModel(), replace(base, perception_hz=hz))
-        summary = agent.run([intent], _course("flat", "flat"), seed=0)
+        summary = agent.run([intent], resolve_course("flat", "flat"), seed=0)
         figures[name] = {"sim_s": summary["sim_s"], "wall_s": summary["wall_s"],
                          "real_time_factor": round(summary["sim_s"] / summary["wall_s"], 2)}
     print(json.dumps(figures) if args.json else json.dumps(figures, indent=2))
+    return 0
+
+
+def bench_parkour(args: argparse.Namespace) -> int:
+    """``rsg bench parkour``: the agent over seeds (``agent.parkour_bench``); JSON and plot
+    to ``--out``."""
+    from agent.parkour_bench import ParkourBenchConfig, plot_parkour, run_parkour_bench
+    from sim.files import write_json
+
+    seeds = ParkourBenchConfig.seeds if args.seeds is None else args.seeds
+    if seeds < 1 or args.workers < 1:
+        raise ValueError("--seeds and --workers must be at least 1")
+    config = ParkourBenchConfig(seeds=seeds, first_seed=args.first_seed,
+                                course=args.course or "default", knock_at_s=args.knock_at,
+                                pushes=not args.no_pushes, workers=args.workers)
+    resolve_course(config.course, "default", config.first_seed)  # a bad course: exit 2 now
+    result = run_parkour_bench(Path(args.path), config, progress=not args.json)
+    out = Path(args.out or "out/bench_parkour")
+    write_json(out / "parkour_bench.json", result)
+    plot_parkour(result, out / "parkour_bench.png")
+    figures = {k: v for k, v in result.items() if k != "per_run"}
+    print(json.dumps(result) if args.json else json.dumps(figures, indent=2))
     return 0
 
 

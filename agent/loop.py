@@ -14,7 +14,10 @@ alone; cached per query), fine-tune (only when allowed; otherwise composition). 
 is blended in over ``blend_steps``. Skills that make no progress for ``stall_s`` (a
 composite's parts together) are skipped for the next in the ranking until the terrain
 changes. A fall (``fall_cause``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or
-the trunk below ``FALL_HEIGHT_M``) starts the stand-up skill, then the plan resumes. Walking
+the trunk below ``FALL_HEIGHT_M``) is counted once and starts a recovery: the perceived
+class's stand-up; when that has not stood the robot up in ``standup_s``, another class's
+stand-up, then a roll onto another side, then the stand-up again (``RECOVERY_PLAN``); once
+all have failed the recovery gives up (``recovery_failed``) and the run ends. Walking
 skills hold the course heading (while the intent goes straight, their yaw command is the
 heading controller's, towards the centre line, and their sideways speed the intent's).
 Decisions go to ``decisions.jsonl``; the chase camera, with the active skill, mode and score
@@ -49,7 +52,7 @@ from sim.core import SimConfig
 from sim.course import Course
 from sim.env import QuadrupedEnv
 from sim.files import atomic_path, write_json
-from sim.terrain import ANCHOR_ENV
+from sim.terrain import ANCHOR_ENV, ENV_CLASSES
 from sim.video import VideoWriter, overlay
 
 FALL_HEIGHT_M = 0.12
@@ -59,6 +62,11 @@ GOAL_MARGIN_M = 0.5
 HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
 KNOCK_ROLL_RAD = 1.7  # knocked onto its side
 PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side or behind
+# a recovery's attempts: (task, whose class: the perceived one or another), each for
+# ``standup_s`` (a roll for ``ROLL_RECOVERY_S``, about half a turn: it lands on another side)
+RECOVERY_PLAN = (("Standup", "perceived"), ("Standup", "other"), ("Roll", "perceived"),
+                 ("Standup", "perceived"))
+ROLL_RECOVERY_S = 1.5
 
 
 @dataclass(frozen=True)
@@ -111,8 +119,12 @@ class _Run:
     skip: set[str] = field(default_factory=set)  # skills that stalled (this intent, this terrain)
     progress: list[tuple[float, float]] = field(default_factory=list)  # (t, x) recent
     recovering_until: float = -1.0
+    attempt: int = -1  # the recovery attempt under way (``RECOVERY_PLAN``), -1: none
+    attempt_start_t: float = 0.0
     falls: int = 0
+    falls_per_class: dict[str, int] = field(default_factory=dict)  # by the segment fallen on
     recoveries: int = 0
+    recovery_failed: int = 0
     skills_used: list[str] = field(default_factory=list)
     modes_used: list[str] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)
@@ -234,12 +246,20 @@ class Agent:
             thresholds=config.thresholds))
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
 
-    def _standup(self, env_class: str | None) -> torch.nn.Module:
-        ids = self.library.ids
-        for cls in (env_class, ANCHOR_ENV):
-            sid = skill_id("Standup", cls) if cls else None
-            if sid in ids:
-                return self.realizer.skill(sid)
+    def _recovery_skill(self, attempt: int, env_class: str) -> torch.nn.Module:
+        """The skill of recovery attempt ``attempt`` (``RECOVERY_PLAN``): the task's skill of
+        the perceived class, or of another class (the anchor's, or when the anchor is the
+        perceived class, the next class that has one); the anchor's where the class has none."""
+        task, whose = RECOVERY_PLAN[attempt]
+        ids = set(self.library.ids)
+        others = [c for c in ENV_CLASSES if c not in (env_class, ANCHOR_ENV)]
+        order = ([env_class, ANCHOR_ENV] if whose == "perceived"
+                 else [ANCHOR_ENV, *others] if env_class != ANCHOR_ENV else others)
+        for cls in [*order, ANCHOR_ENV, *others]:
+            if skill_id(task, cls) in ids:
+                return self.realizer.skill(skill_id(task, cls))
+        if task != "Standup":
+            return self._recovery_skill(0, env_class)
         raise ValueError("the library has no stand-up skill to recover with")
 
     def _choose(self, inference: Inference, env: EnvQuery, intent: TaskIntent,
@@ -299,6 +319,8 @@ class Agent:
                     break
                 here = course.segments[segment].env_class
                 self._watch_falls(run, env, t, x, here)
+                if run.recovery_failed:
+                    break
                 if run.active is None or (run.active.mode != "recover"
                                           and run.asked_for != run.key()):
                     self._ask(run, t, x, here)
@@ -322,7 +344,8 @@ class Agent:
         summary = {"completed": x_end >= course.length_m - GOAL_MARGIN_M,
                    "distance_m": round(x_end - course.spawn_x_m, 2),
                    "course_length_m": course.length_m, "falls": run.falls,
-                   "recoveries": run.recoveries,
+                   "falls_per_class": run.falls_per_class, "recoveries": run.recoveries,
+                   "recovery_failed": run.recovery_failed,
                    "wall_s": round(time.perf_counter() - start_wall, 1),
                    "sim_s": round(step * POLICY_DT_S, 2), "skills_used": run.skills_used,
                    "modes_used": sorted(set(run.modes_used)),
@@ -336,29 +359,46 @@ class Agent:
 
     def _watch_falls(self, run: _Run, env: QuadrupedEnv, t: float, x: float,
                      here: str) -> None:
-        """Start the stand-up skill on a fall; end the recovery once upright (or timed out)."""
-        cfg = self.config
-        state = env.sim.state
+        """Count a fall once and start its recovery; end the recovery once upright, or move
+        on to the next attempt (``RECOVERY_PLAN``) when one times out, or give up."""
         cause = fall_cause(env)
-        if cause is not None and t >= run.recovering_until:
-            run.falls += 1
-            standup = self._standup(run.env_query.env_class)
-            standup.reset(1)
-            run.active = _Active(standup, standup.meta.id, "recover", 1.0)
-            run.recovering_until, run.asked_for = t + cfg.standup_s, None
-            run.log.append({"t_s": round(t, 2), "event": "fall", "cause": cause,
-                            "x_m": round(x, 2), "y_m": round(float(env.data.qpos[1]), 2),
-                            "segment": here, "skill": standup.meta.id, "mode": "recover"})
+        if run.attempt < 0:
+            if cause is not None:
+                run.falls += 1
+                run.falls_per_class[here] = run.falls_per_class.get(here, 0) + 1
+                self._start_recovery(run, 0, t, {"event": "fall", "cause": cause,
+                                                 "x_m": round(x, 2), "segment": here,
+                                                 "y_m": round(float(env.data.qpos[1]), 2)})
+            return
+        state = env.sim.state
         upright = (state.base_height[0] > UPRIGHT_HEIGHT_M
                    and state.projected_gravity[0, 2] < -0.9)
-        started = run.recovering_until - cfg.standup_s
-        if run.active is not None and run.active.mode == "recover" and (
-                t >= run.recovering_until or (upright and t > started + 2.0)):
-            run.recoveries += int(upright)
-            run.log.append({"t_s": round(t, 2), "x_m": round(x, 2),
-                            "event": "recovered" if upright else "recovery_failed"})
-            run.active, run.asked_for, run.recovering_until = None, None, t
+        timed_out = t >= run.recovering_until
+        stood = upright and t > run.attempt_start_t + 2.0
+        if stood or (timed_out and cause is None and run.active.policy.meta.task != "Roll"):
+            run.recoveries += 1
+            run.log.append({"t_s": round(t, 2), "x_m": round(x, 2), "event": "recovered",
+                            "attempts": run.attempt + 1})
+            run.active, run.asked_for, run.recovering_until, run.attempt = None, None, t, -1
             run.progress = [(t, x)]
+        elif timed_out and run.attempt + 1 < len(RECOVERY_PLAN):
+            self._start_recovery(run, run.attempt + 1, t, {"event": "recovery_retry",
+                                                           "x_m": round(x, 2)})
+        elif timed_out:
+            run.recovery_failed += 1
+            run.log.append({"t_s": round(t, 2), "x_m": round(x, 2), "event": "recovery_failed",
+                            "attempts": len(RECOVERY_PLAN)})
+
+    def _start_recovery(self, run: _Run, attempt: int, t: float, event: dict) -> None:
+        """Recovery attempt ``attempt`` takes control; ``event`` is logged with its skill."""
+        skill = self._recovery_skill(attempt, run.env_query.env_class)
+        skill.reset(1)
+        run.active = _Active(skill, skill.meta.id, "recover", 1.0)
+        run.attempt, run.attempt_start_t, run.asked_for = attempt, t, None
+        run.recovering_until = t + (ROLL_RECOVERY_S if skill.meta.task == "Roll"
+                                    else self.config.standup_s)
+        run.log.append({"t_s": round(t, 2), **event, "skill": skill.meta.id,
+                        "mode": "recover", "attempt": attempt})
 
     def _ask(self, run: _Run, t: float, x: float, here: str) -> None:
         """Query the graph for the active intent and the perceived terrain; switch skills."""

@@ -27,6 +27,8 @@ def _bench(args: argparse.Namespace) -> int:
         return _run("rsg.adapt.cli", "bench")(args)
     if args.what == "agent":
         return _run("agent.cli", "bench")(args)
+    if args.what == "parkour":
+        return _run("agent.cli", "bench_parkour")(args)
     from sim import bench
 
     bench.main(["--json"] if args.json else [])
@@ -146,17 +148,25 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--no-gallery", action="store_true", help="skip terrains.png")
     demo.set_defaults(func=_demo)
     bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency "
-                           "(graph), the adaptation experiments (adapt jfc|slope|sketch)")
-    bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt", "agent"],
+                           "(graph), the adaptation experiments (adapt jfc|slope|sketch), the "
+                           "agent's speed (agent), parkour over seeds (parkour)")
+    bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt", "agent", "parkour"],
                        default="sim")
     bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
                        help="adapt: jfc (jump to form a circle), slope, sketch")
     bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
-    bench.add_argument("--seeds", type=int, default=5, help="adapt: seeds")
+    bench.add_argument("--seeds", type=int, help="adapt: seeds (5); parkour: runs (20)")
+    bench.add_argument("--first-seed", type=int, default=0, help="parkour: the first run seed")
+    bench.add_argument("--course", help="parkour: default, random (course seed = run seed) "
+                       "or a course JSON file")
+    bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
+    bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
+    bench.add_argument("--workers", type=int, default=2, help="parkour: worker processes")
     bench.add_argument("--evaluations", type=int, default=50, help="adapt: BO budget")
     bench.add_argument("--scratch-steps", type=int, default=2_000_000, help="adapt sketch")
     bench.add_argument("--finetune-steps", type=int, default=200_000, help="adapt sketch")
-    bench.add_argument("--out", default="out/adapt", help="adapt: folder for JSON and plots")
+    bench.add_argument("--out", help="adapt, parkour: folder for JSON and plots "
+                       "(out/adapt, out/bench_parkour)")
     bench.add_argument("--seconds", type=float, default=20.0, help="agent: simulated seconds")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)

@@ -63,7 +63,7 @@ def test_the_loop_falls_back_perceives_chooses_and_recovers(small, tmp_path):
     fall = next(r for r in log if r["event"] == "fall")
     assert fall["skill"] == "standup--indoor_floor" and fall["mode"] == "recover"
     after = events[events.index("fall"):]
-    assert after[1] in ("recovered", "recovery_failed") and "query" in after  # it resumed
+    assert after[1] in ("recovered", "recovery_retry") and "query" in after  # it resumed
     # the knock's fall is the first; a stumble later on the marble may add one
     assert summary["falls"] >= 1 and summary["recoveries"] >= (after[1] == "recovered")
     video = cv2.VideoCapture(str(tmp_path / "run.mp4"))  # plays in real time
@@ -289,3 +289,39 @@ def test_fake_llms_drive_the_loop_over_two_segments_with_a_mode_switch_and_a_rec
     knock = next(r for r in log if r["event"] == "knock")
     assert knock["x_m"] < 3.5  # knocked over on the floor, where the stand-up is reliable
     assert events.index("knock") < events.index("fall") and summary["recoveries"] >= 1
+
+
+def test_recovery_tries_another_class_then_a_roll(small, tmp_path):
+    from rsg.skills.library import SkillLibrary
+
+    graph, _, _ = small
+    library = SkillLibrary(tmp_path)
+    for task, cls in (("Standup", "Indoor Floor"), ("Standup", "Grassland"),
+                      ("Roll", "Indoor Floor")):
+        library.add(make_skill(task, cls))
+    agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
+    plan = [agent._recovery_skill(k, "Grassland").meta.id for k in range(4)]
+    assert plan == ["standup--grassland", "standup--indoor_floor", "roll--indoor_floor",
+                    "standup--grassland"]
+    # on the anchor the other class is the next one that has a stand-up
+    assert agent._recovery_skill(1, "Indoor Floor").meta.id == "standup--grassland"
+
+
+def test_a_recovery_that_cannot_stand_up_is_counted_once_and_gives_up(small, tmp_path):
+    graph, library, _ = small
+    # 0.1 s per attempt cannot stand a robot on its side up: every attempt times out
+    config = AgentConfig(max_sim_s=6.0, video=False, pushes=False, standup_s=0.1,
+                         thresholds=Thresholds(execute=0.0, compose=0.0))
+    summary = Agent(graph, library, OfflineTerrainModel(), config).run(
+        parse_command("walk forward").intents, COURSE, seed=0, out=tmp_path, knock_at_s=1.0,
+        until_end=True)
+    log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    events = [r["event"] for r in log]
+    assert events[events.index("knock"):] == ["knock", "fall", "recovery_retry",
+                                              "recovery_retry", "recovery_retry",
+                                              "recovery_failed"]
+    assert summary["falls"] == 1 and summary["falls_per_class"] == {"Indoor Floor": 1}
+    assert summary["recovery_failed"] == 1 and summary["recoveries"] == 0
+    # the run ends where it gave up: four attempts of 0.1 s after the knock
+    assert summary["sim_s"] == pytest.approx(1.0 + 4 * 0.1, abs=0.1)
+    assert not summary["completed"]

@@ -17,15 +17,15 @@ def bench(args: argparse.Namespace) -> int:
     if args.experiment is None:
         raise ValueError("name the experiment: rsg bench adapt jfc|slope|sketch")
     graph, library = load_graph(args.path), SkillLibrary(args.path)
-    out = Path(args.out)
+    out, seeds = Path(args.out or "out/adapt"), args.seeds or 5
     out.mkdir(parents=True, exist_ok=True)
     if args.experiment == "jfc":
-        figures = experiments.bench_jfc(graph, library, out, seeds=args.seeds,
+        figures = experiments.bench_jfc(graph, library, out, seeds=seeds,
                                            evaluations=args.evaluations)
     elif args.experiment == "slope":
         figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations)
     else:
-        figures = experiments.bench_sketch(graph, library, out, seeds=args.seeds,
+        figures = experiments.bench_sketch(graph, library, out, seeds=seeds,
                                            scratch_steps=args.scratch_steps,
                                            finetune_steps=args.finetune_steps)
     write_json(out / f"{args.experiment}.json", figures)

@@ -1,0 +1,124 @@
+"""``rsg bench parkour``: the agent across a course over many seeds, in worker processes.
+
+Each run is ``rsg parkour --seed N --no-video`` (offline perception, pushes on unless turned
+off): the shipped default course, a generated one (``random``: the course seed is the run
+seed) or a course file. The figures are the completion count, falls (mean and per class of
+the segment fallen on), recoveries that gave up, and the agent's speed:
+``realtime_factor = sum(sim_s) / sum(wall_s)``, each run in its own process (one per core).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ParkourBenchConfig:
+    seeds: int = 20
+    first_seed: int = 0
+    course: str = "default"  # default, random or a course file
+    knock_at_s: float | None = None
+    pushes: bool = True
+    workers: int = 2
+
+
+_AGENT = None
+
+
+def _start_worker(library_root: str, pushes: bool) -> None:
+    global _AGENT
+    import torch
+
+    from agent.loop import Agent, AgentConfig
+    from perception.offline import OfflineTerrainModel
+    from rsg.graph.cli import load_graph
+    from rsg.skills.library import SkillLibrary
+
+    torch.set_num_threads(1)
+    root = Path(library_root)
+    _AGENT = Agent(load_graph(root), SkillLibrary(root), OfflineTerrainModel(),
+                   AgentConfig(video=False, pushes=pushes))
+
+
+def _run_seed(job: tuple[int, str, float | None]) -> dict:
+    from agent.cli import parkour_intents, resolve_course
+    from agent.loop import GOAL_MARGIN_M
+
+    seed, course_name, knock_at_s = job
+    assert _AGENT is not None, "the worker was not started"
+    course = resolve_course(course_name, "default", seed)
+    summary = _AGENT.run(parkour_intents(), course, seed, knock_at_s=knock_at_s,
+                         until_end=True)
+    goal_m = course.length_m - GOAL_MARGIN_M - course.spawn_x_m
+    return {"seed": seed, "course": course.name,
+            "share": round(min(max(summary["distance_m"] / goal_m, 0.0), 1.0), 3),
+            **{k: summary[k] for k in (
+        "completed", "distance_m", "course_length_m", "falls", "falls_per_class",
+        "recoveries", "recovery_failed", "sim_s", "wall_s")}}
+
+
+def summarise(per_run: list[dict]) -> dict:
+    """The bench's figures from its runs (module docstring)."""
+    falls = np.array([r["falls"] for r in per_run], dtype=float)
+    per_class: dict[str, int] = {}
+    for run in per_run:
+        for name, count in run["falls_per_class"].items():
+            per_class[name] = per_class.get(name, 0) + count
+    sim_s, wall_s = sum(r["sim_s"] for r in per_run), sum(r["wall_s"] for r in per_run)
+    return {"runs": len(per_run), "completed": sum(r["completed"] for r in per_run),
+            "falls_mean": round(float(falls.mean()), 2) if len(falls) else 0.0,
+            "falls_std": round(float(falls.std()), 2) if len(falls) else 0.0,
+            "falls_per_class": dict(sorted(per_class.items())),
+            "recovery_failed": sum(r["recovery_failed"] for r in per_run),
+            "sim_s_mean": round(sim_s / max(len(per_run), 1), 1),
+            "wall_s_mean": round(wall_s / max(len(per_run), 1), 1),
+            "realtime_factor": round(sim_s / wall_s, 2) if wall_s > 0 else 0.0}
+
+
+def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBenchConfig(),
+                      progress: bool = True) -> dict:
+    """Runs seeds ``first_seed .. first_seed + seeds - 1``; returns ``summarise`` of them with
+    ``per_run`` (sorted by seed) and the config."""
+    from rich.progress import track
+
+    jobs = [(config.first_seed + k, config.course, config.knock_at_s)
+            for k in range(config.seeds)]
+    # spawned, not forked: a fork of a process that has rendered hangs in its next GL context
+    with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
+                             initializer=_start_worker,
+                             initargs=(str(library_root), config.pushes)) as pool:
+        per_run = list(track(pool.map(_run_seed, jobs), total=len(jobs),
+                             description=f"parkour ({config.course})", disable=not progress))
+    return {**summarise(per_run), "config": asdict(config), "per_run": per_run}
+
+
+def plot_parkour(result: dict, path: Path) -> None:
+    """Left: each run's distance as a share of its course (filled: completed). Right: falls
+    per class of the segment fallen on, per run."""
+    from rsg.plots import pyplot, save_figure
+
+    plt = pyplot()
+    runs = result["per_run"]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8),
+                                      gridspec_kw={"width_ratios": [1.2, 1]})
+    share = [r["share"] for r in runs]
+    colours = ["tab:green" if r["completed"] else "tab:red" for r in runs]
+    left.bar([str(r["seed"]) for r in runs], share, color=colours)
+    left.set_xlabel("seed")
+    left.set_ylabel("share of the course crossed")
+    left.set_title(f"{result['completed']} of {result['runs']} completed "
+                   f"({result['config']['course']} course)", fontsize=10)
+    classes = list(result["falls_per_class"])
+    right.barh(classes, [result["falls_per_class"][c] / result["runs"] for c in classes],
+               color="tab:orange")
+    right.set_xlabel("falls per run")
+    right.set_title(f"falls: {result['falls_mean']:.2f} per run, "
+                    f"{result['recovery_failed']} recoveries gave up", fontsize=10)
+    right.tick_params(axis="y", labelsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
