@@ -47,7 +47,7 @@ from rsg.graph.trained import TrainedGraph
 from rsg.skills.collect import skill_id
 from rsg.skills.library import SkillLibrary
 from sim.cameras import camera_frame
-from sim.constants import POLICY_DT_S
+from sim.constants import HIP_OFFSET_X_M, POLICY_DT_S
 from sim.core import SimConfig
 from sim.course import Course
 from sim.env import QuadrupedEnv
@@ -60,6 +60,7 @@ FALL_TILT_RAD = 1.05  # 60 deg; climbing stairs the trunk pitches up to about 40
 UPRIGHT_HEIGHT_M = 0.24
 GOAL_MARGIN_M = 0.5
 HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
+HANDOVER_M = 2 * HIP_OFFSET_X_M + 0.1  # hind feet to the front camera's near ground, about
 KNOCK_ROLL_RAD = 1.7  # knocked onto its side
 PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side or behind
 # a recovery's attempts: (task, whose class: the perceived one or another), each for
@@ -130,26 +131,34 @@ class _Run:
     log: list[dict] = field(default_factory=list)
 
     candidate: EnvQuery | None = None  # a new class seen once, waiting for a second look
+    handover: tuple[EnvQuery, float] | None = None  # a believed class and the x it takes over
     answers_seen: int = 0
 
     @property
     def intent(self) -> TaskIntent:
         return self.intents[self.index]
 
-    def perceived(self, answer: EnvQuery | None, count: int) -> None:
-        """Take a new perception answer; a change of class is believed only when two answers
-        in a row agree on it (one odd frame, e.g. of the course's edge, is ignored). On new
-        terrain, skills that stalled on the last one get another chance."""
-        if answer is None or count == self.answers_seen:
-            return
-        self.answers_seen = count
-        confirmed = self.candidate is not None and self.candidate.env_class == answer.env_class
-        if confirmed:
+    def perceived(self, answer: EnvQuery | None, count: int, x: float) -> None:
+        """Take a new perception answer at trunk position ``x``; a change of class is believed
+        only when two answers in a row agree on it (one odd frame, e.g. of the course's edge,
+        is ignored). A change to less steep ground (smaller ``|slope_rad|``: the top of
+        stairs or a slope) is handed over only ``HANDOVER_M`` further on, once the hind legs
+        have left the steep part too; a change to steeper ground at once, so the front legs
+        meet it with its skill. On new terrain, skills that stalled on the last one get
+        another chance."""
+        if answer is not None and count != self.answers_seen:
+            self.answers_seen = count
+            if answer.env_class == self.env_query.env_class:
+                self.env_query, self.candidate, self.handover = answer, None, None
+            elif self.candidate is not None and self.candidate.env_class == answer.env_class:
+                steeper = abs(answer.slope_rad) >= abs(self.env_query.slope_rad) - 1e-9
+                at = x if steeper else (self.handover[1] if self.handover else x + HANDOVER_M)
+                self.handover = (answer, at)
+            else:
+                self.candidate = answer
+        if self.handover is not None and x >= self.handover[1]:
+            self.env_query, self.candidate, self.handover = self.handover[0], None, None
             self.skip = set()
-        if answer.env_class == self.env_query.env_class or confirmed:
-            self.env_query, self.candidate = answer, None
-        else:
-            self.candidate = answer
 
     def key(self) -> str:
         """What a graph answer depends on: the perceived class, the intent, the skips."""
@@ -310,7 +319,7 @@ class Agent:
                 if sees_ahead and due:
                     worker.submit([camera_frame(env)], step)
                 last_segment = segment
-                run.perceived(worker.latest(step), worker.answers)
+                run.perceived(worker.latest(step), worker.answers, x)
                 if x >= course.length_m - GOAL_MARGIN_M or run.advance(t, x):
                     break
                 if abs(y) > course.width_m / 2:  # off the side: it falls, with no ground
@@ -375,7 +384,8 @@ class Agent:
                    and state.projected_gravity[0, 2] < -0.9)
         timed_out = t >= run.recovering_until
         stood = upright and t > run.attempt_start_t + 2.0
-        if stood or (timed_out and cause is None and run.active.policy.meta.task != "Roll"):
+        on_legs = cause is None and state.base_height[0] > UPRIGHT_HEIGHT_M  # tilted: stairs
+        if stood or (timed_out and on_legs and run.active.policy.meta.task != "Roll"):
             run.recoveries += 1
             run.log.append({"t_s": round(t, 2), "x_m": round(x, 2), "event": "recovered",
                             "attempts": run.attempt + 1})

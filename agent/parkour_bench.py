@@ -24,13 +24,14 @@ class ParkourBenchConfig:
     course: str = "default"  # default, random or a course file
     knock_at_s: float | None = None
     pushes: bool = True
+    max_sim_s: float = 180.0  # the agent's limit per run
     workers: int = 2
 
 
 _AGENT = None
 
 
-def _start_worker(library_root: str, pushes: bool) -> None:
+def _start_worker(library_root: str, config: ParkourBenchConfig) -> None:
     global _AGENT
     import torch
 
@@ -42,7 +43,7 @@ def _start_worker(library_root: str, pushes: bool) -> None:
     torch.set_num_threads(1)
     root = Path(library_root)
     _AGENT = Agent(load_graph(root), SkillLibrary(root), OfflineTerrainModel(),
-                   AgentConfig(video=False, pushes=pushes))
+                   AgentConfig(video=False, pushes=config.pushes, max_sim_s=config.max_sim_s))
 
 
 def _run_seed(job: tuple[int, str, float | None]) -> dict:
@@ -91,7 +92,7 @@ def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBe
     # spawned, not forked: a fork of a process that has rendered hangs in its next GL context
     with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
                              initializer=_start_worker,
-                             initargs=(str(library_root), config.pushes)) as pool:
+                             initargs=(str(library_root), config)) as pool:
         per_run = list(track(pool.map(_run_seed, jobs), total=len(jobs),
                              description=f"parkour ({config.course})", disable=not progress))
     return {**summarise(per_run), "config": asdict(config), "per_run": per_run}

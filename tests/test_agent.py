@@ -136,12 +136,39 @@ def test_new_terrain_seen_twice_gives_stalled_skills_another_chance():
 
     run = _Run(parse_command("walk forward").intents, False, seen("Indoor Floor"))
     run.skip = {"forward_walking--indoor_floor"}
-    run.perceived(seen("Ice Surface"), 1)  # one odd frame: not believed yet
+    run.perceived(seen("Ice Surface"), 1, 2.0)  # one odd frame: not believed yet
     assert run.env_query.env_class == "Indoor Floor" and run.skip
-    run.perceived(seen("Ice Surface"), 1)  # the same answer again is not a second look
+    run.perceived(seen("Ice Surface"), 1, 2.0)  # the same answer again is not a second look
     assert run.env_query.env_class == "Indoor Floor" and run.skip
-    run.perceived(seen("Ice Surface"), 2)
+    run.perceived(seen("Ice Surface"), 2, 2.0)  # level to level: at once
     assert run.env_query.env_class == "Ice Surface" and not run.skip
+
+
+def test_the_top_of_the_stairs_is_handed_over_once_the_hind_legs_are_off_them():
+    from agent.loop import HANDOVER_M, _Run
+    from rsg.contexts import EnvQuery
+
+    stairs = EnvQuery(env_class="UpStairs", friction=1.3, flatness=8.0, slope_rad=0.3)
+    floor = EnvQuery(env_class="Indoor Floor", friction=0.8, flatness=0.0, slope_rad=0.0)
+    run = _Run(parse_command("walk forward").intents, False, floor)
+    run.perceived(stairs, 1, 7.4)
+    run.perceived(stairs, 2, 7.5)  # steeper ground: its skill at once, for the front legs
+    assert run.env_query.env_class == "UpStairs"
+    run.perceived(floor, 3, 10.8)
+    run.perceived(floor, 4, 10.9)  # believed at 10.9, taken over 0.47 m on
+    assert pytest.approx(2 * 0.183 + 0.1) == HANDOVER_M
+    run.perceived(floor, 5, 11.2)
+    run.perceived(None, 5, 10.9 + HANDOVER_M - 0.01)
+    assert run.env_query.env_class == "UpStairs"
+    run.perceived(None, 5, 10.9 + HANDOVER_M)
+    assert run.env_query.env_class == "Indoor Floor" and run.handover is None
+    run.perceived(stairs, 6, 12.0)
+    run.perceived(stairs, 7, 12.1)
+    run.perceived(floor, 8, 12.2)  # the steeper class seen again: the hand-over is called off
+    run.perceived(floor, 9, 12.3)
+    run.perceived(stairs, 10, 12.4)
+    run.perceived(None, 10, 13.0)
+    assert run.env_query.env_class == "UpStairs" and run.handover is None
 
 
 def test_a_robot_reared_up_on_its_hind_legs_counts_as_down():
