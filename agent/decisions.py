@@ -134,8 +134,7 @@ def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task,
     n = len(policies)
     sim = task_sim(params, task, n, seed, config=SimConfig(episode_length_s=episode_s,
                                                            pushes=False), common_seed=True)
-    for policy in policies:
-        policy.reset(1)
+    groups = _act_groups(policies)
     st = sim.state
     start = st.base_pos[:, :2].copy()
     alive = np.ones(n, dtype=bool)
@@ -145,8 +144,10 @@ def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task,
     prev_roll = roll_pitch(st.projected_gravity)[:, 0]
     for step in range(sim.config.max_steps):
         obs = torch.from_numpy(sim.obs.astype(np.float32))
+        actions = torch.empty(n, 12)
         with torch.no_grad():
-            actions = torch.cat([p(obs[i: i + 1])[0] for i, p in enumerate(policies)])
+            for rows, policy in groups:
+                actions[rows] = policy(obs[rows])[0]
         _, _, terminated, _, _ = sim.step(actions.numpy())
         fell |= terminated & alive
         alive &= ~terminated
@@ -163,6 +164,25 @@ def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task,
             "roll_rad": roll, "upright_at_end": st.projected_gravity[:, 2] < -0.8,
             "standing_at_end": standing(st) & alive,
             "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}
+
+
+def _act_groups(policies: list[torch.nn.Module]) -> list[tuple[torch.Tensor, torch.nn.Module]]:
+    """(robot rows, policy) pairs acting for ``policies``, one robot each: plain gait skills
+    of one gait stacked into one (``stack_gaits``), every other policy alone; all reset."""
+    from rsg.skills.gait import GaitSkill, stack_gaits
+
+    by_gait: dict[str, list[int]] = {}
+    groups = []
+    for i, policy in enumerate(policies):
+        if type(policy) is GaitSkill and policy.residual is None:
+            by_gait.setdefault(policy.meta.kind, []).append(i)
+        else:
+            groups.append((torch.tensor([i]), policy))
+    for rows in by_gait.values():
+        groups.append((torch.tensor(rows), stack_gaits([policies[i] for i in rows])))
+    for rows, policy in groups:
+        policy.reset(len(rows))
+    return groups
 
 
 def lookup_skill(ids: set[str], task: str, query: EnvQuery) -> str:
@@ -308,7 +328,10 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
     with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
                              initializer=_start_worker,
                              initargs=(str(library_root), config)) as pool:
-        rows = [row for rows in track(pool.map(_evaluate, instances), total=len(instances),
+        # a class's instances in one chunk: one worker, whose composites of the class serve
+        # all of them (``PolicyRealizer``'s cache)
+        chunks = pool.map(_evaluate, instances, chunksize=config.instances_per_class)
+        rows = [row for rows in track(chunks, total=len(instances),
                                       description="decisions", disable=not progress)
                 for row in rows]
     pairs = pair_figures(rows)

@@ -466,3 +466,30 @@ def test_episode_stats_count_the_roll_made_and_the_time_stood():
     config = TuneConfig(episode_s=3.0, seed=3, fitness="standing_s")
     stood = fitness(rise, rise.params01.numpy()[None], floor, config)
     assert 1.0 < stood[0] < 3.0  # up within 2 s, and it stays up
+
+
+def test_stacked_gaits_act_as_each_skill_alone():
+    from rsg.skills.collect import make_skill
+    from rsg.skills.gait import stack_gaits
+    from rsg.skills.rollout import skill_sim
+    from sim.terrain import get_env_class
+
+    skills = [make_skill(t, "Grassland") for t in ("Forward Walking", "Sidestep Left",
+                                                   "Spin Clockwise")]
+    alone = [make_skill(t, "Grassland") for t in ("Forward Walking", "Sidestep Left",
+                                                  "Spin Clockwise")]
+    stacked = stack_gaits(skills)
+    sim = skill_sim(skills[0], get_env_class("Grassland").midpoint(), 3, seed=0)
+    sim.reset(np.arange(3), np.random.default_rng(0))
+    stacked.reset(3)
+    for skill in alone:
+        skill.reset(1)
+    for _ in range(50):  # one second: the clocks, filters and integrals advance per robot
+        obs = torch.from_numpy(sim.obs.astype(np.float32))
+        with torch.no_grad():
+            together = stacked(obs)[0]
+            each = torch.cat([s(obs[i: i + 1])[0] for i, s in enumerate(alone)])
+        torch.testing.assert_close(together, each, atol=1e-5, rtol=0)
+        sim.step(together.numpy())
+    with pytest.raises(ValueError, match="one gait"):
+        stack_gaits([skills[0], make_skill("Pace", "Grassland")])

@@ -270,3 +270,17 @@ class GaitSkill(Skill):
         self.phase = torch.remainder(self.phase + p["freq_hz"] * c.POLICY_DT_S, 1.0)
         action = (q - torch.as_tensor(c.DEFAULT_JOINT_POS)) / c.ACTION_SCALE
         return action.to(torch.float32)
+
+
+def stack_gaits(skills: list[GaitSkill]) -> GaitSkill:
+    """One ``GaitSkill`` acting for all ``skills`` at once, robot ``i`` as ``skills[i]``: the
+    same gait (phase offsets and duty factor), parameters [M, P] and commands [M, 3]
+    stacked, so M skills cost one batched step instead of M (the same actions up to
+    rounding). Skills with a residual cannot be stacked."""
+    first = skills[0]
+    if any(s.meta.kind != first.meta.kind or s.residual is not None for s in skills):
+        raise ValueError("only gait skills of one gait and without a residual stack")
+    stacked = GaitSkill(first.meta, (0.0, 0.0, 0.0))
+    stacked.set_params(torch.stack([s.params01 for s in skills]))
+    stacked.command = torch.stack([s.command for s in skills])
+    return stacked
