@@ -99,23 +99,28 @@ def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBe
 
 
 def plot_parkour(result: dict, path: Path) -> None:
-    """Left: each run's distance as a share of its course (filled: completed). Right: falls
-    per class of the segment fallen on, per run."""
+    """Left: each run's share of its course crossed (green: completed), its falls above the
+    bar. Right: falls per run on each class (every class listed; the segment fallen on)."""
     from rsg.plots import pyplot, save_figure
+    from sim.terrain import ENV_CLASSES
 
     plt = pyplot()
     runs = result["per_run"]
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.8),
                                       gridspec_kw={"width_ratios": [1.2, 1]})
-    share = [r["share"] for r in runs]
-    colours = ["tab:green" if r["completed"] else "tab:red" for r in runs]
-    left.bar([str(r["seed"]) for r in runs], share, color=colours)
-    left.set_xlabel("seed")
+    seeds = [str(r["seed"]) for r in runs]
+    left.bar(seeds, [r["share"] for r in runs],
+             color=["tab:green" if r["completed"] else "tab:red" for r in runs])
+    for k, run in enumerate(runs):
+        left.text(k, run["share"] + 0.02, str(run["falls"]), ha="center", fontsize=7)
+    left.set_ylim(0, 1.12)
+    left.set_xlabel("seed (falls above the bar)")
     left.set_ylabel("share of the course crossed")
+    left.tick_params(axis="x", labelsize=7)
     left.set_title(f"{result['completed']} of {result['runs']} completed "
                    f"({result['config']['course']} course)", fontsize=10)
-    classes = list(result["falls_per_class"])
-    right.barh(classes, [result["falls_per_class"][c] / result["runs"] for c in classes],
+    classes = list(ENV_CLASSES)[::-1]
+    right.barh(classes, [result["falls_per_class"].get(c, 0) / result["runs"] for c in classes],
                color="tab:orange")
     right.set_xlabel("falls per run")
     right.set_title(f"falls: {result['falls_mean']:.2f} per run, "
