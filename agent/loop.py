@@ -13,7 +13,8 @@ skill, compose the top skills with BO (started from the scores' weights and from
 alone; cached per query), fine-tune (only when allowed; otherwise composition). A new skill
 is blended in over ``blend_steps``. Skills that make no progress for ``stall_s`` (a
 composite's parts together) are skipped for the next in the ranking until the terrain
-changes. A fall (``fall_cause``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or
+changes past the place; a second stall at the same place backs off before the next skills
+re-approach. A fall (``fall_cause``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or
 the trunk below ``FALL_HEIGHT_M``) is counted once and starts a recovery: the perceived
 class's stand-up; when that has not stood the robot up in ``standup_s``, another class's
 stand-up, then a roll onto another side, then the stand-up again (``RECOVERY_PLAN``); once
@@ -68,6 +69,8 @@ PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side 
 RECOVERY_PLAN = (("Standup", "perceived"), ("Standup", "other"), ("Roll", "perceived"),
                  ("Standup", "perceived"))
 ROLL_RECOVERY_S = 1.5
+STALL_PLACE_M = 0.5  # a stall this close to an earlier one is a stall at the same place
+BACK_OFF_S = 1.5  # a repeated stall backs off this long before it re-approaches
 
 
 @dataclass(frozen=True)
@@ -119,6 +122,9 @@ class _Run:
     asked_for: str | None = None
     skip: set[str] = field(default_factory=set)  # skills that stalled (this intent, this terrain)
     progress: list[tuple[float, float]] = field(default_factory=list)  # (t, x) recent
+    stall_places: list[float] = field(default_factory=list)  # x of each stall
+    keep_skips_to_x: float = -math.inf  # stalled skills stay skipped until past this x
+    backing_until: float = -1.0
     recovering_until: float = -1.0
     attempt: int = -1  # the recovery attempt under way (``RECOVERY_PLAN``), -1: none
     attempt_start_t: float = 0.0
@@ -158,7 +164,8 @@ class _Run:
                 self.candidate = answer
         if self.handover is not None and x >= self.handover[1]:
             self.env_query, self.candidate, self.handover = self.handover[0], None, None
-            self.skip = set()
+            if x >= self.keep_skips_to_x:
+                self.skip = set()
 
     def key(self) -> str:
         """What a graph answer depends on: the perceived class, the intent, the skips."""
@@ -330,7 +337,10 @@ class Agent:
                 self._watch_falls(run, env, t, x, here)
                 if run.recovery_failed:
                     break
-                if run.active is None or (run.active.mode != "recover"
+                if run.active is not None and run.active.mode == "back_off" and (
+                        t >= run.backing_until):  # backed off: the next skills re-approach
+                    run.active, run.asked_for, run.progress = None, None, [(t, x)]
+                if run.active is None or (run.active.mode not in ("recover", "back_off")
                                           and run.asked_for != run.key()):
                     self._ask(run, t, x, here)
                 self._watch_stall(run, t, x)
@@ -354,7 +364,7 @@ class Agent:
                    "distance_m": round(x_end - course.spawn_x_m, 2),
                    "course_length_m": course.length_m, "falls": run.falls,
                    "falls_per_class": run.falls_per_class, "recoveries": run.recoveries,
-                   "recovery_failed": run.recovery_failed,
+                   "recovery_failed": run.recovery_failed, "stalls": len(run.stall_places),
                    "wall_s": round(time.perf_counter() - start_wall, 1),
                    "sim_s": round(step * POLICY_DT_S, 2), "skills_used": run.skills_used,
                    "modes_used": sorted(set(run.modes_used)),
@@ -445,8 +455,14 @@ class Agent:
     def _watch_stall(self, run: _Run, t: float, x: float) -> None:
         """Skills that move less than ``stall_progress_m`` in ``stall_s`` while a moving
         intent is active (a composite's parts with it) are skipped from then on: the next
-        query takes the next-ranked ones."""
+        query takes the next-ranked ones. They stay skipped, whatever perception says, until
+        the robot is ``STALL_PLACE_M`` past the place (new terrain seen from a stall is often
+        the same obstacle read another way). A stall within ``STALL_PLACE_M`` of an earlier
+        one backs off first: the perceived class's Backward Walking for ``BACK_OFF_S``, then
+        the next-ranked skills re-approach."""
         cfg = self.config
+        if run.active.mode == "back_off":
+            return
         run.progress.append((t, x))
         while run.progress and run.progress[0][0] < t - cfg.stall_s:
             run.progress.pop(0)
@@ -454,11 +470,31 @@ class Agent:
         t0, x0 = run.progress[0]
         if (moving and run.active.mode != "recover" and t - t0 >= cfg.stall_s - 0.1
                 and abs(x - x0) < cfg.stall_progress_m):
+            again = any(abs(x - place) < STALL_PLACE_M for place in run.stall_places)
+            run.stall_places.append(x)
             run.skip.update(run.active.parts)
+            run.keep_skips_to_x = max(run.keep_skips_to_x, x + STALL_PLACE_M)
             run.progress = [(t, x)]  # a full window for whatever comes next
             run.log.append({"t_s": round(t, 2), "event": "stall", "skill": run.active.name,
-                            "parts": list(run.active.parts), "x_m": round(x, 2)})
+                            "parts": list(run.active.parts), "x_m": round(x, 2),
+                            "again": again})
             run.asked_for = None
+            back = self._backward_skill(run.env_query.env_class)
+            if again and back is not None and run.intent.command[0] > 0:
+                back.reset(1)
+                run.active = _Active(back, back.meta.id, "back_off", 1.0,
+                                     previous=run.active.policy, blend=cfg.blend_steps)
+                run.backing_until = t + BACK_OFF_S
+                run.log.append({"t_s": round(t, 2), "event": "back_off", "skill": back.meta.id,
+                                "x_m": round(x, 2)})
+
+    def _backward_skill(self, env_class: str) -> torch.nn.Module | None:
+        """Backward Walking of the perceived class, else the anchor's, else None."""
+        ids = set(self.library.ids)
+        for cls in (env_class, ANCHOR_ENV):
+            if skill_id("Backward Walking", cls) in ids:
+                return self.realizer.skill(skill_id("Backward Walking", cls))
+        return None
 
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
                       intent: TaskIntent) -> None:

@@ -28,39 +28,40 @@ class ParkourBenchConfig:
     workers: int = 2
 
 
-_AGENT = None
+_WORKER: dict = {}  # what a worker process loads once: the graph, the library, perception
 
 
 def _start_worker(library_root: str, config: ParkourBenchConfig) -> None:
-    global _AGENT
     import torch
 
-    from agent.loop import Agent, AgentConfig
     from perception.offline import OfflineTerrainModel
     from rsg.graph.cli import load_graph
     from rsg.skills.library import SkillLibrary
 
     torch.set_num_threads(1)
     root = Path(library_root)
-    _AGENT = Agent(load_graph(root), SkillLibrary(root), OfflineTerrainModel(),
-                   AgentConfig(video=False, pushes=config.pushes, max_sim_s=config.max_sim_s))
+    _WORKER.update(graph=load_graph(root), library=SkillLibrary(root),
+                   terrain=OfflineTerrainModel(), config=config)
 
 
 def _run_seed(job: tuple[int, str, float | None]) -> dict:
+    """One run, by a fresh agent (no composites cached from the worker's earlier runs, so a
+    run does not depend on which worker ran what before it)."""
     from agent.cli import parkour_intents, resolve_course
-    from agent.loop import GOAL_MARGIN_M
+    from agent.loop import GOAL_MARGIN_M, Agent, AgentConfig
 
     seed, course_name, knock_at_s = job
-    assert _AGENT is not None, "the worker was not started"
+    config: ParkourBenchConfig = _WORKER["config"]
+    agent = Agent(_WORKER["graph"], _WORKER["library"], _WORKER["terrain"],
+                  AgentConfig(video=False, pushes=config.pushes, max_sim_s=config.max_sim_s))
     course = resolve_course(course_name, "default", seed)
-    summary = _AGENT.run(parkour_intents(), course, seed, knock_at_s=knock_at_s,
-                         until_end=True)
+    summary = agent.run(parkour_intents(), course, seed, knock_at_s=knock_at_s, until_end=True)
     goal_m = course.length_m - GOAL_MARGIN_M - course.spawn_x_m
     return {"seed": seed, "course": course.name,
             "share": round(min(max(summary["distance_m"] / goal_m, 0.0), 1.0), 3),
             **{k: summary[k] for k in (
-        "completed", "distance_m", "course_length_m", "falls", "falls_per_class",
-        "recoveries", "recovery_failed", "sim_s", "wall_s")}}
+                "completed", "distance_m", "course_length_m", "falls", "falls_per_class",
+                "recoveries", "recovery_failed", "stalls", "sim_s", "wall_s")}}
 
 
 def summarise(per_run: list[dict]) -> dict:

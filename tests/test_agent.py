@@ -34,6 +34,7 @@ def small(tmp_path_factory):
     assert_clear_ranking(graph, "Marble Slope Uphill", "Forward Walking",
                          "forward_walking--marble_slope_uphill")
     library.add(make_skill("Standup", "Indoor Floor"))
+    library.add(make_skill("Backward Walking", "Indoor Floor"))
     from rsg.graph.data import GraphContexts
 
     graph.save(root)
@@ -110,6 +111,30 @@ def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_pat
     after = log[stall + 1]  # five skills in the graph: the two not tried are composed
     assert after["event"] == "query" and len(after["parts"]) == 2
     assert not set(after["parts"]) & set(first["parts"])
+
+
+def test_a_second_stall_at_the_same_place_backs_off_before_the_next_skills(small, tmp_path):
+    from agent.loop import BACK_OFF_S
+
+    graph, library, _ = small
+    # every 0.5 s window counts as a stall: the second comes within 0.5 m of the first
+    config = AgentConfig(max_sim_s=3.0, video=False, pushes=False, stall_s=0.5,
+                         stall_progress_m=100.0, thresholds=Thresholds(execute=0.0,
+                                                                       compose=0.0))
+    summary = Agent(graph, library, OfflineTerrainModel(), config).run(
+        parse_command("walk forward").intents, COURSE, seed=1, out=tmp_path)
+    log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    stalls = [r for r in log if r["event"] == "stall"]
+    assert [r["again"] for r in stalls[:2]] == [False, True]
+    k = log.index(stalls[1])
+    back = log[k + 1]
+    assert back["event"] == "back_off" and back["skill"] == "backward_walking--indoor_floor"
+    after = log[k + 2]  # the next-ranked skills re-approach once the back-off is over
+    assert after["event"] == "query" and after["t_s"] == pytest.approx(
+        back["t_s"] + BACK_OFF_S, abs=0.03)
+    assert after["x_m"] < back["x_m"]  # it walked back
+    assert not set(after["parts"]) & set(stalls[0]["parts"] + stalls[1]["parts"])
+    assert summary["stalls"] >= 2
 
 
 def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
