@@ -280,6 +280,8 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
                  "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["ranked"][0]["skill"] == "crawl--grassland"
+    # first by a margin (0.67 against 0.43 here), not by rounding another CPU could flip
+    assert result["ranked"][0]["score"] - result["ranked"][1]["score"] >= 0.1
     assert result["mode"] in ("execute", "compose", "finetune")
     assert main(["query", "--path", str(tmp_path), "--env", "Lava", "--task", "Crawl"]) == 2
     assert "unknown environment class" in capsys.readouterr().err
