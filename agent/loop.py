@@ -61,7 +61,7 @@ FALL_TILT_RAD = 1.05  # 60 deg; climbing stairs the trunk pitches up to about 40
 UPRIGHT_HEIGHT_M = 0.24
 GOAL_MARGIN_M = 0.5
 HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
-HANDOVER_M = 2 * HIP_OFFSET_X_M + 0.1  # hind feet to the front camera's near ground, about
+HANDOVER_M = 2 * HIP_OFFSET_X_M + 0.1  # hip spacing and a margin: until the hind feet are past
 KNOCK_ROLL_RAD = 1.7  # knocked onto its side
 PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side or behind
 # a recovery's attempts: (task, whose class: the perceived one or another), each for
