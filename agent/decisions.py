@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from rsg.contexts import EnvQuery
+from rsg.skills.gait import GaitSkill, stack_gaits
 from rsg.skills.rollout import roll_change, standing, task_sim
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
@@ -169,8 +170,6 @@ def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task,
 def _act_groups(policies: list[torch.nn.Module]) -> list[tuple[torch.Tensor, torch.nn.Module]]:
     """(robot rows, policy) pairs acting for ``policies``, one robot each: plain gait skills
     of one gait stacked into one (``stack_gaits``), every other policy alone; all reset."""
-    from rsg.skills.gait import GaitSkill, stack_gaits
-
     by_gait: dict[str, list[int]] = {}
     groups = []
     for i, policy in enumerate(policies):

@@ -262,21 +262,23 @@ class Agent:
             thresholds=config.thresholds))
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
 
+    def _class_skill(self, task: str, classes: list[str]) -> torch.nn.Module | None:
+        """The library's skill of ``task`` for the first of ``classes`` that has one."""
+        ids = set(self.library.ids)
+        sid = next((skill_id(task, c) for c in classes if skill_id(task, c) in ids), None)
+        return None if sid is None else self.realizer.skill(sid)
+
     def _recovery_skill(self, attempt: int, env_class: str) -> torch.nn.Module:
         """The skill of recovery attempt ``attempt`` (``RECOVERY_PLAN``): the task's skill of
         the perceived class, or of another class (the anchor's, or when the anchor is the
-        perceived class, the next class that has one); the anchor's where the class has none."""
+        perceived class, the next class that has one); a missing roll is a stand-up."""
         task, whose = RECOVERY_PLAN[attempt]
-        ids = set(self.library.ids)
-        others = [c for c in ENV_CLASSES if c not in (env_class, ANCHOR_ENV)]
-        order = ([env_class, ANCHOR_ENV] if whose == "perceived"
-                 else [ANCHOR_ENV, *others] if env_class != ANCHOR_ENV else others)
-        for cls in [*order, ANCHOR_ENV, *others]:
-            if skill_id(task, cls) in ids:
-                return self.realizer.skill(skill_id(task, cls))
-        if task != "Standup":
-            return self._recovery_skill(0, env_class)
-        raise ValueError("the library has no stand-up skill to recover with")
+        others = [c for c in dict.fromkeys((ANCHOR_ENV, *ENV_CLASSES)) if c != env_class]
+        order = [env_class, *others] if whose == "perceived" else [*others, env_class]
+        skill = self._class_skill(task, order) or self._class_skill("Standup", order)
+        if skill is None:
+            raise ValueError("the library has no stand-up skill to recover with")
+        return skill
 
     def _choose(self, inference: Inference, env: EnvQuery, intent: TaskIntent,
                 profile: TaskQuery, skip: set[str]) -> _Active:
@@ -479,7 +481,7 @@ class Agent:
                             "parts": list(run.active.parts), "x_m": round(x, 2),
                             "again": again})
             run.asked_for = None
-            back = self._backward_skill(run.env_query.env_class)
+            back = self._class_skill("Backward Walking", [run.env_query.env_class, ANCHOR_ENV])
             if again and back is not None and run.intent.command[0] > 0:
                 back.reset(1)
                 run.active = _Active(back, back.meta.id, "back_off", 1.0,
@@ -487,14 +489,6 @@ class Agent:
                 run.backing_until = t + BACK_OFF_S
                 run.log.append({"t_s": round(t, 2), "event": "back_off", "skill": back.meta.id,
                                 "x_m": round(x, 2)})
-
-    def _backward_skill(self, env_class: str) -> torch.nn.Module | None:
-        """Backward Walking of the perceived class, else the anchor's, else None."""
-        ids = set(self.library.ids)
-        for cls in (env_class, ANCHOR_ENV):
-            if skill_id("Backward Walking", cls) in ids:
-                return self.realizer.skill(skill_id("Backward Walking", cls))
-        return None
 
     def _hold_heading(self, policy: torch.nn.Module, env: QuadrupedEnv, y: float,
                       intent: TaskIntent) -> None:

@@ -44,18 +44,18 @@ def _start_worker(library_root: str, config: ParkourBenchConfig) -> None:
                    terrain=OfflineTerrainModel(), config=config)
 
 
-def _run_seed(job: tuple[int, str, float | None]) -> dict:
+def _run_seed(seed: int) -> dict:
     """One run, by a fresh agent (no composites cached from the worker's earlier runs, so a
     run does not depend on which worker ran what before it)."""
     from agent.cli import parkour_intents, resolve_course
     from agent.loop import GOAL_MARGIN_M, Agent, AgentConfig
 
-    seed, course_name, knock_at_s = job
     config: ParkourBenchConfig = _WORKER["config"]
     agent = Agent(_WORKER["graph"], _WORKER["library"], _WORKER["terrain"],
                   AgentConfig(video=False, pushes=config.pushes, max_sim_s=config.max_sim_s))
-    course = resolve_course(course_name, "default", seed)
-    summary = agent.run(parkour_intents(), course, seed, knock_at_s=knock_at_s, until_end=True)
+    course = resolve_course(config.course, "default", seed)
+    summary = agent.run(parkour_intents(), course, seed, knock_at_s=config.knock_at_s,
+                        until_end=True)
     goal_m = course.length_m - GOAL_MARGIN_M - course.spawn_x_m
     return {"seed": seed, "course": course.name,
             "share": round(min(max(summary["distance_m"] / goal_m, 0.0), 1.0), 3),
@@ -88,13 +88,12 @@ def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBe
     ``per_run`` (sorted by seed) and the config."""
     from rich.progress import track
 
-    jobs = [(config.first_seed + k, config.course, config.knock_at_s)
-            for k in range(config.seeds)]
+    seeds = range(config.first_seed, config.first_seed + config.seeds)
     # spawned, not forked: a fork of a process that has rendered hangs in its next GL context
     with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
                              initializer=_start_worker,
                              initargs=(str(library_root), config)) as pool:
-        per_run = list(track(pool.map(_run_seed, jobs), total=len(jobs),
+        per_run = list(track(pool.map(_run_seed, seeds), total=len(seeds),
                              description=f"parkour ({config.course})", disable=not progress))
     return {**summarise(per_run), "config": asdict(config), "per_run": per_run}
 
