@@ -58,16 +58,20 @@ from sim.video import VideoWriter, overlay
 
 FALL_HEIGHT_M = 0.12
 FALL_TILT_RAD = 1.05  # 60 deg; climbing stairs the trunk pitches up to about 40 deg
-UPRIGHT_HEIGHT_M = 0.24
+# stood up: the trunk level and this high above the ground under it, for ``STOOD_HOLD_S``
+# (a stand-up on 10 cm pebbles stands at 0.21-0.22 m; one still under way passes through)
+UPRIGHT_HEIGHT_M = 0.18
+STOOD_HOLD_S = 0.5
 GOAL_MARGIN_M = 0.5
 HEADING_GAIN, LATERAL_GAIN, MAX_HEADING_RAD, MAX_YAW_CORRECTION = 1.5, 0.6, 0.4, 0.8
 HANDOVER_M = 2 * HIP_OFFSET_X_M + 0.1  # hip spacing and a margin: until the hind feet are past
 KNOCK_ROLL_RAD = 1.7  # knocked onto its side
 PERCEIVE_MAX_YAW_RAD = 0.6  # turned further, the camera sees the course's side or behind
-# a recovery's attempts: (task, whose class: the perceived one or another), each for
-# ``standup_s`` (a roll for ``ROLL_RECOVERY_S``, about half a turn: it lands on another side)
-RECOVERY_PLAN = (("Standup", "perceived"), ("Standup", "other"), ("Roll", "perceived"),
-                 ("Standup", "perceived"))
+# a recovery's attempts: (task, which class's skill: 0 the perceived class's, 1 the next in
+# ``Agent.classes_near``...), each for ``standup_s`` (a roll for ``ROLL_RECOVERY_S``, about half
+# a turn: it lands on another side). On Grass and Pebble at friction 0.06 and flatness 15 its
+# own stand-up gets 6 of 12 robots up from their backs, Ice Surface's and Grassland's 11.
+RECOVERY_PLAN = (("Standup", 0), ("Standup", 1), ("Roll", 0), ("Standup", 2))
 ROLL_RECOVERY_S = 1.5
 STALL_PLACE_M = 0.5  # a stall this close to an earlier one is a stall at the same place
 BACK_OFF_S = 1.5  # a repeated stall backs off this long before it re-approaches
@@ -128,6 +132,7 @@ class _Run:
     recovering_until: float = -1.0
     attempt: int = -1  # the recovery attempt under way (``RECOVERY_PLAN``), -1: none
     attempt_start_t: float = 0.0
+    upright_since: float | None = None  # since when the robot has been level and standing
     falls: int = 0
     falls_per_class: dict[str, int] = field(default_factory=dict)  # by the segment fallen on
     recoveries: int = 0
@@ -262,20 +267,30 @@ class Agent:
             thresholds=config.thresholds))
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
 
-    def _class_skill(self, task: str, classes: list[str]) -> torch.nn.Module | None:
-        """The library's skill of ``task`` for the first of ``classes`` that has one."""
-        ids = set(self.library.ids)
-        sid = next((skill_id(task, c) for c in classes if skill_id(task, c) in ids), None)
-        return None if sid is None else self.realizer.skill(sid)
+    def classes_near(self, env: EnvQuery) -> list[str]:
+        """Every class, the perceived one first, then by how well the graph's skills of each
+        match ``env`` (the largest S_env among them); classes the graph has no skill of come
+        last, the anchor first among them."""
+        s_env = env_scores(self.graph.ranker(), env)
+        best: dict[str, float] = {}
+        for info, score in zip(self.graph.ranker().skills, s_env, strict=True):
+            best[info.env_class] = max(best.get(info.env_class, -math.inf), float(score))
+        order = sorted(dict.fromkeys((ANCHOR_ENV, *ENV_CLASSES)),
+                       key=lambda c: -best.get(c, -math.inf))  # stable: ties keep the table's
+        return [env.env_class, *(c for c in order if c != env.env_class)]
 
-    def _recovery_skill(self, attempt: int, env_class: str) -> torch.nn.Module:
-        """The skill of recovery attempt ``attempt`` (``RECOVERY_PLAN``): the task's skill of
-        the perceived class, or of another class (the anchor's, or when the anchor is the
-        perceived class, the next class that has one); a missing roll is a stand-up."""
-        task, whose = RECOVERY_PLAN[attempt]
-        others = [c for c in dict.fromkeys((ANCHOR_ENV, *ENV_CLASSES)) if c != env_class]
-        order = [env_class, *others] if whose == "perceived" else [*others, env_class]
-        skill = self._class_skill(task, order) or self._class_skill("Standup", order)
+    def _class_skill(self, task: str, env: EnvQuery, rank: int = 0) -> torch.nn.Module | None:
+        """The library's skill of ``task`` of the ``rank``-th class of ``classes_near(env)``
+        that has one (counting round when fewer have), or None when none has."""
+        ids = set(self.library.ids)
+        have = [skill_id(task, c) for c in self.classes_near(env) if skill_id(task, c) in ids]
+        return self.realizer.skill(have[rank % len(have)]) if have else None
+
+    def _recovery_skill(self, attempt: int, env: EnvQuery) -> torch.nn.Module:
+        """The skill of recovery attempt ``attempt`` (``RECOVERY_PLAN``) on the perceived
+        ``env``; a library without rolls rolls with a stand-up."""
+        task, rank = RECOVERY_PLAN[attempt]
+        skill = self._class_skill(task, env, rank) or self._class_skill("Standup", env, rank)
         if skill is None:
             raise ValueError("the library has no stand-up skill to recover with")
         return skill
@@ -394,18 +409,25 @@ class Agent:
         state = env.sim.state
         upright = (state.base_height[0] > UPRIGHT_HEIGHT_M
                    and state.projected_gravity[0, 2] < -0.9)
+        if not upright:
+            run.upright_since = None
+        elif run.upright_since is None:
+            run.upright_since = t
         timed_out = t >= run.recovering_until
-        stood = upright and t > run.attempt_start_t + 2.0
+        stood = (upright and t - run.upright_since >= STOOD_HOLD_S
+                 and t > run.attempt_start_t + 2.0)
         on_legs = cause is None and state.base_height[0] > UPRIGHT_HEIGHT_M  # tilted: stairs
         if stood or (timed_out and on_legs and run.active.policy.meta.task != "Roll"):
             run.recoveries += 1
             run.log.append({"t_s": round(t, 2), "x_m": round(x, 2), "event": "recovered",
+                            "y_m": round(float(env.data.qpos[1]), 2),
                             "attempts": run.attempt + 1})
             run.active, run.asked_for, run.recovering_until, run.attempt = None, None, t, -1
             run.progress = [(t, x)]
         elif timed_out and run.attempt + 1 < len(RECOVERY_PLAN):
-            self._start_recovery(run, run.attempt + 1, t, {"event": "recovery_retry",
-                                                           "x_m": round(x, 2)})
+            self._start_recovery(run, run.attempt + 1, t, {
+                "event": "recovery_retry", "x_m": round(x, 2),
+                "y_m": round(float(env.data.qpos[1]), 2)})
         elif timed_out:
             run.recovery_failed += 1
             run.log.append({"t_s": round(t, 2), "x_m": round(x, 2), "event": "recovery_failed",
@@ -413,10 +435,11 @@ class Agent:
 
     def _start_recovery(self, run: _Run, attempt: int, t: float, event: dict) -> None:
         """Recovery attempt ``attempt`` takes control; ``event`` is logged with its skill."""
-        skill = self._recovery_skill(attempt, run.env_query.env_class)
+        skill = self._recovery_skill(attempt, run.env_query)
         skill.reset(1)
         run.active = _Active(skill, skill.meta.id, "recover", 1.0)
         run.attempt, run.attempt_start_t, run.asked_for = attempt, t, None
+        run.upright_since = None
         run.recovering_until = t + (ROLL_RECOVERY_S if skill.meta.task == "Roll"
                                     else self.config.standup_s)
         run.log.append({"t_s": round(t, 2), **event, "skill": skill.meta.id,
@@ -481,7 +504,7 @@ class Agent:
                             "parts": list(run.active.parts), "x_m": round(x, 2),
                             "again": again})
             run.asked_for = None
-            back = self._class_skill("Backward Walking", [run.env_query.env_class, ANCHOR_ENV])
+            back = self._class_skill("Backward Walking", run.env_query)
             if again and back is not None and run.intent.command[0] > 0:
                 back.reset(1)
                 run.active = _Active(back, back.meta.id, "back_off", 1.0,

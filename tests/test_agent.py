@@ -16,9 +16,11 @@ from perception.errors import ModelUnavailable
 from perception.fake import ScriptedTerrainModel
 from perception.offline import OfflineTerrainModel
 from rsg.cli import main
-from rsg.graph.inference import Thresholds
+from rsg.contexts import EnvQuery
+from rsg.graph.inference import Thresholds, env_scores
 from rsg.skills.collect import make_skill
 from sim.course import Course, Segment
+from sim.terrain import ENV_CLASSES
 
 COURSE = Course(name="short", width_m=4.0, spawn_x_m=1.0, segments=[
     Segment(env_class="Indoor Floor", length_m=3.5),
@@ -352,11 +354,21 @@ def test_recovery_tries_another_class_then_a_roll(small, tmp_path):
                       ("Roll", "Indoor Floor")):
         library.add(make_skill(task, cls))
     agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
-    plan = [agent._recovery_skill(k, "Grassland").meta.id for k in range(4)]
+    grass = EnvQuery(env_class="Grassland", friction=0.6, flatness=4.0, slope_rad=0.0)
+    # the perceived class, then the graph's two classes by their best S_env, then the rest
+    # in the table's order (the anchor, Indoor Floor, is already among the graph's)
+    s_env = env_scores(graph.ranker(), grass)
+    best = {c: max(s for i, s in zip(graph.ranker().skills, s_env) if i.env_class == c)
+            for c in ("Indoor Floor", "Marble Slope Uphill")}
+    near = agent.classes_near(grass)
+    assert near[:3] == ["Grassland", *sorted(best, key=lambda c: -best[c])]
+    assert sorted(near) == sorted(ENV_CLASSES) and near[3] == "Ice Surface"
+    # stand-ups: Grassland's (rank 0), Indoor Floor's (rank 1), then round again (2 % 2 = 0)
+    plan = [agent._recovery_skill(k, grass).meta.id for k in range(4)]
     assert plan == ["standup--grassland", "standup--indoor_floor", "roll--indoor_floor",
                     "standup--grassland"]
-    # on the anchor the other class is the next one that has a stand-up
-    assert agent._recovery_skill(1, "Indoor Floor").meta.id == "standup--grassland"
+    floor = grass.model_copy(update={"env_class": "Indoor Floor"})
+    assert agent._recovery_skill(1, floor).meta.id == "standup--grassland"
 
 
 def test_a_recovery_that_cannot_stand_up_is_counted_once_and_gives_up(small, tmp_path):
