@@ -16,9 +16,10 @@ composite's parts together) are skipped for the next in the ranking until the te
 changes past the place; a second stall at the same place backs off before the next skills
 re-approach. A fall (``fall_cause``: trunk contact, flipped, tilted past ``FALL_TILT_RAD``, or
 the trunk below ``FALL_HEIGHT_M``) is counted once and starts a recovery: the perceived
-class's stand-up; when that has not stood the robot up in ``standup_s``, another class's
-stand-up, then a roll onto another side, then the stand-up again (``RECOVERY_PLAN``); once
-all have failed the recovery gives up (``recovery_failed``) and the run ends. Walking
+class's stand-up; when that has not stood the robot up (level for ``STOOD_HOLD_S``) in
+``standup_s``, the stand-up of the class nearest the perceived terrain (``classes_near``),
+then a roll onto another side, then a third class's stand-up (``RECOVERY_PLAN``); once all
+have failed the recovery gives up (``recovery_failed``) and the run ends. Walking
 skills hold the course heading (while the intent goes straight, their yaw command is the
 heading controller's, towards the centre line, and their sideways speed the intent's).
 Decisions go to ``decisions.jsonl``; the chase camera, with the active skill, mode and score
