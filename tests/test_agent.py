@@ -358,7 +358,8 @@ def test_recovery_tries_another_class_then_a_roll(small, tmp_path):
     # the perceived class, then the graph's two classes by their best S_env, then the rest
     # in the table's order (the anchor, Indoor Floor, is already among the graph's)
     s_env = env_scores(graph.ranker(), grass)
-    best = {c: max(s for i, s in zip(graph.ranker().skills, s_env) if i.env_class == c)
+    skills = graph.ranker().skills
+    best = {c: max(s for i, s in zip(skills, s_env, strict=True) if i.env_class == c)
             for c in ("Indoor Floor", "Marble Slope Uphill")}
     near = agent.classes_near(grass)
     assert near[:3] == ["Grassland", *sorted(best, key=lambda c: -best[c])]
@@ -389,3 +390,33 @@ def test_a_recovery_that_cannot_stand_up_is_counted_once_and_gives_up(small, tmp
     # the run ends where it gave up: four attempts of 0.1 s after the knock
     assert summary["sim_s"] == pytest.approx(1.0 + 4 * 0.1, abs=0.1)
     assert not summary["completed"]
+
+
+def test_a_stand_up_counts_only_once_the_robot_has_stood_level_for_half_a_second(small):
+    from types import SimpleNamespace
+
+    from agent.loop import STOOD_HOLD_S, UPRIGHT_HEIGHT_M, _Run
+
+    graph, library, _ = small
+    state = SimpleNamespace(projected_gravity=np.array([[0.0, 0.0, 1.0]]),  # on its back
+                            base_height=np.array([0.08]))
+    env = SimpleNamespace(sim=SimpleNamespace(state=state, fallen=lambda: np.array(
+        [state.projected_gravity[0, 2] > 0])), data=SimpleNamespace(qpos=np.zeros(19)))
+    floor = EnvQuery(env_class="Indoor Floor", friction=0.75, flatness=0.0, slope_rad=0.0)
+    run = _Run(parse_command("walk forward").intents, True, floor)
+    agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
+    agent._watch_falls(run, env, 0.0, 1.0, "Indoor Floor")
+    assert run.falls == 1 and run.attempt == 0
+    # level at 0.20 m (above 0.18) from 1.0 s, tipped at 1.875 s, level again from 2.0 s:
+    # 0.5 s level in a row (and 2 s since the attempt began), so it stood at 2.5 s
+    level, tipped = np.array([[0.0, 0.0, -1.0]]), np.array([[0.0, 0.7, -0.71]])
+    stood_at = None
+    for t in np.arange(1.0, 5.0, 0.125):  # steps exact in binary
+        state.projected_gravity = tipped if t == 1.875 else level
+        state.base_height = np.array([0.20])
+        agent._watch_falls(run, env, float(t), 1.0, "Indoor Floor")
+        if run.attempt < 0:
+            stood_at = float(t)
+            break
+    assert UPRIGHT_HEIGHT_M < 0.20 and STOOD_HOLD_S == 0.5
+    assert stood_at == 2.5 and run.recoveries == 1 and run.falls == 1
