@@ -123,8 +123,9 @@ def plot_parkour(result: dict, path: Path) -> None:
     right.barh(classes, [result["falls_per_class"].get(c, 0) / result["runs"] for c in classes],
                color="tab:orange")
     right.set_xlabel("falls per run")
-    right.set_title(f"falls: {result['falls_mean']:.2f} per run, "
-                    f"{result['recovery_failed']} recoveries gave up", fontsize=10)
+    gave_up = result["recovery_failed"]
+    right.set_title(f"falls: {result['falls_mean']:.2f} per run, {gave_up} "
+                    f"{'recovery' if gave_up == 1 else 'recoveries'} gave up", fontsize=10)
     right.tick_params(axis="y", labelsize=8)
     fig.tight_layout()
     save_figure(fig, path)
