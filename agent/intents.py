@@ -3,14 +3,20 @@
 Two readers produce the same pydantic model: an offline parser (the default without an API
 key, and the fallback on any LLM error) and Gemini with the intent prompt and a response
 schema (``agent.llm_intents``). The offline grammar, clause by clause (clauses split at
-"then", ";", "," and "and"):
+"then", ";", "," and "and", except in a compound direction: "forward and to the right" is one
+diagonal direction):
 
 * verbs: walk/go/move/step, run, trot, pace, crawl, gallop, sidestep/strafe, turn/spin/rotate,
-  jump/hop/leap, roll, stand up, back up;
+  jump/hop/leap, roll, stand up/get up, back up;
 * directions: forward/ahead/straight, backward/back, left, right, clockwise,
   counter-clockwise/anticlockwise, in place, diagonally;
-* speeds: slowly/slow, fast/quickly, "at 0.5 m/s"; amounts: "for 3 s", "2 m", "90 degrees";
-* repetition: "twice", "three times", "N times"; "until the stairs" (an env class to reach).
+* speeds: slowly/slow, fast/quickly, "at 0.5 m/s"; amounts: "for 3 s", "2 m", "90 degrees",
+  in digits or words ("for three meters", "ninety degrees");
+* repetition: "twice", "three times", "N times" (1 to ``MAX_REPEATS``); "until the stairs"
+  (an env class to reach).
+
+Commands over ``MAX_COMMAND_CHARS`` are refused, and every pattern runs in linear time, so no
+command string can stall the parser.
 
 A clause maps to one of the 31 table tasks when its verb, direction and speed name one, and
 to a free CoM description otherwise (e.g. "walk forward at 0.45 m/s", "walk diagonally
@@ -32,8 +38,14 @@ DEFAULT_TURN_RAD = math.pi / 2  # "turn left": a quarter turn
 DEFAULT_DURATION_S = 4.0
 SLOW_MPS, NORMAL_MPS, FAST_MPS = 0.3, 0.6, 1.0
 
-NUMBER_WORDS = {"once": 1, "twice": 2, "thrice": 3, "one": 1, "two": 2, "three": 3,
-                "four": 4, "five": 5}
+_ONES = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
+         "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen", "seventeen",
+         "eighteen", "nineteen", "twenty")
+_TENS = ("thirty", "forty", "fifty", "sixty", "seventy", "eighty", "ninety")
+NUMBER_WORDS = {"once": 1, "twice": 2, "thrice": 3, **{w: n for n, w in enumerate(_ONES, 1)},
+                **{w: 10 * n for n, w in enumerate(_TENS, 3)}}
+MAX_COMMAND_CHARS = 1000  # longer commands are refused (a robot command is a sentence or two)
+MAX_REPEATS = 20  # "jump 1000000000000 times" is refused, not unrolled
 STOPWORDS = frozenset({
     "a", "an", "the", "please", "robot", "it", "then", "and", "to", "of", "with", "while",
     "by", "now", "again", "keep", "me", "you", "can", "could", "would", "should", "let", "us",
@@ -50,7 +62,8 @@ VERBS = {
 }
 DIRECTIONS = {
     "forward": "forward", "forwards": "forward", "ahead": "forward", "straight": "forward",
-    "backward": "backward", "backwards": "backward", "left": "left", "right": "right",
+    "backward": "backward", "backwards": "backward", "back": "backward", "left": "left",
+    "right": "right",
     "clockwise": "clockwise", "counterclockwise": "counterclockwise",
     "anticlockwise": "counterclockwise", "place": "place", "diagonally": "diagonal",
     "diagonal": "diagonal", "around": "around", "sideways": "sideways",
@@ -114,11 +127,17 @@ class ParsedCommand(BaseModel):
     source: str = "offline"
 
 
-_AMOUNT = re.compile(r"(?P<num>\d+(?:\.\d+)?)\s*(?P<unit>m/s|mps|m|meters?|metres?|s|secs?|"
-                     r"seconds?|deg|degrees?|rad|times)\b")
+# a number starts only where no digit precedes it, so a long digit run is tried once (linear)
+_AMOUNT = re.compile(r"(?<![\d.])(?P<num>\d+(?:\.\d+)?)\s*(?P<unit>m/s|mps|m|meters?|metres?|"
+                     r"s|secs?|seconds?|deg|degrees?|rad|times)\b")
 _SPLIT = re.compile(r"\bthen\b|;|,|\band\b")
 _UNTIL = re.compile(r"\b(?:until|till)\s+(?:you\s+)?(?:reach\s+|get\s+to\s+)?(?:the\s+)?"
-                    r"(?P<what>[a-z ]+?)(?=$|\bthen\b|,|;)")
+                    r"(?P<what>[a-z ]*)$")  # a clause has no "then", "," or ";" left in it
+_NUMBER_WORD_AMOUNT = re.compile(r"\b(?P<word>" + "|".join(NUMBER_WORDS) + r")\s+(?=(?:m|meters?|"
+                                 r"metres?|s|secs?|seconds?|deg|degrees?|times)\b)")
+# "forward and to the right": one diagonal direction, not two clauses
+_COMPOUND_DIRECTION = re.compile(r"\b(forwards?|ahead|backwards?|back)\s+and\s+(?:to\s+the\s+)?"
+                                 r"(left|right)\b")
 UNTIL_WORDS = {"stairs": "UpStairs", "staircase": "UpStairs", "steps": "UpStairs",
                "ice": "Ice Surface", "grass": "Grassland", "slope": "Marble Slope Uphill",
                "hill": "Grassland Slope Uphill", "sand": "Grass and Sand",
@@ -135,9 +154,14 @@ def _until_env(phrase: str) -> str | None:
 
 def parse_command(command: str) -> ParsedCommand:
     """The offline parser (module docstring)."""
+    if len(command) > MAX_COMMAND_CHARS:
+        raise IntentError(f"a command is at most {MAX_COMMAND_CHARS} characters, this one "
+                          f"has {len(command)}")
     text = command.lower().replace("counter-clockwise", "counterclockwise").replace(
         "anti-clockwise", "anticlockwise").replace("stand up", "stand").replace(
-        "back up", "back backward").replace("in place", "place")
+        "get up", "stand").replace("back up", "back backward").replace("in place", "place")
+    text = _COMPOUND_DIRECTION.sub(r"\1 \2", text)
+    text = _NUMBER_WORD_AMOUNT.sub(lambda m: f"{NUMBER_WORDS[m['word']]} ", text)
     intents, unknown = [], []
     for clause in filter(None, (c.strip() for c in _SPLIT.split(text))):
         parsed, words = _parse_clause(clause)
@@ -166,8 +190,12 @@ def _parse_clause(clause: str) -> tuple[list[TaskIntent], list[str]]:
     verb = next((VERBS[w] for w in words if w in VERBS), None)
     directions = [DIRECTIONS[w] for w in words if w in DIRECTIONS]
     speed = next((SPEEDS[w] for w in words if w in SPEEDS), None)
-    repeat = int(amounts["times"] or next((NUMBER_WORDS[w] for w in words
-                                            if w in NUMBER_WORDS), 1))
+    repeat = amounts["times"] if amounts["times"] is not None else next(
+        (NUMBER_WORDS[w] for w in words if w in NUMBER_WORDS), 1)
+    if not 1 <= repeat <= MAX_REPEATS or repeat != int(repeat):
+        raise IntentError(f"{clause!r}: a repeat count is a whole number from 1 to "
+                          f"{MAX_REPEATS}, not {repeat:g}")
+    repeat = int(repeat)
     small = any(w in SMALL for w in words)
     known = set(VERBS) | set(DIRECTIONS) | set(SPEEDS) | set(NUMBER_WORDS) | STOPWORDS | \
         SMALL | UNITS | {"place", "stairs", "degrees", "in", "on", "circle"}
@@ -177,7 +205,7 @@ def _parse_clause(clause: str) -> tuple[list[TaskIntent], list[str]]:
     if verb is None:
         return [], unknown
     intent = _intent(verb, directions, speed, small, amounts, until, clause.strip())
-    return [intent] * max(1, repeat) if intent else [], unknown
+    return [intent] * repeat if intent else [], unknown
 
 
 def _intent(verb: str, directions: list[str], speed: str | None, small: bool,

@@ -1,8 +1,12 @@
 """The offline command parser: what each phrase of the grammar becomes."""
 
+import contextlib
 import math
+import time
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agent.intents import IntentError, TaskIntent, parse_command
 
@@ -79,3 +83,61 @@ def test_intents_validate_their_names():
     with pytest.raises(ValueError, match="environment class"):
         TaskIntent(task="Crawl", until_env="Lava")
 
+
+
+@pytest.mark.parametrize(("command", "expected"), [
+    ("move back", ["Backward Walking"]),
+    ("go back", ["Backward Walking"]),
+    ("walk back slowly", ["Backward Walking Slow"]),
+    ("walk forward and to the right", ["Forward Right"]),
+    ("go forward and left", ["Forward Left"]),
+    ("back and left", ["Backward Left"]),
+    ("walk backwards and to the right", ["Backward Right"]),
+    ("get up", ["Standup"]),
+    ("roll over, then get up", ["Roll", "Standup"]),
+    ("jump four times", ["Jump in Place"] * 4),
+    ("hop forward twelve times", ["Jump Forward"] * 12),
+])
+def test_everyday_phrasing(command, expected):
+    assert tasks(command) == expected
+
+
+def test_number_words_carry_units():
+    (walk,) = parse_command("walk forward for three meters").intents
+    assert (walk.task, walk.distance_m) == ("Forward Walking", 3.0)
+    (side,) = parse_command("sidestep left for two seconds").intents
+    assert (side.task, side.duration_s) == ("Sidestep Left", 2.0)
+    (turn,) = parse_command("turn left ninety degrees").intents
+    assert turn.seconds() == pytest.approx(math.pi / 2 / 0.8)  # a quarter turn at 0.8 rad/s
+
+
+@pytest.mark.parametrize("command", ["jump 1000000000000 times", "jump 0 times",
+                                     "jump 2.5 times", "jump thirty times"])
+def test_repeat_counts_outside_1_to_20_are_refused(command):
+    with pytest.raises(IntentError, match="a repeat count is a whole number from 1 to 20"):
+        parse_command(command)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(alphabet="0123456789. mstuniltheabckwr,;", max_size=10_000))
+def test_any_command_parses_or_is_refused_within_a_tenth_of_a_second(command):
+    assert parse_seconds(command) < 0.1
+
+
+@pytest.mark.parametrize("command", ["1" * 1000, "walk " + "until " * 199,
+                                     "9" * 995 + " m", "then" * 250])
+def test_worst_case_commands_parse_in_linear_time(command):
+    assert parse_seconds(command) < 0.1  # 8000 digits took 15 s with the old amount regex
+
+
+def parse_seconds(command: str) -> float:
+    """Wall seconds to parse ``command`` or refuse it."""
+    start = time.perf_counter()
+    with contextlib.suppress(IntentError):
+        parse_command(command)
+    return time.perf_counter() - start
+
+
+def test_a_command_over_1000_characters_is_refused():
+    with pytest.raises(IntentError, match="at most 1000 characters, this one has 1001"):
+        parse_command("walk forward " + "a" * 988)
