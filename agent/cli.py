@@ -53,11 +53,25 @@ def run(args: argparse.Namespace) -> int:
     from agent.llm_intents import parse_intents
 
     parsed = parse_intents(args.text, args.llm)  # IntentError -> exit 2, nothing run
+    if args.plan_only:
+        return _report(plan(parsed), args)
     out = Path(args.out)
     course = resolve_course(args.course, "flat", args.seed)
     summary = _agent(args).run(parsed.intents, course, args.seed, out)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     return _report(summary, args)
+
+
+def plan(parsed) -> dict:
+    """What a parsed command would run, intent by intent: the task (or the free command), the
+    body-frame command (vx m/s, vy m/s, yaw rate rad/s), and how long (s, m or a terrain)."""
+    return {"intents": [{"task": i.task, "text": i.text, "jump": i.jump,
+                         "command": dict(zip(("vx_mps", "vy_mps", "yaw_rate_radps"),
+                                             i.command, strict=True)),
+                         "duration_s": i.duration_s, "distance_m": i.distance_m,
+                         "until_env": i.until_env, "seconds": round(i.seconds(), 3)}
+                        for i in parsed.intents],
+            "unknown_words": parsed.unknown_words, "source": parsed.source}
 
 
 def parkour_intents() -> list:

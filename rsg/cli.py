@@ -221,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("text", metavar="COMMAND",
                      help='e.g. "walk forward slowly, then turn left and jump"')
     add_arguments(run, "out/run")
+    run.add_argument("--plan-only", action="store_true",
+                     help="print the parsed plan (intents with task, command and how long) "
+                          "and run nothing")
     run.set_defaults(func=_run("agent.cli", "run"))
     parkour = sub.add_parser("parkour", help="cross the parkour course autonomously")
     add_arguments(parkour, "out/parkour")

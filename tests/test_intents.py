@@ -141,3 +141,21 @@ def parse_seconds(command: str) -> float:
 def test_a_command_over_1000_characters_is_refused():
     with pytest.raises(IntentError, match="at most 1000 characters, this one has 1001"):
         parse_command("walk forward " + "a" * 988)
+
+
+def test_plan_only_prints_the_plan_and_runs_nothing(tmp_path, capsys):
+    import json
+
+    from rsg.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", "walk back for two meters, then turn right", "--plan-only", "--json",
+                 "--out", str(out)]) == 0
+    walk, turn = json.loads(capsys.readouterr().out)["intents"]
+    assert (walk["task"], walk["distance_m"], walk["command"]["vx_mps"]) == (
+        "Backward Walking", 2.0, -0.6)
+    assert walk["seconds"] == pytest.approx(2.0 / 0.6, abs=1e-3)
+    assert turn["task"] == "Spin Clockwise Slow"
+    assert turn["seconds"] == pytest.approx(math.pi / 2 / 0.8, abs=1e-3)  # a quarter turn
+    assert not out.exists()
+    assert main(["run", "zorg", "--plan-only"]) == 2
