@@ -54,6 +54,7 @@ from sim.core import SimConfig
 from sim.course import Course
 from sim.env import QuadrupedEnv
 from sim.files import atomic_path, write_json
+from sim.tasks import get_task
 from sim.terrain import ANCHOR_ENV, ENV_CLASSES
 from sim.video import VideoWriter, overlay
 
@@ -250,6 +251,11 @@ def fall_cause(env: QuadrupedEnv) -> str | None:
     return "low" if state.base_height[0] < FALL_HEIGHT_M else None
 
 
+def _lying_allowed(intent: TaskIntent) -> bool:
+    """Whether the intent's task is one where lying on the ground is not a fall."""
+    return intent.task is not None and get_task(intent.task).lying_allowed
+
+
 def _yaw(quat: np.ndarray) -> float:
     w, x, y, z = quat
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -397,10 +403,12 @@ class Agent:
     def _watch_falls(self, run: _Run, env: QuadrupedEnv, t: float, x: float,
                      here: str) -> None:
         """Count a fall once and start its recovery; end the recovery once upright, or move
-        on to the next attempt (``RECOVERY_PLAN``) when one times out, or give up."""
+        on to the next attempt (``RECOVERY_PLAN``) when one times out, or give up. While the
+        intent is a roll or a stand-up, lying is what was asked for: no fall is counted until
+        the next intent, which catches a robot still down."""
         cause = fall_cause(env)
         if run.attempt < 0:
-            if cause is not None:
+            if cause is not None and not _lying_allowed(run.intent):
                 run.falls += 1
                 run.falls_per_class[here] = run.falls_per_class.get(here, 0) + 1
                 self._start_recovery(run, 0, t, {"event": "fall", "cause": cause,

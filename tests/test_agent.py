@@ -392,18 +392,43 @@ def test_a_recovery_that_cannot_stand_up_is_counted_once_and_gives_up(small, tmp
     assert not summary["completed"]
 
 
-def test_a_stand_up_counts_only_once_the_robot_has_stood_level_for_half_a_second(small):
+def on_its_back():
+    """A stand-in for the env as ``_watch_falls`` reads it: a robot on its back (its state
+    fields can be set), and its fallen() that says so while gravity points up the trunk."""
     from types import SimpleNamespace
 
+    state = SimpleNamespace(projected_gravity=np.array([[0.0, 0.0, 1.0]]),
+                            base_height=np.array([0.08]))
+    return SimpleNamespace(sim=SimpleNamespace(state=state, fallen=lambda: np.array(
+        [state.projected_gravity[0, 2] > 0])), data=SimpleNamespace(qpos=np.zeros(19)))
+
+
+FLOOR = EnvQuery(env_class="Indoor Floor", friction=0.75, flatness=0.0, slope_rad=0.0)
+
+
+def test_lying_during_a_commanded_roll_or_stand_up_is_not_a_fall(small):
+    from agent.loop import _Run
+
+    graph, library, _ = small
+    env = on_its_back()
+    run = _Run(parse_command("roll, then get up, then walk forward").intents, False, FLOOR)
+    agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
+    for index in (0, 1):  # Roll, Standup: lying is what was asked for
+        run.index = index
+        agent._watch_falls(run, env, 1.0, 1.0, "Indoor Floor")
+        assert run.falls == 0 and run.attempt == -1
+    run.index = 2  # the walk catches a robot still down
+    agent._watch_falls(run, env, 5.0, 1.0, "Indoor Floor")
+    assert run.falls == 1 and run.attempt == 0
+
+
+def test_a_stand_up_counts_only_once_the_robot_has_stood_level_for_half_a_second(small):
     from agent.loop import STOOD_HOLD_S, UPRIGHT_HEIGHT_M, _Run
 
     graph, library, _ = small
-    state = SimpleNamespace(projected_gravity=np.array([[0.0, 0.0, 1.0]]),  # on its back
-                            base_height=np.array([0.08]))
-    env = SimpleNamespace(sim=SimpleNamespace(state=state, fallen=lambda: np.array(
-        [state.projected_gravity[0, 2] > 0])), data=SimpleNamespace(qpos=np.zeros(19)))
-    floor = EnvQuery(env_class="Indoor Floor", friction=0.75, flatness=0.0, slope_rad=0.0)
-    run = _Run(parse_command("walk forward").intents, True, floor)
+    env = on_its_back()
+    state = env.sim.state
+    run = _Run(parse_command("walk forward").intents, True, FLOOR)
     agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
     agent._watch_falls(run, env, 0.0, 1.0, "Indoor Floor")
     assert run.falls == 1 and run.attempt == 0
