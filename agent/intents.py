@@ -7,7 +7,8 @@ schema (``agent.llm_intents``). The offline grammar, clause by clause (clauses s
 diagonal direction):
 
 * verbs: walk/go/move/step, run, trot, pace, crawl, gallop, sidestep/strafe, turn/spin/rotate,
-  jump/hop/leap, roll, stand up/get up, back up;
+  jump/hop/leap, roll, stand up/get up, back up; stand (still)/stop/wait/stay/hold/pause hold
+  the standing pose (``TaskIntent.hold``);
 * directions: forward/ahead/straight, backward/back, left, right, clockwise,
   counter-clockwise/anticlockwise, in place, diagonally;
 * speeds: slowly/slow, fast/quickly, "at 0.5 m/s"; amounts: "for 3 s", "2 m", "90 degrees",
@@ -57,7 +58,9 @@ VERBS = {
     "run": "run", "trot": "trot", "pace": "pace", "crawl": "crawl", "gallop": "gallop",
     "sidestep": "sidestep", "strafe": "sidestep", "shuffle": "sidestep",
     "turn": "turn", "spin": "spin", "rotate": "turn", "jump": "jump", "hop": "jump",
-    "leap": "jump", "roll": "roll", "stand": "stand", "back": "back", "walking": "walk",
+    "leap": "jump", "roll": "roll", "standup": "standup", "back": "back", "walking": "walk",
+    "stand": "hold", "stop": "hold", "wait": "hold", "stay": "hold", "hold": "hold",
+    "pause": "hold", "freeze": "hold",
     "jumping": "jump", "turning": "turn", "spinning": "spin",
 }
 DIRECTIONS = {
@@ -90,6 +93,7 @@ class TaskIntent(BaseModel):
     vy_mps: float = Field(0.0, ge=-2.5, le=2.5)
     yaw_rate_radps: float = Field(0.0, ge=-5.0, le=5.0)
     jump: bool = False
+    hold: bool = Field(False, description="hold the standing pose (stand still, stop, wait)")
     duration_s: float | None = Field(None, gt=0.0, le=600.0)
     distance_m: float | None = Field(None, gt=0.0, le=1000.0)
     until_env: str | None = Field(None, description="an environment class to reach")
@@ -158,8 +162,8 @@ def parse_command(command: str) -> ParsedCommand:
         raise IntentError(f"a command is at most {MAX_COMMAND_CHARS} characters, this one "
                           f"has {len(command)}")
     text = command.lower().replace("counter-clockwise", "counterclockwise").replace(
-        "anti-clockwise", "anticlockwise").replace("stand up", "stand").replace(
-        "get up", "stand").replace("back up", "back backward").replace("in place", "place")
+        "anti-clockwise", "anticlockwise").replace("stand up", "standup").replace(
+        "get up", "standup").replace("back up", "back backward").replace("in place", "place")
     text = _COMPOUND_DIRECTION.sub(r"\1 \2", text)
     text = _NUMBER_WORD_AMOUNT.sub(lambda m: f"{NUMBER_WORDS[m['word']]} ", text)
     intents, unknown = [], []
@@ -198,7 +202,7 @@ def _parse_clause(clause: str) -> tuple[list[TaskIntent], list[str]]:
     repeat = int(repeat)
     small = any(w in SMALL for w in words)
     known = set(VERBS) | set(DIRECTIONS) | set(SPEEDS) | set(NUMBER_WORDS) | STOPWORDS | \
-        SMALL | UNITS | {"place", "stairs", "degrees", "in", "on", "circle"}
+        SMALL | UNITS | {"place", "stairs", "degrees", "in", "on", "circle", "still", "over"}
     unknown = [w for w in words if w not in known]
     if verb is None and directions:
         verb = "walk"  # "forward 2 m", "left"
@@ -221,8 +225,10 @@ def _intent(verb: str, directions: list[str], speed: str | None, small: bool,
                                                     or 1.0})
     if verb == "roll":
         return TaskIntent(task="Roll", **extra)
-    if verb == "stand":
+    if verb == "standup":
         return TaskIntent(task="Standup", **extra)
+    if verb == "hold":
+        return TaskIntent(hold=True, **extra)
     if verb in ("turn", "spin"):
         ccw = bool(d & {"left", "counterclockwise"}) or not d & {"right", "clockwise"}
         fast = (verb == "spin" and speed != "slow") or speed == "fast"

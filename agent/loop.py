@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agent.hold import HoldPose
 from agent.intents import TaskIntent
 from agent.perception_worker import PerceptionWorker
 from agent.profiles import intent_profile
@@ -251,6 +252,13 @@ def fall_cause(env: QuadrupedEnv) -> str | None:
     return "low" if state.base_height[0] < FALL_HEIGHT_M else None
 
 
+def _upright(env: QuadrupedEnv) -> bool:
+    """Level (gravity within 26 degrees of the trunk's down axis) with the trunk above
+    ``UPRIGHT_HEIGHT_M``: on its legs."""
+    state = env.sim.state
+    return bool(state.base_height[0] > UPRIGHT_HEIGHT_M and state.projected_gravity[0, 2] < -0.9)
+
+
 def _lying_allowed(intent: TaskIntent) -> bool:
     """Whether the intent's task is one where lying on the ground is not a fall."""
     return intent.task is not None and get_task(intent.task).lying_allowed
@@ -273,6 +281,7 @@ class Agent:
             compose_episode_s=config.compose_episode_s, allow_finetune=config.allow_finetune,
             thresholds=config.thresholds))
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
+        self._hold = HoldPose()
 
     def classes_near(self, env: EnvQuery) -> list[str]:
         """Every class, the perceived one first, then by how well the graph's skills of each
@@ -366,7 +375,7 @@ class Agent:
                     run.active, run.asked_for, run.progress = None, None, [(t, x)]
                 if run.active is None or (run.active.mode not in ("recover", "back_off")
                                           and run.asked_for != run.key()):
-                    self._ask(run, t, x, here)
+                    self._ask(run, t, x, here, standing=_upright(env))
                 self._watch_stall(run, t, x)
                 self._hold_heading(run.active.policy, env, y, run.intent)
                 obs, *_ = env.step(self._act(run.active, obs))
@@ -378,6 +387,7 @@ class Agent:
                         f"t {t:5.1f} s  x {x:5.1f}/{course.length_m:.1f} m  {here}",
                         f"{run.active.mode}: {run.active.name}  S {run.active.score:.2f}",
                         f"perceived {run.env_query.env_class} ({run.env_query.source})"]))
+            end_height_m = float(env.sim.state.base_height[0])
         finally:
             worker.close()
             if video is not None:
@@ -393,7 +403,8 @@ class Agent:
                    "sim_s": round(step * POLICY_DT_S, 2), "skills_used": run.skills_used,
                    "modes_used": sorted(set(run.modes_used)),
                    "perception_answers": worker.answers,
-                   "perception_failures": len(worker.failures)}
+                   "perception_failures": len(worker.failures),
+                   "end_height_m": round(end_height_m, 3)}
         if out is not None:
             with atomic_path(out / "decisions.jsonl") as tmp:
                 tmp.write_text("".join(json.dumps(r) + "\n" for r in run.log))
@@ -416,8 +427,7 @@ class Agent:
                                                  "y_m": round(float(env.data.qpos[1]), 2)})
             return
         state = env.sim.state
-        upright = (state.base_height[0] > UPRIGHT_HEIGHT_M
-                   and state.projected_gravity[0, 2] < -0.9)
+        upright = _upright(env)
         if not upright:
             run.upright_since = None
         elif run.upright_since is None:
@@ -454,29 +464,40 @@ class Agent:
         run.log.append({"t_s": round(t, 2), **event, "skill": skill.meta.id,
                         "mode": "recover", "attempt": attempt})
 
-    def _ask(self, run: _Run, t: float, x: float, here: str) -> None:
-        """Query the graph for the active intent and the perceived terrain; switch skills."""
+    def _ask(self, run: _Run, t: float, x: float, here: str, standing: bool) -> None:
+        """Query the graph for the active intent and the perceived terrain; switch skills. A
+        hold (or a stand-up asked of a robot ``standing`` already) holds the pose instead."""
         cfg = self.config
+        if run.intent.hold or (run.intent.task == "Standup" and standing):
+            self._switch(run, _Active(self._hold, HoldPose.name, "hold", 1.0), t, x)
+            run.asked_for = run.key()
+            run.log.append({"t_s": round(t, 2), "event": "hold", "x_m": round(x, 2),
+                            "intent": run.intent.task or run.intent.text})
+            return
         profile = intent_profile(run.intent, self.graph.contexts,
                                  env_scores(self.graph.ranker(), run.env_query))
         inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
                                      thresholds=cfg.thresholds)
         chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)
         run.asked_for = run.key()
-        if run.active is None or chosen.name != run.active.name:
-            chosen.policy.reset(1)
-            if run.active is not None:
-                chosen.previous, chosen.blend = run.active.policy, cfg.blend_steps
-            run.active = chosen
-            run.skills_used.append(chosen.name)
-            run.modes_used.append(chosen.mode)
-            run.progress = [(t, x)]
+        self._switch(run, chosen, t, x)
         run.log.append({"t_s": round(t, 2), "event": "query", "x_m": round(x, 2),
                         "segment": here, "query": run.env_query.model_dump(mode="json"),
                         "intent": run.intent.task or run.intent.text,
                         "top3": [r.model_dump() for r in inference.ranked[:3]],
                         "skill": chosen.name, "parts": list(chosen.parts), "mode": chosen.mode,
                         **self._weights(chosen)})
+
+    def _switch(self, run: _Run, chosen: _Active, t: float, x: float) -> None:
+        """``chosen`` takes control (blended in) unless it is already in control."""
+        if run.active is None or chosen.name != run.active.name:
+            chosen.policy.reset(1)
+            if run.active is not None:
+                chosen.previous, chosen.blend = run.active.policy, self.config.blend_steps
+            run.active = chosen
+            run.skills_used.append(chosen.name)
+            run.modes_used.append(chosen.mode)
+            run.progress = [(t, x)]
 
     @staticmethod
     def _weights(active: _Active) -> dict:

@@ -445,3 +445,19 @@ def test_a_stand_up_counts_only_once_the_robot_has_stood_level_for_half_a_second
             break
     assert UPRIGHT_HEIGHT_M < 0.20 and STOOD_HOLD_S == 0.5
     assert stood_at == 2.5 and run.recoveries == 1 and run.falls == 1
+
+
+def test_stand_still_holds_the_standing_pose(small, tmp_path):
+    graph, library, _ = small
+    config = AgentConfig(max_sim_s=8.0, video=False, pushes=False,
+                         thresholds=Thresholds(execute=0.0, compose=0.0))
+    intents = parse_command("walk forward 1 m then stand still for 2 s").intents
+    summary = Agent(graph, library, OfflineTerrainModel(), config).run(
+        intents, COURSE, seed=0, out=tmp_path)
+    log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    hold = next(r for r in log if r["event"] == "hold")
+    assert hold["x_m"] > 1.0 + 0.9  # after the metre's walk, from the spawn at 1 m
+    assert summary["modes_used"] == ["execute", "hold"] and summary["falls"] == 0
+    assert summary["end_height_m"] > 0.24  # standing: the default pose is about 0.27 m
+    # the walk's metre at 0.6 m/s, then the 2 s hold, give the run's length
+    assert summary["sim_s"] == pytest.approx(1.0 / 0.6 + 2.0, abs=0.6)

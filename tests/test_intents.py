@@ -97,9 +97,18 @@ def test_intents_validate_their_names():
     ("roll over, then get up", ["Roll", "Standup"]),
     ("jump four times", ["Jump in Place"] * 4),
     ("hop forward twelve times", ["Jump Forward"] * 12),
+    ("jump forward twice and then stand still", ["Jump Forward", "Jump Forward", None]),
 ])
 def test_everyday_phrasing(command, expected):
     assert tasks(command) == expected
+
+
+@pytest.mark.parametrize("command", ["stand still", "stop", "wait 3 s", "stay", "stand",
+                                     "hold still for 2 seconds", "pause"])
+def test_holding_still_is_its_own_intent(command):
+    (hold,) = parse_command(command).intents
+    assert hold.hold and hold.task is None and hold.command == (0.0, 0.0, 0.0)
+    assert not parse_command(command).unknown_words
 
 
 def test_number_words_carry_units():
