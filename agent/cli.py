@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     course = resolve_course(args.course, "flat", args.seed)
     summary = _agent(args).run(parsed.intents, course, args.seed, out)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
+    summary["ignored_words"] = parsed.ignored_words
     return _report(summary, args)
 
 
@@ -71,7 +72,8 @@ def plan(parsed) -> dict:
                          "duration_s": i.duration_s, "distance_m": i.distance_m,
                          "until_env": i.until_env, "seconds": round(i.seconds(), 3)}
                         for i in parsed.intents],
-            "unknown_words": parsed.unknown_words, "source": parsed.source}
+            "unknown_words": parsed.unknown_words, "ignored_words": parsed.ignored_words,
+            "source": parsed.source}
 
 
 def parkour_intents() -> list:

@@ -12,7 +12,8 @@ diagonal direction):
 * directions: forward/ahead/straight, backward/back, left, right, clockwise,
   counter-clockwise/anticlockwise, in place, diagonally;
 * speeds: slowly/slow, fast/quickly, "at 0.5 m/s"; amounts: "for 3 s", "2 m", "90 degrees",
-  in digits or words ("for three meters", "ninety degrees");
+  in digits or words ("for three meters", "ninety degrees", "a second", "half a meter");
+  "turn around" is a half turn;
 * repetition: "twice", "three times", "N times" (1 to ``MAX_REPEATS``); "until the stairs"
   (an env class to reach).
 
@@ -21,8 +22,9 @@ command string can stall the parser.
 
 A clause maps to one of the 31 table tasks when its verb, direction and speed name one, and
 to a free CoM description otherwise (e.g. "walk forward at 0.45 m/s", "walk diagonally
-left"). Words outside the grammar are reported by name; a command that yields no intent
-raises ``IntentError`` naming what was not understood, so nothing runs on it.
+left"). Words outside the grammar are reported by name (``unknown_words``), and so are the
+grammar's words that carry nothing (``ignored_words``: "please", "the"); a command that
+yields no intent raises ``IntentError`` naming what was not understood, so nothing runs on it.
 """
 
 from __future__ import annotations
@@ -127,7 +129,8 @@ class TaskIntent(BaseModel):
 
 class ParsedCommand(BaseModel):
     intents: list[TaskIntent]
-    unknown_words: list[str] = []
+    unknown_words: list[str] = []  # words outside the grammar
+    ignored_words: list[str] = []  # words of the grammar that carry nothing ("please", "the")
     source: str = "offline"
 
 
@@ -137,6 +140,9 @@ _AMOUNT = re.compile(r"(?<![\d.])(?P<num>\d+(?:\.\d+)?)\s*(?P<unit>m/s|mps|m|met
 _SPLIT = re.compile(r"\bthen\b|;|,|\band\b")
 _UNTIL = re.compile(r"\b(?:until|till)\s+(?:you\s+)?(?:reach\s+|get\s+to\s+)?(?:the\s+)?"
                     r"(?P<what>[a-z ]*)$")  # a clause has no "then", "," or ";" left in it
+_UNIT_WORDS = r"(?:meters?|metres?|seconds?|secs?|degrees?)\b"
+_HALF_A = re.compile(r"\bhalf\s+an?\s+(?=" + _UNIT_WORDS + ")")  # "half a meter": 0.5
+_A = re.compile(r"\ban?\s+(?=" + _UNIT_WORDS + ")")  # "for a second": 1
 _NUMBER_WORD_AMOUNT = re.compile(r"\b(?P<word>" + "|".join(NUMBER_WORDS) + r")\s+(?=(?:m|meters?|"
                                  r"metres?|s|secs?|seconds?|deg|degrees?|times)\b)")
 # "forward and to the right": one diagonal direction, not two clauses
@@ -166,15 +172,17 @@ def parse_command(command: str) -> ParsedCommand:
         "get up", "standup").replace("back up", "back backward").replace("in place", "place")
     text = _COMPOUND_DIRECTION.sub(r"\1 \2", text)
     text = _NUMBER_WORD_AMOUNT.sub(lambda m: f"{NUMBER_WORDS[m['word']]} ", text)
-    intents, unknown = [], []
+    text = _A.sub("1 ", _HALF_A.sub("0.5 ", text))
+    intents, unknown, ignored = [], [], []
     for clause in filter(None, (c.strip() for c in _SPLIT.split(text))):
         parsed, words = _parse_clause(clause)
         unknown += words
+        ignored += [w for w in re.findall(r"[a-z]+", clause) if w in STOPWORDS]
         intents += parsed
     if not intents:
         what = ", ".join(repr(w) for w in unknown) or repr(command)
         raise IntentError(f"nothing to do in {command!r}: did not understand {what}")
-    return ParsedCommand(intents=intents, unknown_words=unknown)
+    return ParsedCommand(intents=intents, unknown_words=unknown, ignored_words=ignored)
 
 
 def _parse_clause(clause: str) -> tuple[list[TaskIntent], list[str]]:
@@ -238,7 +246,7 @@ def _intent(verb: str, directions: list[str], speed: str | None, small: bool,
         rate = abs(TASKS[name].command[5]) or 1.0
         angle = math.radians(amounts["deg"]) if amounts["deg"] else amounts["rad"]
         if angle is None and verb == "turn" and extra["duration_s"] is None:
-            angle = DEFAULT_TURN_RAD
+            angle = math.pi if "around" in d else DEFAULT_TURN_RAD  # "turn around": a half
         if angle is not None:
             extra["duration_s"] = angle / rate
         return TaskIntent(task=name, **extra)

@@ -168,3 +168,86 @@ def test_plan_only_prints_the_plan_and_runs_nothing(tmp_path, capsys):
     assert turn["seconds"] == pytest.approx(math.pi / 2 / 0.8, abs=1e-3)  # a quarter turn
     assert not out.exists()
     assert main(["run", "zorg", "--plan-only"]) == 2
+
+
+# 62 commands as people type them, each sequence checked by hand for what the person meant
+# (None: a free description or a hold)
+@pytest.mark.parametrize(("command", "expected"), [
+    ('please walk forward', ['Forward Walking']),
+    ('walk forward for 2 meters', ['Forward Walking']),
+    ('walk ahead 3 m', ['Forward Walking']),
+    ('go straight ahead slowly', ['Forward Walking Slow']),
+    ('move forward quickly', ['Forward Walking Fast']),
+    ('run', ['Forward Walking Fast']),
+    ('run forward fast', ['Gallop']),
+    ('walk backwards for two meters', ['Backward Walking']),
+    ('step back slowly', ['Backward Walking Slow']),
+    ('move back and to the left', ['Backward Left']),
+    ('go forward and to the left', ['Forward Left']),
+    ('walk forward and right', ['Forward Right']),
+    ('sidestep to the left', ['Sidestep Left']),
+    ('strafe left for three seconds', ['Sidestep Left']),
+    ('shuffle right', ['Sidestep Right']),
+    ('step to the right', ['Sidestep Right']),
+    ('turn right', ['Spin Clockwise Slow']),
+    ('turn left 45 degrees', ['Spin Counter-clockwise Slow']),
+    ('turn around', ['Spin Counter-clockwise Slow']),
+    ('spin', ['Spin Counter-clockwise']),
+    ('spin clockwise slowly', ['Spin Clockwise Slow']),
+    ('rotate anticlockwise', ['Spin Counter-clockwise Slow']),
+    ('spin counter-clockwise fast', ['Spin Counter-clockwise']),
+    ('walk forward turning left', ['Forward Left']),
+    ('walk backward turning right', ['Backward Right']),
+    ('jump', ['Jump in Place']),
+    ('jump forward', ['Jump Forward']),
+    ('hop to the left', ['Jump Left']),
+    ('leap right', ['Jump Right']),
+    ('jump backward twice', ['Jump Backward', 'Jump Backward']),
+    ('jump in place three times', ['Jump in Place', 'Jump in Place', 'Jump in Place']),
+    ('jump forward, then jump backward', ['Jump Forward', 'Jump Backward']),
+    ('roll', ['Roll']),
+    ('roll over', ['Roll']),
+    ('stand up', ['Standup']),
+    ('get up', ['Standup']),
+    ('stand still', [None]),
+    ('wait for 2 seconds', [None]),
+    ('stop', [None]),
+    ('crawl forward', ['Crawl']),
+    ('trot', ['Trot']),
+    ('pace slowly', ['Pace']),
+    ('gallop', ['Gallop']),
+    ('take small steps', ['Small Steps']),
+    ('walk forward until the stairs', ['Forward Walking']),
+    ('walk until you reach the ice', ['Forward Walking']),
+    ('walk forward half a meter', ['Forward Walking']),
+    ('go back for a meter', ['Backward Walking']),
+    ('walk diagonally right', [None]),
+    ('walk forward at 0.3 m/s', [None]),
+    ('crawl, then trot, then pace', ['Crawl', 'Trot', 'Pace']),
+    ('walk forward slowly and then stop', ['Forward Walking Slow', None]),
+    ('turn left then walk forward 1 m then turn right',
+     ['Spin Counter-clockwise Slow', 'Forward Walking', 'Spin Clockwise Slow']),
+    ('jump forward twice and then stand still', ['Jump Forward', 'Jump Forward', None]),
+    ('roll over, then get up', ['Roll', 'Standup']),
+    ('back up then turn around', ['Backward Walking', 'Spin Counter-clockwise Slow']),
+    ('walk backward slowly', ['Backward Walking Slow']),
+    ('sidestep right slowly', ['Sidestep Right Slow']),
+    ('walk forward 2 m then stand still for 3 s', ['Forward Walking', None]),
+    ('hop in place', ['Jump in Place']),
+    ('go left', ['Sidestep Left']),
+    ('go right slowly', ['Sidestep Right Slow']),
+])
+def test_a_table_of_commands_in_varied_phrasing(command, expected):
+    parsed = parse_command(command)
+    assert [i.task for i in parsed.intents] == expected and not parsed.unknown_words
+
+
+def test_words_for_amounts_and_what_was_ignored():
+    (half,) = parse_command("walk forward half a meter").intents
+    assert half.distance_m == 0.5
+    (second,) = parse_command("sidestep left for a second").intents
+    assert second.duration_s == 1.0
+    (around,) = parse_command("turn around").intents
+    assert around.seconds() == pytest.approx(math.pi / 0.8)  # a half turn at 0.8 rad/s
+    assert parse_command("please walk forward to the stairs").ignored_words == [
+        "please", "to", "the"]
