@@ -49,12 +49,14 @@ from rsg.graph.inference import Inference, Thresholds, env_scores
 from rsg.graph.trained import TrainedGraph
 from rsg.skills.collect import skill_id
 from rsg.skills.library import SkillLibrary
+from rsg.skills.rollout import roll_change
 from sim.cameras import camera_frame
 from sim.constants import HIP_OFFSET_X_M, POLICY_DT_S
 from sim.core import SimConfig
 from sim.course import Course
 from sim.env import QuadrupedEnv
 from sim.files import atomic_path, write_json
+from sim.state import roll_pitch
 from sim.tasks import get_task
 from sim.terrain import ANCHOR_ENV, ENV_CLASSES
 from sim.video import VideoWriter, overlay
@@ -136,6 +138,9 @@ class _Run:
     attempt: int = -1  # the recovery attempt under way (``RECOVERY_PLAN``), -1: none
     attempt_start_t: float = 0.0
     upright_since: float | None = None  # since when the robot has been level and standing
+    roll_turned_rad: float = 0.0  # the trunk's roll summed over the steps of roll intents
+    intent_roll_rad: float = 0.0  # ... of the active intent: a roll is done after a full turn
+    last_roll_rad: float | None = None
     falls: int = 0
     falls_per_class: dict[str, int] = field(default_factory=dict)  # by the segment fallen on
     recoveries: int = 0
@@ -180,11 +185,15 @@ class _Run:
         return json.dumps([self.env_query.env_class, self.index, sorted(self.skip)])
 
     def advance(self, t: float, x: float) -> bool:
-        """Move to the next intent when this one is done; True when the plan is finished."""
+        """Move to the next intent when this one is done (a roll without a duration after one
+        full turn, within its default duration); True when the plan is finished."""
         if self.until_end and self.index == len(self.intents) - 1:
             return False
         intent = self.intent
-        if intent.distance_m is None and intent.until_env is None:
+        if intent.task == "Roll" and intent.duration_s is None:  # "roll over": one full turn
+            done = (abs(self.intent_roll_rad) >= 2 * math.pi
+                    or t - self.intent_start_t >= intent.seconds())
+        elif intent.distance_m is None and intent.until_env is None:
             done = t - self.intent_start_t >= intent.seconds()
         else:
             done = (abs(x - self.intent_start_x) >= (intent.distance_m or math.inf)
@@ -194,6 +203,7 @@ class _Run:
         if self.index == len(self.intents) - 1:
             return True
         self.index, self.intent_start_t, self.intent_start_x = self.index + 1, t, x
+        self.intent_roll_rad = 0.0
         self.skip = set()
         return False
 
@@ -368,6 +378,12 @@ class Agent:
                     break
                 here = course.segments[segment].env_class
                 self._watch_falls(run, env, t, x, here)
+                roll_rad = float(roll_pitch(env.sim.state.projected_gravity)[0, 0])
+                if run.intent.task == "Roll" and run.last_roll_rad is not None:
+                    turned = float(roll_change(run.last_roll_rad, roll_rad))
+                    run.roll_turned_rad += turned
+                    run.intent_roll_rad += turned
+                run.last_roll_rad = roll_rad
                 if run.recovery_failed:
                     break
                 if run.active is not None and run.active.mode == "back_off" and (
@@ -404,7 +420,8 @@ class Agent:
                    "modes_used": sorted(set(run.modes_used)),
                    "perception_answers": worker.answers,
                    "perception_failures": len(worker.failures),
-                   "end_height_m": round(end_height_m, 3)}
+                   "end_height_m": round(end_height_m, 3),
+                   "roll_turned_rad": round(run.roll_turned_rad, 2)}
         if out is not None:
             with atomic_path(out / "decisions.jsonl") as tmp:
                 tmp.write_text("".join(json.dumps(r) + "\n" for r in run.log))

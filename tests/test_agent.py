@@ -461,3 +461,18 @@ def test_stand_still_holds_the_standing_pose(small, tmp_path):
     assert summary["end_height_m"] > 0.24  # standing: the default pose is about 0.27 m
     # the walk's metre at 0.6 m/s, then the 2 s hold, give the run's length
     assert summary["sim_s"] == pytest.approx(1.0 / 0.6 + 2.0, abs=0.6)
+
+
+def test_roll_over_is_one_full_turn():
+    from agent.loop import _Run
+
+    run = _Run(parse_command("roll over, then get up").intents, False, FLOOR)
+    run.intent_roll_rad = -6.2  # a little short of 2 pi, after 1.5 s of its 4 s
+    assert not run.advance(1.5, 1.0) and run.index == 0
+    run.intent_roll_rad = -6.3
+    assert not run.advance(1.52, 1.0) and run.index == 1 and run.intent_roll_rad == 0.0
+    timed = _Run(parse_command("roll for 2 s").intents + parse_command("get up").intents,
+                 False, FLOOR)
+    timed.intent_roll_rad = 20.0  # a roll given a duration runs for it, whatever it turned
+    assert not timed.advance(1.9, 1.0) and timed.index == 0
+    assert not timed.advance(2.0, 1.0) and timed.index == 1
