@@ -19,7 +19,10 @@ the trunk below ``FALL_HEIGHT_M``) is counted once and starts a recovery: the pe
 class's stand-up; when that has not stood the robot up (level for ``STOOD_HOLD_S``) in
 ``standup_s``, the stand-up of the class nearest the perceived terrain (``classes_near``),
 then a roll onto another side, then a third class's stand-up (``RECOVERY_PLAN``); once all
-have failed the recovery gives up (``recovery_failed``) and the run ends. Walking
+have failed the recovery gives up (``recovery_failed``) and the run ends. While the intent
+is a roll or a stand-up, lying is not a fall; "roll over" ends after one full turn. A hold
+("stand still", or a stand-up asked of a standing robot) holds the default pose
+(``agent.hold``) without asking the graph. Walking
 skills hold the course heading (while the intent goes straight, their yaw command is the
 heading controller's, towards the centre line, and their sideways speed the intent's).
 Decisions go to ``decisions.jsonl``; the chase camera, with the active skill, mode and score
