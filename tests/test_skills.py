@@ -296,6 +296,27 @@ def test_library_round_trip_and_checksum(tmp_path):
         SkillLibrary(tmp_path / "lib")
 
 
+@pytest.mark.parametrize("file", ["../../victim.npz", "/tmp/victim.npz", "skills/../x.npz",
+                                  "skills/sub/x.npz", "skills\\..\\x.npz", "skills/x.txt"])
+def test_a_manifest_naming_a_file_outside_the_library_is_refused(tmp_path, file):
+    import hashlib
+    import json
+
+    from rsg.skills.library import LibraryError, SkillLibrary
+
+    victim = tmp_path / "victim.npz"
+    victim.write_bytes(b"not the library's")
+    library = SkillLibrary(tmp_path / "a" / "lib")
+    library.add(make_skill())
+    manifest = json.loads((library.root / "manifest.json").read_text())
+    manifest["skills"][0]["file"] = file
+    manifest["skills"][0]["sha256"] = hashlib.sha256(victim.read_bytes()).hexdigest()
+    (library.root / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(LibraryError, match=r"a skill.s file must be skills/<name>\.npz"):
+        SkillLibrary(library.root)
+    assert victim.read_bytes() == b"not the library's"  # read by nobody, deleted by nobody
+
+
 def test_a_skill_of_another_parameter_count_is_refused(tmp_path):
     from rsg.skills.library import LibraryError, SkillLibrary
 

@@ -17,11 +17,11 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import GaitSkill
@@ -39,8 +39,21 @@ class SkillRecord(BaseModel):
 
     meta: SkillMeta
     command: tuple[float, float, float] = Field(description="vx (m/s), vy (m/s), wz (rad/s)")
-    file: str
+    file: str = Field(description="skills/<name>.npz, inside the library")
     sha256: str
+
+    @field_validator("file")
+    @classmethod
+    def _inside_the_library(cls, file: str) -> str:
+        """A skill's file is ``skills/<name>.npz``: a record naming any other path (``..``, an
+        absolute one, a subfolder) would make loading read, and replacing delete, a file
+        outside the library."""
+        path = PurePosixPath(file)
+        if ("\\" in file or path.is_absolute() or len(path.parts) != 2
+                or path.parts[0] != "skills" or path.name in (".", "..")
+                or path.suffix != ".npz"):
+            raise ValueError(f"a skill's file must be skills/<name>.npz, not {file!r}")
+        return file
 
 
 class Manifest(BaseModel):
