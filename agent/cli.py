@@ -7,6 +7,8 @@ import argparse
 import json
 from pathlib import Path
 
+from rsg.cli_types import seed
+
 FLAT_COURSE_M = 30.0
 
 
@@ -95,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
 
     parser.add_argument("--course", help="flat, default, or a course JSON file")
     parser.add_argument("--llm", choices=["offline", "gemini"], default="offline")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--out", default=default_out)
     parser.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
     parser.add_argument("--no-video", action="store_true")

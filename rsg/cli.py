@@ -8,6 +8,8 @@ import os
 import sys
 from pathlib import Path
 
+from rsg.cli_types import count, seed
+
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering on machines without a screen
 
 
@@ -144,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="film the A1 on the default course, print a summary")
     demo.add_argument("--out", default="out/demo", help="folder for demo.mp4, summary.json")
     demo.add_argument("--seconds", type=float, default=12.0)
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--seed", type=seed, default=0)
     demo.add_argument("--no-gallery", action="store_true", help="skip terrains.png")
     demo.set_defaults(func=_demo)
     bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency "
@@ -155,16 +157,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
                        help="adapt: jfc (jump to form a circle), slope, sketch")
     bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
-    bench.add_argument("--seeds", type=int, help="adapt: seeds (5); parkour: runs (20)")
-    bench.add_argument("--first-seed", type=int, default=0, help="parkour: the first run seed")
+    bench.add_argument("--seeds", type=count, help="adapt: seeds (5); parkour: runs (20)")
+    bench.add_argument("--first-seed", type=seed, default=0, help="parkour: the first run seed")
     bench.add_argument("--course", help="parkour: default, random (course seed = run seed) "
                        "or a course JSON file")
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
-    bench.add_argument("--workers", type=int, default=2, help="parkour: worker processes")
-    bench.add_argument("--evaluations", type=int, default=50, help="adapt: BO budget")
-    bench.add_argument("--scratch-steps", type=int, default=2_000_000, help="adapt sketch")
-    bench.add_argument("--finetune-steps", type=int, default=200_000, help="adapt sketch")
+    bench.add_argument("--workers", type=count, default=2, help="parkour: worker processes")
+    bench.add_argument("--evaluations", type=count, default=50, help="adapt: BO budget")
+    bench.add_argument("--scratch-steps", type=count, default=2_000_000, help="adapt sketch")
+    bench.add_argument("--finetune-steps", type=count, default=200_000, help="adapt sketch")
     bench.add_argument("--out", help="adapt, parkour: folder for JSON and plots "
                        "(out/adapt, out/bench_parkour)")
     bench.add_argument("--seconds", type=float, default=20.0, help="agent: simulated seconds")
@@ -174,13 +176,13 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("action", choices=["build", "info", "report", "contexts"])
     library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
-    library.add_argument("--workers", type=int, default=2,
+    library.add_argument("--workers", type=count, default=2,
                          help="build, report, contexts: processes")
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
                          help="build: drop this skill (id), or the skills of this env class "
                               "or task, first (repeatable)")
     library.add_argument("--json", action="store_true")
-    library.add_argument("--episodes", type=int, default=20, help="report: episodes per skill")
+    library.add_argument("--episodes", type=count, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append",
                          help="report, contexts: only these skill ids")
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
@@ -190,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     perceive.add_argument("source", nargs="?",
                           help="an image file, or an instance as JSON (inline or a file)")
     perceive.add_argument("--render", metavar="CLASS", help="render a frame of this class")
-    perceive.add_argument("--seed", type=int, default=0)
+    perceive.add_argument("--seed", type=seed, default=0)
     perceive.add_argument("--model", choices=["auto", "offline", "gemini", "fused"],
                           default="auto", help="auto: fused Gemini with a key, else offline")
     perceive.add_argument("--gemini-model", default="gemini-2.5-flash")
@@ -209,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     query.add_argument("--slope", type=float, help="rad, uphill positive")
     query.add_argument("--task", help="a task name (its profile from the library)")
     query.add_argument("--task-profile", help="JSON: an 11 x 7 list, or a TaskQuery object")
-    query.add_argument("--k", type=int, default=5)
+    query.add_argument("--k", type=count, default=5)
     query.add_argument("--execute", type=float, default=0.9, help="execute threshold")
     query.add_argument("--compose", type=float, default=0.7, help="compose threshold")
     query.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
@@ -231,10 +233,10 @@ def build_parser() -> argparse.ArgumentParser:
     parkour.set_defaults(func=_run("agent.cli", "parkour"))
     train = sub.add_parser("train", help="train a learned component")
     train.add_argument("what", choices=["perception", "graph"])
-    train.add_argument("--per-class", type=int, default=30, help="perception: frames per class")
+    train.add_argument("--per-class", type=count, default=30, help="perception: frames per class")
     train.add_argument("--method", choices=["transh", "transe"], default="transh",
                        help="graph: the embedding")
-    train.add_argument("--steps", type=int, help="graph: optimiser steps")
+    train.add_argument("--steps", type=count, help="graph: optimiser steps")
     train.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     train.add_argument("--refit", action="append", default=[], metavar="SKILL_ID",
                        help="graph: refit only this rebuilt skill's vector, all else kept "
@@ -243,17 +245,18 @@ def build_parser() -> argparse.ArgumentParser:
                                       "graph": ("rsg.graph.cli", "train")}))
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
     evaluate.add_argument("what", choices=["perception", "graph", "choice", "decisions"])
-    evaluate.add_argument("--per-class", type=int, default=20, help="perception: frames per class")
+    evaluate.add_argument("--per-class", type=count, default=20,
+                          help="perception: frames per class")
     evaluate.add_argument("--course", help="perception: along a course instead (default, "
                           "random, or a course JSON file)")
-    evaluate.add_argument("--courses", type=int, default=10,
+    evaluate.add_argument("--courses", type=count, default=10,
                           help="perception --course random: seeds 0 to N - 1")
-    evaluate.add_argument("--steps", type=int, help="graph: optimiser steps")
+    evaluate.add_argument("--steps", type=count, help="graph: optimiser steps")
     evaluate.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
     evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
-    evaluate.add_argument("--episodes", type=int, default=20, help="choice: per skill")
-    evaluate.add_argument("--workers", type=int, default=2, help="choice, decisions: processes")
+    evaluate.add_argument("--episodes", type=count, default=20, help="choice: per skill")
+    evaluate.add_argument("--workers", type=count, default=2, help="choice, decisions: processes")
     evaluate.add_argument("--quick", action="store_true",
                           help="decisions: 3 instances per class, 5 tasks, 4 out of range")
     evaluate.add_argument("--json", action="store_true")
