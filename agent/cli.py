@@ -68,12 +68,10 @@ def run(args: argparse.Namespace) -> int:
 def plan(parsed) -> dict:
     """What a parsed command would run, intent by intent: the task (or the free command), the
     body-frame command (vx m/s, vy m/s, yaw rate rad/s), and how long (s, m or a terrain)."""
-    return {"intents": [{"task": i.task, "text": i.text, "jump": i.jump,
-                         "command": dict(zip(("vx_mps", "vy_mps", "yaw_rate_radps"),
-                                             i.command, strict=True)),
-                         "duration_s": i.duration_s, "distance_m": i.distance_m,
-                         "until_env": i.until_env, "seconds": round(i.seconds(), 3)}
-                        for i in parsed.intents],
+    free = ("vx_mps", "vy_mps", "yaw_rate_radps")  # a free description's; ``command`` for all
+    return {"intents": [{**i.model_dump(exclude=set(free)),
+                         "command": dict(zip(free, i.command, strict=True)),
+                         "seconds": round(i.seconds(), 3)} for i in parsed.intents],
             "unknown_words": parsed.unknown_words, "ignored_words": parsed.ignored_words,
             "source": parsed.source}
 

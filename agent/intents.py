@@ -135,16 +135,16 @@ class ParsedCommand(BaseModel):
 
 
 # a number starts only where no digit precedes it, so a long digit run is tried once (linear)
-_AMOUNT = re.compile(r"(?<![\d.])(?P<num>\d+(?:\.\d+)?)\s*(?P<unit>m/s|mps|m|meters?|metres?|"
-                     r"s|secs?|seconds?|deg|degrees?|rad|times)\b")
+_UNIT = r"(?:m/s|mps|m|meters?|metres?|s|secs?|seconds?|deg|degrees?|rad|times)\b"
+_AMOUNT = re.compile(r"(?<![\d.])(?P<num>\d+(?:\.\d+)?)\s*(?P<unit>" + _UNIT + ")")
 _SPLIT = re.compile(r"\bthen\b|;|,|\band\b")
 _UNTIL = re.compile(r"\b(?:until|till)\s+(?:you\s+)?(?:reach\s+|get\s+to\s+)?(?:the\s+)?"
                     r"(?P<what>[a-z ]*)$")  # a clause has no "then", "," or ";" left in it
 _UNIT_WORDS = r"(?:meters?|metres?|seconds?|secs?|degrees?)\b"
 _HALF_A = re.compile(r"\bhalf\s+an?\s+(?=" + _UNIT_WORDS + ")")  # "half a meter": 0.5
 _A = re.compile(r"\ban?\s+(?=" + _UNIT_WORDS + ")")  # "for a second": 1
-_NUMBER_WORD_AMOUNT = re.compile(r"\b(?P<word>" + "|".join(NUMBER_WORDS) + r")\s+(?=(?:m|meters?|"
-                                 r"metres?|s|secs?|seconds?|deg|degrees?|times)\b)")
+_NUMBER_WORD_AMOUNT = re.compile(r"\b(?P<word>" + "|".join(NUMBER_WORDS) + r")\s+(?=" + _UNIT
+                                 + ")")
 # "forward and to the right": one diagonal direction, not two clauses
 _COMPOUND_DIRECTION = re.compile(r"\b(forwards?|ahead|backwards?|back)\s+and\s+(?:to\s+the\s+)?"
                                  r"(left|right)\b")

@@ -52,7 +52,7 @@ from rsg.graph.inference import Inference, Thresholds, env_scores
 from rsg.graph.trained import TrainedGraph
 from rsg.skills.collect import skill_id
 from rsg.skills.library import SkillLibrary
-from rsg.skills.rollout import roll_change
+from rsg.skills.rollout import roll_change, standing
 from sim.cameras import camera_frame
 from sim.constants import HIP_OFFSET_X_M, POLICY_DT_S
 from sim.core import SimConfig
@@ -143,7 +143,7 @@ class _Run:
     upright_since: float | None = None  # since when the robot has been level and standing
     roll_turned_rad: float = 0.0  # the trunk's roll summed over the steps of roll intents
     intent_roll_rad: float = 0.0  # ... of the active intent: a roll is done after a full turn
-    last_roll_rad: float | None = None
+    last_roll_rad: float | None = None  # the last step's, while a roll is the intent
     falls: int = 0
     falls_per_class: dict[str, int] = field(default_factory=dict)  # by the segment fallen on
     recoveries: int = 0
@@ -182,6 +182,14 @@ class _Run:
             self.env_query, self.candidate, self.handover = self.handover[0], None, None
             if x >= self.keep_skips_to_x:
                 self.skip = set()
+
+    def track_roll(self, roll_rad: float | None) -> None:
+        """Sum the trunk's roll while a roll is the intent (``roll_rad``; None otherwise)."""
+        if roll_rad is not None and self.last_roll_rad is not None:
+            turned = float(roll_change(self.last_roll_rad, roll_rad))
+            self.roll_turned_rad += turned
+            self.intent_roll_rad += turned
+        self.last_roll_rad = roll_rad
 
     def key(self) -> str:
         """What a graph answer depends on: the perceived class, the intent, the skips."""
@@ -266,10 +274,8 @@ def fall_cause(env: QuadrupedEnv) -> str | None:
 
 
 def _upright(env: QuadrupedEnv) -> bool:
-    """Level (gravity within 26 degrees of the trunk's down axis) with the trunk above
-    ``UPRIGHT_HEIGHT_M``: on its legs."""
-    state = env.sim.state
-    return bool(state.base_height[0] > UPRIGHT_HEIGHT_M and state.projected_gravity[0, 2] < -0.9)
+    """On its legs: ``rollout.standing`` with the trunk above ``UPRIGHT_HEIGHT_M``."""
+    return bool(standing(env.sim.state, UPRIGHT_HEIGHT_M)[0])
 
 
 def _lying_allowed(intent: TaskIntent) -> bool:
@@ -381,12 +387,8 @@ class Agent:
                     break
                 here = course.segments[segment].env_class
                 self._watch_falls(run, env, t, x, here)
-                roll_rad = float(roll_pitch(env.sim.state.projected_gravity)[0, 0])
-                if run.intent.task == "Roll" and run.last_roll_rad is not None:
-                    turned = float(roll_change(run.last_roll_rad, roll_rad))
-                    run.roll_turned_rad += turned
-                    run.intent_roll_rad += turned
-                run.last_roll_rad = roll_rad
+                run.track_roll(float(roll_pitch(env.sim.state.projected_gravity)[0, 0])
+                               if run.intent.task == "Roll" else None)
                 if run.recovery_failed:
                     break
                 if run.active is not None and run.active.mode == "back_off" and (

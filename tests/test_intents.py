@@ -85,24 +85,6 @@ def test_intents_validate_their_names():
 
 
 
-@pytest.mark.parametrize(("command", "expected"), [
-    ("move back", ["Backward Walking"]),
-    ("go back", ["Backward Walking"]),
-    ("walk back slowly", ["Backward Walking Slow"]),
-    ("walk forward and to the right", ["Forward Right"]),
-    ("go forward and left", ["Forward Left"]),
-    ("back and left", ["Backward Left"]),
-    ("walk backwards and to the right", ["Backward Right"]),
-    ("get up", ["Standup"]),
-    ("roll over, then get up", ["Roll", "Standup"]),
-    ("jump four times", ["Jump in Place"] * 4),
-    ("hop forward twelve times", ["Jump Forward"] * 12),
-    ("jump forward twice and then stand still", ["Jump Forward", "Jump Forward", None]),
-])
-def test_everyday_phrasing(command, expected):
-    assert tasks(command) == expected
-
-
 @pytest.mark.parametrize("command", ["stand still", "stop", "wait 3 s", "stay", "stand",
                                      "hold still for 2 seconds", "pause"])
 def test_holding_still_is_its_own_intent(command):
@@ -170,7 +152,7 @@ def test_plan_only_prints_the_plan_and_runs_nothing(tmp_path, capsys):
     assert main(["run", "zorg", "--plan-only"]) == 2
 
 
-# 62 commands as people type them, each sequence checked by hand for what the person meant
+# 71 commands as people type them, each sequence checked by hand for what the person meant
 # (None: a free description or a hold)
 @pytest.mark.parametrize(("command", "expected"), [
     ('please walk forward', ['Forward Walking']),
@@ -236,6 +218,15 @@ def test_plan_only_prints_the_plan_and_runs_nothing(tmp_path, capsys):
     ('hop in place', ['Jump in Place']),
     ('go left', ['Sidestep Left']),
     ('go right slowly', ['Sidestep Right Slow']),
+    ("move back", ["Backward Walking"]),
+    ("go back", ["Backward Walking"]),
+    ("walk back slowly", ["Backward Walking Slow"]),
+    ("walk forward and to the right", ["Forward Right"]),
+    ("go forward and left", ["Forward Left"]),
+    ("back and left", ["Backward Left"]),
+    ("walk backwards and to the right", ["Backward Right"]),
+    ("jump four times", ["Jump in Place"] * 4),
+    ("hop forward twelve times", ["Jump Forward"] * 12),
 ])
 def test_a_table_of_commands_in_varied_phrasing(command, expected):
     parsed = parse_command(command)

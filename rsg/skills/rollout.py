@@ -18,10 +18,10 @@ SETTLE_STEPS = 50  # velocities are judged after the first second (50 policy ste
 STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
 
 
-def standing(state: SimState) -> np.ndarray:
-    """[N] bool: trunk above ``STAND_HEIGHT_M`` and upright (gravity within 26 degrees of the
+def standing(state: SimState, height_m: float = STAND_HEIGHT_M) -> np.ndarray:
+    """[N] bool: trunk above ``height_m`` and upright (gravity within 26 degrees of the
     trunk's down axis)."""
-    return (state.base_height > STAND_HEIGHT_M) & (state.projected_gravity[:, 2] < -0.9)
+    return (state.base_height > height_m) & (state.projected_gravity[:, 2] < -0.9)
 
 
 def roll_change(before_rad: np.ndarray | torch.Tensor, after_rad: np.ndarray | torch.Tensor
