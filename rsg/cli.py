@@ -38,21 +38,12 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _run(module: str, name: str):
-    """A handler that imports ``module`` only when called (keeps ``rsg --help`` fast) and
-    turns the errors a user can fix into a message and exit status 2."""
+    """A handler that imports ``module`` only when called (keeps ``rsg --help`` fast)."""
 
     def handler(args: argparse.Namespace) -> int:
         from importlib import import_module
 
-        from pydantic import ValidationError
-
-        from perception.errors import PerceptionError
-
-        try:
-            return getattr(import_module(module), name)(args)
-        except (ValueError, ValidationError, OSError, KeyError, PerceptionError) as err:
-            print(f"rsg {args.command}: {err}", file=sys.stderr)
-            return 2
+        return getattr(import_module(module), name)(args)
 
     return handler
 
@@ -66,22 +57,11 @@ DEFAULT_LIBRARY = Path(__file__).parent / "data" / "library"
 
 
 def _library(args: argparse.Namespace) -> int:
-    from rsg.skills.library import MANIFEST, LibraryError
+    from rsg.skills.library import MANIFEST, SkillLibrary
 
     if args.action != "build" and not (Path(args.path) / MANIFEST).is_file():
-        print(f"rsg: no skill library in {args.path} (build one with `rsg library build`)",
-              file=sys.stderr)
-        return 2
-    try:
-        return _library_action(args)
-    except (LibraryError, KeyError, ValueError) as err:
-        print(f"rsg: {err}", file=sys.stderr)
-        return 2
-
-
-def _library_action(args: argparse.Namespace) -> int:
-    from rsg.skills.library import SkillLibrary
-
+        raise FileNotFoundError(f"no skill library in {args.path} (build one with "
+                                f"`rsg library build`)")
     if args.action == "build":
         from rsg.skills.collect import BuildConfig, build_library
         from sim.tasks import TASKS, get_task
@@ -268,8 +248,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. The one error boundary: an error the user can fix (bad input, a
+    missing or damaged file, a model that cannot answer) is one line on stderr and exit 2;
+    anything else is one line naming where its traceback was written, and exit 70."""
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"rsg {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # the boundary: every error ends as one line
+        from rsg.errors import report
+
+        message, status = report(err)
+        print(f"rsg {args.command}: {message}", file=sys.stderr)
+        return status
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ sway instead of the motion: a stair walk that goes straight reads as turning at 
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -32,6 +33,9 @@ PROFILE_STEPS = tuple(round(t / POLICY_DT_S) for t in PROFILE_TIMES_S)
 PROFILE_WINDOW_S = 0.4  # a gait cycle at 2.5 Hz; the 11 windows overlap by half
 PROFILE_WINDOW_STEPS = round(PROFILE_WINDOW_S / POLICY_DT_S)
 ENV_FEATURES = 3  # friction, flatness, slope (rad)
+MAX_SPEED_MPS = 10.0  # bounds of a profile's speed and yaw rate: 3 x the A1's top speed,
+MAX_YAW_RATE_RADPS = 20.0  # 5 x the fastest spin of the task table
+MAX_PROFILE_JSON_CHARS = 100_000  # an 11 x 7 profile as JSON is about 1 kB
 
 
 def profile_rows(lin_vel: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
@@ -86,11 +90,37 @@ class TaskQuery(BaseModel):
             raise ValueError(f"a task profile is {PROFILE_POINTS} rows of {TASK_FEATURES} values")
         if not all(math.isfinite(v) for r in rows for v in r):
             raise ValueError("a task profile holds finite numbers only")
+        bounds = {"direction": ((0, 1, 2), -1.0, 1.0), "speed (m/s)": ((3,), 0.0, MAX_SPEED_MPS),
+                  "yaw sign": ((4, 5), 0.0, 1.0), "yaw rate (rad/s)": ((6,), 0.0,
+                                                                       MAX_YAW_RATE_RADPS)}
+        for what, (columns, low, high) in bounds.items():
+            bad = [r[c] for r in rows for c in columns if not low - 1e-6 <= r[c] <= high + 1e-6]
+            if bad:
+                raise ValueError(f"a task profile's {what} lies in [{low:g}, {high:g}], "
+                                 f"not {bad[0]:g}")
         return rows
 
     @classmethod
     def from_array(cls, profile: np.ndarray, name: str | None = None) -> TaskQuery:
         return cls(profile=tuple(tuple(float(v) for v in row) for row in profile), name=name)
+
+    @classmethod
+    def from_json(cls, text: str, name: str | None = None) -> TaskQuery:
+        """A ``TaskQuery`` object, or the bare 11 x 7 list of numbers, from JSON text."""
+        if len(text) > MAX_PROFILE_JSON_CHARS:
+            raise ValueError(f"a task profile file is at most {MAX_PROFILE_JSON_CHARS} "
+                             f"characters, not {len(text)}")
+        if text.lstrip().startswith("{"):
+            return cls.model_validate_json(text)
+        try:
+            rows = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as err:
+            raise ValueError(f"a task profile is JSON: {err}") from None
+        if not (isinstance(rows, list) and all(isinstance(r, list) for r in rows)):
+            raise ValueError(f"a task profile is a list of {PROFILE_POINTS} rows of "
+                             f"{TASK_FEATURES} numbers (or a TaskQuery object), not "
+                             f"{type(rows).__name__}")
+        return cls(profile=rows, name=name)
 
     def array(self) -> np.ndarray:
         return np.asarray(self.profile, dtype=np.float64)

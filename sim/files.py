@@ -1,23 +1,44 @@
-"""Atomic file writes: write to a temporary file beside the target, then rename, so a crash
-never leaves a half-written file where a good one is expected."""
+"""Atomic file writes: write to a temporary file beside the target, fsync it, then rename, so
+a crash never leaves a half-written file where a good one is expected; the temporary files a
+killed write left behind are removed by the next write of the same target."""
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 FILE_MODE = 0o644  # mkstemp makes files private; a published result is readable
+STALE_TEMP_S = 60.0  # a temporary file this old belongs to a write that was killed
 
 
 def publish(tmp: Path, path: Path) -> None:
-    """Move a finished temporary file into place, readable like any file the user writes."""
+    """Move a finished temporary file into place, on disk before the rename (fsync) and
+    readable like any file the user writes."""
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
     os.chmod(tmp, FILE_MODE)
     os.replace(tmp, path)
+
+
+def remove_stale_temps(path: Path, older_than_s: float = STALE_TEMP_S) -> list[Path]:
+    """Remove the temporary files of earlier writes of ``path`` that were killed (older than
+    ``older_than_s``, so a write in progress elsewhere keeps its own); returns them."""
+    now, removed = time.time(), []
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*{glob.escape(path.suffix)}"):
+        try:
+            if now - tmp.stat().st_mtime > older_than_s:
+                tmp.unlink()
+                removed.append(tmp)
+        except FileNotFoundError:  # removed meanwhile by another write
+            continue
+    return removed
 
 
 @contextmanager
@@ -26,6 +47,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     is removed and ``path`` is untouched."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:

@@ -1,3 +1,11 @@
 import os
 
+import pytest
+
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering, before mujoco is imported
+
+
+@pytest.fixture(autouse=True)
+def _user_home(tmp_path_factory, monkeypatch):
+    """Every test writes into its own user data folder (``rsg.paths.user_home``)."""
+    monkeypatch.setenv("RSG_HOME", str(tmp_path_factory.mktemp("rsg_home")))

@@ -27,3 +27,45 @@ def test_bench_reports_its_figures_quickly():
     figures = bench.run(steps=20, envs=2, repeats=1)
     assert set(figures) >= {"env_steps_per_s", "physics_steps_per_s", "ratio", "batched_ratio"}
     assert all(v > 0 for v in figures.values())
+
+
+def test_a_users_mistake_is_one_line_and_exit_2(tmp_path, capsys):
+    profile = tmp_path / "profile.json"
+    profile.write_text("5")
+    assert main(["query", "--env", "Indoor Floor", "--task-profile", str(profile)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rsg query: ") and err.count("\n") == 1
+    assert main(["library", "info", "--path", str(tmp_path / "none")]) == 2
+    assert capsys.readouterr().err == (f"rsg library: no skill library in {tmp_path / 'none'}"
+                                       " (build one with `rsg library build`)\n")
+
+
+def test_a_validation_error_is_one_line_naming_each_field():
+    from pydantic import ValidationError
+
+    from rsg.errors import one_line
+    from sim.terrain import EnvParams
+
+    try:
+        EnvParams(friction=-1.0, flatness="flat", slope_rad=0.0)
+    except ValidationError as err:
+        line = one_line(err)
+    assert "\n" not in line
+    assert line.startswith("EnvParams: friction: ") and "; flatness: " in line
+
+
+def test_a_defect_is_one_line_and_exit_70_with_the_traceback_kept(tmp_path, monkeypatch,
+                                                                   capsys):
+    import rsg.graph.cli
+
+    def broken(args):
+        raise TypeError("unsupported operand")
+
+    monkeypatch.setenv("RSG_HOME", str(tmp_path))
+    monkeypatch.setattr(rsg.graph.cli, "query", broken)
+    assert main(["query", "--env", "Indoor Floor", "--task", "Trot"]) == 70
+    err = capsys.readouterr().err
+    (crash,) = (tmp_path / "crash").iterdir()
+    assert err == (f"rsg query: internal error, TypeError: unsupported operand; "
+                   f"details in {crash}\n")
+    assert "in broken" in crash.read_text() and "unsupported operand" in crash.read_text()

@@ -40,3 +40,23 @@ def test_task_vector_batches():
     batched = task_vector(lin, yaw)
     np.testing.assert_allclose(batched[2], task_vector(lin[2], yaw[2]))
     np.testing.assert_allclose(np.linalg.norm(batched[..., :3], axis=-1), 1.0)
+
+
+def test_a_profile_file_that_is_not_a_profile_is_refused_by_name():
+    import json
+    import re
+
+    import pytest
+
+    from rsg.contexts import TaskQuery, constant_profile
+
+    walk = constant_profile(0.5, 0.0, 0.0)
+    assert TaskQuery.from_json(json.dumps(walk.tolist())).array() == pytest.approx(walk)
+    too_fast = walk.copy()
+    too_fast[3, 3] = 1e300  # finite, and 3e299 times the A1's top speed
+    cases = {"5": "not int", "[" * 50_000: "is JSON", "[[1, 2]]": "11 rows of 7",
+             json.dumps(too_fast.tolist()): "speed (m/s) lies in [0, 10], not 1e+300",
+             " " * 100_001: "at most 100000 characters"}
+    for text, message in cases.items():
+        with pytest.raises(ValueError, match=re.escape(message)):
+            TaskQuery.from_json(text)

@@ -46,13 +46,12 @@ def graph_info(args: argparse.Namespace) -> int:
 
 
 def query(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from rsg.contexts import EnvQuery, TaskQuery
     from rsg.graph.inference import Thresholds
+    from sim.tasks import get_task
     from sim.terrain import get_env_class
 
-    graph = load_graph(args.path)
+    thresholds = Thresholds(args.execute, args.compose)
     if args.env:
         mid = get_env_class(args.env).midpoint()
         env = EnvQuery(**mid.model_dump())
@@ -61,14 +60,15 @@ def query(args: argparse.Namespace) -> int:
     else:
         raise ValueError("give --env CLASS, or --friction, --flatness and --slope")
     if args.task:
-        task = graph.named_task(args.task, env)
+        get_task(args.task)  # an unknown name is refused before the graph loads
     elif args.task_profile:
-        text = Path(args.task_profile).read_text()
-        task = TaskQuery.model_validate_json(text) if text.lstrip().startswith("{") else \
-            TaskQuery.from_array(np.asarray(json.loads(text), dtype=float))
+        task = TaskQuery.from_json(Path(args.task_profile).read_text())
     else:
         raise ValueError("give --task NAME or --task-profile FILE")
-    result = graph.infer(env, task, args.k, Thresholds(args.execute, args.compose))
+    graph = load_graph(args.path)
+    if args.task:
+        task = graph.named_task(args.task, env)
+    result = graph.infer(env, task, args.k, thresholds)
     if args.json:
         print(result.model_dump_json())
         return 0
