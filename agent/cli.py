@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from rsg.cli_types import seed
@@ -52,14 +54,23 @@ def _report(summary: dict, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Parse the command and run it; with Gemini the graph loads while the model reads the
+    command. ``startup_wall_s``: from here to the agent's start (``first_action_wall_s``
+    counts from there)."""
     from agent.llm_intents import parse_intents
 
-    parsed = parse_intents(args.text, args.llm)  # IntentError -> exit 2, nothing run
+    started = time.perf_counter()
+    course = resolve_course(args.course, "flat", args.seed)
+    with ThreadPoolExecutor(1) as pool:
+        parsing = pool.submit(parse_intents, args.text, args.llm)
+        agent = None if args.llm == "offline" or args.plan_only else _agent(args)
+        parsed = parsing.result()  # IntentError -> exit 2, nothing run
     if args.plan_only:
         return _report(plan(parsed), args)
-    out = Path(args.out)
-    course = resolve_course(args.course, "flat", args.seed)
-    summary = _agent(args).run(parsed.intents, course, args.seed, out)
+    agent = agent or _agent(args)
+    startup_wall_s = time.perf_counter() - started
+    summary = agent.run(parsed.intents, course, args.seed, Path(args.out))
+    summary["startup_wall_s"] = round(startup_wall_s, 2)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     summary["ignored_words"] = parsed.ignored_words
     return _report(summary, args)

@@ -364,6 +364,7 @@ class Agent:
             first = worker.wait_first()
             if first is None:
                 raise RuntimeError("perception gave no first answer")
+            first_action_wall_s = time.perf_counter() - start_wall
             run = _Run(intents, until_end, first, intent_start_x=float(env.data.qpos[0]))
             last_segment = -1
             obs = env.sim.obs[0].astype(np.float32)
@@ -421,6 +422,7 @@ class Agent:
                    "falls_per_class": run.falls_per_class, "recoveries": run.recoveries,
                    "recovery_failed": run.recovery_failed, "stalls": len(run.stall_places),
                    "wall_s": round(time.perf_counter() - start_wall, 1),
+                   "first_action_wall_s": round(first_action_wall_s, 2),
                    "sim_s": round(step * POLICY_DT_S, 2), "skills_used": run.skills_used,
                    "modes_used": sorted(set(run.modes_used)),
                    "perception_answers": worker.answers,

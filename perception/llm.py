@@ -5,15 +5,21 @@ and the agent's intent parser.
 The client is configured in one place: the model name, the API key (``GEMINI_API_KEY``, else
 ``GOOGLE_API_KEY``), a base URL override (a proxy, or the local fake server of the tests), a
 per-request timeout and retries with exponential backoff on 408/429/5xx and on timeouts (the
-SDK's ``HttpRetryOptions``). Every failure comes out as ``ModelUnavailable``.
+SDK's ``HttpRetryOptions``), all within a total deadline per call (``deadline_s``, default 10 s,
+``$RSG_LLM_DEADLINE_S``). An endpoint that missed its deadline is not waited on again for
+``SKIP_AFTER_MISS_S``: calls to it fail at once, so a hung endpoint costs the agent one
+deadline, not one per frame. Every failure comes out as ``ModelUnavailable``.
 """
 
 from __future__ import annotations
 
 import importlib
 import os
+import threading
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
 from functools import cache
 
 import cv2
@@ -25,6 +31,24 @@ from perception.errors import ModelUnavailable
 DEFAULT_MODEL = "gemini-2.5-flash"
 API_KEY_VARIABLES = ("GEMINI_API_KEY", "GOOGLE_API_KEY")
 RETRY_STATUS_CODES = (408, 429, 500, 502, 503, 504)
+DEADLINE_VARIABLE = "RSG_LLM_DEADLINE_S"
+DEFAULT_DEADLINE_S = 10.0
+SKIP_AFTER_MISS_S = 60.0
+_missed_at: dict[str, float] = {}  # endpoint -> monotonic time of its last missed deadline
+
+
+def deadline_from_env() -> float:
+    """``$RSG_LLM_DEADLINE_S`` (seconds, > 0), else ``DEFAULT_DEADLINE_S``."""
+    text = os.environ.get(DEADLINE_VARIABLE, "").strip()
+    if not text:
+        return DEFAULT_DEADLINE_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise ValueError(f"{DEADLINE_VARIABLE} is a number of seconds above 0, not {text!r}")
+    return value
 
 
 def api_key_from_env() -> str | None:
@@ -59,15 +83,21 @@ def _request_errors() -> tuple[type[Exception], ...]:
 
 @dataclass(frozen=True)
 class GeminiConfig:
-    """How to reach Gemini. ``timeout_s`` bounds each attempt; ``attempts`` counts the first."""
+    """How to reach Gemini. ``timeout_s`` bounds each attempt, ``deadline_s`` a whole call
+    (its attempts and backoffs); ``attempts`` counts the first."""
 
     model: str = DEFAULT_MODEL
     api_key: str | None = None  # None: from the environment
-    base_url: str | None = None  # None: Google's endpoint
+    base_url: str | None = None  # None: $GOOGLE_GEMINI_BASE_URL, else Google's endpoint
     timeout_s: float = 30.0
+    deadline_s: float | None = None  # None: $RSG_LLM_DEADLINE_S, else 10 s
     attempts: int = 3
     initial_backoff_s: float = 1.0
     temperature: float = 0.0
+
+    @property
+    def endpoint(self) -> str:
+        return self.base_url or os.environ.get("GOOGLE_GEMINI_BASE_URL") or "google"
 
 
 class GeminiClient:
@@ -77,6 +107,8 @@ class GeminiClient:
         from google import genai
         from google.genai import types
 
+        if config.deadline_s is None:
+            config = replace(config, deadline_s=deadline_from_env())
         key = config.api_key or api_key_from_env()
         if not key:
             raise ModelUnavailable(f"no Gemini API key: set {' or '.join(API_KEY_VARIABLES)}")
@@ -84,7 +116,8 @@ class GeminiClient:
                                        initial_delay=config.initial_backoff_s,
                                        max_delay=8 * config.initial_backoff_s, jitter=0.0,
                                        http_status_codes=list(RETRY_STATUS_CODES))
-        http = types.HttpOptions(base_url=config.base_url, timeout=round(config.timeout_s * 1e3),
+        attempt_s = min(config.timeout_s, config.deadline_s)
+        http = types.HttpOptions(base_url=config.base_url, timeout=round(attempt_s * 1e3),
                                  retry_options=retry)
         self.config = config
         self._types = types
@@ -95,7 +128,33 @@ class GeminiClient:
         """The model's text answer to ``images`` (RGB frames, sent as JPEG) and ``text``
         under the ``system`` instruction; with ``schema`` the answer is JSON of that model
         (structured output, the model's JSON schema sent as ``response_json_schema``).
-        Raises ``ModelUnavailable`` on any failure."""
+        Raises ``ModelUnavailable`` on any failure, at the latest after ``deadline_s``."""
+        endpoint, deadline_s = self.config.endpoint, self.config.deadline_s
+        missed = _missed_at.get(endpoint)
+        if missed is not None and time.monotonic() - missed < SKIP_AFTER_MISS_S:
+            raise ModelUnavailable(f"{endpoint} missed its {deadline_s:g} s deadline "
+                                   f"{time.monotonic() - missed:.0f} s ago; not asked again "
+                                   f"for {SKIP_AFTER_MISS_S:g} s")
+        answer: Future[str] = Future()
+
+        def call() -> None:
+            try:
+                answer.set_result(self._generate(system, text, images, schema))
+            except BaseException as err:  # handed to the caller by the future
+                answer.set_exception(err)
+
+        threading.Thread(target=call, daemon=True).start()
+        try:
+            return answer.result(timeout=deadline_s)
+        except TimeoutError:
+            _missed_at[endpoint] = time.monotonic()
+            raise ModelUnavailable(f"Gemini gave no answer within the {deadline_s:g} s "
+                                   f"deadline (${DEADLINE_VARIABLE})") from None
+
+    def _generate(self, system: str, text: str, images: Sequence[np.ndarray],
+                  schema: type[BaseModel] | None) -> str:
+        """One call through the SDK (its timeout and retries), failures as
+        ``ModelUnavailable``."""
         from google.genai import errors
 
         types = self._types

@@ -36,6 +36,7 @@ ENV_FEATURES = 3  # friction, flatness, slope (rad)
 MAX_SPEED_MPS = 10.0  # bounds of a profile's speed and yaw rate: 3 x the A1's top speed,
 MAX_YAW_RATE_RADPS = 20.0  # 5 x the fastest spin of the task table
 MAX_PROFILE_JSON_CHARS = 100_000  # an 11 x 7 profile as JSON is about 1 kB
+PROFILE_TOLERANCE = 0.1  # a profile averaged from noisy or float32 rows may pass a bound a little
 
 
 def profile_rows(lin_vel: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
@@ -94,7 +95,8 @@ class TaskQuery(BaseModel):
                   "yaw sign": ((4, 5), 0.0, 1.0), "yaw rate (rad/s)": ((6,), 0.0,
                                                                        MAX_YAW_RATE_RADPS)}
         for what, (columns, low, high) in bounds.items():
-            bad = [r[c] for r in rows for c in columns if not low - 1e-6 <= r[c] <= high + 1e-6]
+            low_, high_ = low - PROFILE_TOLERANCE, high + PROFILE_TOLERANCE
+            bad = [r[c] for r in rows for c in columns if not low_ <= r[c] <= high_]
             if bad:
                 raise ValueError(f"a task profile's {what} lies in [{low:g}, {high:g}], "
                                  f"not {bad[0]:g}")

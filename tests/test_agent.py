@@ -476,3 +476,29 @@ def test_roll_over_is_one_full_turn():
     timed.intent_roll_rad = 20.0  # a roll given a duration runs for it, whatever it turned
     assert not timed.advance(1.9, 1.0) and timed.index == 0
     assert not timed.advance(2.0, 1.0) and timed.index == 1
+
+
+def test_a_hung_model_endpoint_costs_one_deadline_then_the_offline_path_runs(tmp_path,
+                                                                            monkeypatch, capsys):
+    from fake_gemini import FakeGemini, Reply
+
+    from rsg.cli import main
+
+    deadline_s = 1.5
+    with FakeGemini([Reply.text("[]")]) as fake:
+        fake.replies[0].delay_s = 60.0  # accepts the connection and never answers in time
+        monkeypatch.setenv("GEMINI_API_KEY", "k")
+        monkeypatch.setenv("GOOGLE_GEMINI_BASE_URL", fake.url)
+        monkeypatch.setenv("RSG_LLM_DEADLINE_S", str(deadline_s))
+        assert main(["run", "walk forward 1 m", "--llm", "gemini", "--no-video", "--no-pushes",
+                     "--out", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    first = json.loads((tmp_path / "decisions.jsonl").read_text().splitlines()[0])
+    assert summary["intents_source"].startswith("offline (LLM failed: Gemini gave no answer "
+                                                "within the 1.5 s deadline")
+    assert 0.9 <= summary["distance_m"] <= 1.3 and summary["falls"] == 0
+    # one deadline for the command, none for perception: the endpoint is not asked again
+    assert "missed its 1.5 s deadline" in first["query"]["corrections"][0]
+    assert first["query"]["source"] == "offline"
+    assert summary["startup_wall_s"] < deadline_s + 6.0  # the graph loads meanwhile
+    assert summary["first_action_wall_s"] < 3.0
