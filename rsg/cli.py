@@ -91,6 +91,12 @@ def _library(args: argparse.Namespace) -> int:
         print(f"task contexts recorded anew for {len(args.skill or library.ids)} skills in "
               f"{args.path}; retrain the graph with `rsg train graph`")
         return 0
+    if args.action == "verify":
+        problems = library.verify()
+        for line in problems:
+            print(line)
+        print(f"{len(library) - len(problems)} of {len(library)} skill files good in {args.path}")
+        return 2 if problems else 0
     if args.action == "info":
         records = library.manifest.skills
         info = {"n_skills": len(records), "tasks": sorted({r.meta.task for r in records}),
@@ -152,8 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seconds", type=float, default=20.0, help="agent: simulated seconds")
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
-    library = sub.add_parser("library", help="build, describe or evaluate the skill library")
-    library.add_argument("action", choices=["build", "info", "report", "contexts"])
+    library = sub.add_parser("library", help="build, describe, verify (every checksum) or "
+                             "evaluate the skill library")
+    library.add_argument("action", choices=["build", "info", "verify", "report", "contexts"])
     library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=count, default=2,

@@ -330,6 +330,59 @@ def test_a_skill_of_another_parameter_count_is_refused(tmp_path):
         SkillLibrary(tmp_path / "lib").load("test")
 
 
+def rewrite_skill_file(library, arrays: dict | None = None, raw: bytes | None = None) -> None:
+    """Replace the library's one skill file by ``arrays`` (saved) or ``raw`` bytes, the
+    manifest's checksum set to match, as a damaged or hostile library would be."""
+    import hashlib
+    import io
+
+    if raw is None:
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        raw = buffer.getvalue()
+    path = library.root / library.manifest.skills[0].file
+    path.write_bytes(raw)
+    manifest = json.loads((library.root / "manifest.json").read_text())
+    manifest["skills"][0]["sha256"] = hashlib.sha256(raw).hexdigest()
+    (library.root / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_damaged_skill_files_are_named_by_load_and_by_verify(tmp_path, capsys):
+    from rsg.cli import main
+    from rsg.skills.library import LibraryError, SkillLibrary
+
+    library = SkillLibrary(tmp_path / "lib")
+    library.add(make_skill())
+    good = library.arrays("test")
+    assert SkillLibrary(library.root).verify() == []
+    assert main(["library", "verify", "--path", str(library.root)]) == 0
+    assert capsys.readouterr().out == f"1 of 1 skill files good in {library.root}\n"
+    truncated = (library.root / library.manifest.skills[0].file).read_bytes()[:200]
+    wrong_shape = {**good, "state/params01": np.zeros((3, 5), np.float32)}
+    for damage, message in [({"raw": truncated}, "not a readable skill file"),
+                            ({"arrays": wrong_shape}, "tensors that do not fit a locomotion skill")]:
+        rewrite_skill_file(library, **damage)
+        with pytest.raises(LibraryError, match=message):
+            SkillLibrary(library.root).load("test")
+        (problem,) = SkillLibrary(library.root).verify()
+        assert message in problem
+        assert main(["library", "verify", "--path", str(library.root)]) == 2
+        out = capsys.readouterr().out.splitlines()
+        assert message in out[0] and out[1] == f"0 of 1 skill files good in {library.root}"
+
+
+def test_a_manifest_listing_a_skill_twice_is_refused(tmp_path):
+    from rsg.skills.library import LibraryError, SkillLibrary
+
+    library = SkillLibrary(tmp_path / "lib")
+    library.add(make_skill())
+    manifest = json.loads((library.root / "manifest.json").read_text())
+    manifest["skills"].append(manifest["skills"][0])
+    (library.root / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(LibraryError, match="skill 'test' is listed twice"):
+        SkillLibrary(library.root)
+
+
 def gravity_at_roll(roll: float) -> torch.Tensor:
     """A [1, 44] observation with only the projected gravity of a trunk rolled ``roll``."""
     obs = torch.zeros(1, 44)

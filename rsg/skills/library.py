@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import zipfile
 from pathlib import Path, PurePosixPath
 
 import numpy as np
@@ -61,6 +62,16 @@ class Manifest(BaseModel):
 
     version: int = VERSION
     skills: list[SkillRecord] = Field(default_factory=list)
+
+    @field_validator("skills")
+    @classmethod
+    def _one_record_per_id(cls, skills: list[SkillRecord]) -> list[SkillRecord]:
+        seen: set[str] = set()
+        for record in skills:
+            if record.meta.id in seen:
+                raise ValueError(f"skill {record.meta.id!r} is listed twice")
+            seen.add(record.meta.id)
+        return skills
 
 
 class LibraryError(ValueError):
@@ -151,8 +162,22 @@ class SkillLibrary:
             raise LibraryError(f"{path}: missing (listed in {self.root / MANIFEST})")
         if _sha256(path) != record.sha256:
             raise LibraryError(f"{path}: checksum mismatch, the file is corrupt or was changed")
-        with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise LibraryError(f"{path}: not a readable skill file ({err})") from err
+
+    def verify(self) -> list[str]:
+        """Every skill file checked (present, checksum, readable, loads as its skill): one
+        line per bad file, empty when all are good."""
+        problems = []
+        for record in self.manifest.skills:
+            try:
+                self.load(record.meta.id)
+            except LibraryError as err:
+                problems.append(str(err))
+        return problems
 
     def load(self, skill_id: str) -> Skill:
         """Rebuild a skill from its record and tensors."""
@@ -180,5 +205,10 @@ class SkillLibrary:
         except ValueError as err:
             raise LibraryError(f"{self.root / MANIFEST}: {err}; the library was built by "
                                "another version of the skills: rebuild it") from err
-        skill.load_state_dict(state)
+        try:
+            skill.load_state_dict(state)
+        except RuntimeError as err:  # a tensor missing, extra or of another shape
+            raise LibraryError(f"{self.root / record.file}: tensors that do not fit a "
+                               f"{record.meta.family} skill ({' '.join(str(err).split())})"
+                               ) from err
         return skill
