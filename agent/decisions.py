@@ -237,7 +237,8 @@ class _Worker:
                 profile = named_task_query(ranker, self.graph.contexts, task, query)
                 inference = infer(ranker, query, profile, k=self.config.oracle_top)
                 candidates |= {r.skill for r in inference.ranked}
-                realized = self.realizer.realize(inference, query, profile, task)
+                realized = self.realizer.realize(inference, query, profile, task,
+                                                 task=get_task(task))
                 chosen[name] = (realized.name, realized.mode, realized.policy)
             pick = lookup_skill(ids, task, query)
             chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))

@@ -359,8 +359,9 @@ def test_damaged_skill_files_are_named_by_load_and_by_verify(tmp_path, capsys):
     assert capsys.readouterr().out == f"1 of 1 skill files good in {library.root}\n"
     truncated = (library.root / library.manifest.skills[0].file).read_bytes()[:200]
     wrong_shape = {**good, "state/params01": np.zeros((3, 5), np.float32)}
-    for damage, message in [({"raw": truncated}, "not a readable skill file"),
-                            ({"arrays": wrong_shape}, "tensors that do not fit a locomotion skill")]:
+    damages = [({"raw": truncated}, "not a readable skill file"),
+               ({"arrays": wrong_shape}, "tensors that do not fit a locomotion skill")]
+    for damage, message in damages:
         rewrite_skill_file(library, **damage)
         with pytest.raises(LibraryError, match=message):
             SkillLibrary(library.root).load("test")
