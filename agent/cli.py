@@ -102,13 +102,13 @@ def parkour(args: argparse.Namespace) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
-    from rsg.cli import DEFAULT_LIBRARY
+    from rsg.cli import LIBRARY_HELP
 
     parser.add_argument("--course", help="flat, default, or a course JSON file")
     parser.add_argument("--llm", choices=["offline", "gemini"], default="offline")
     parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--out", default=default_out)
-    parser.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    parser.add_argument("--path", type=Path, help=LIBRARY_HELP)
     parser.add_argument("--no-video", action="store_true")
     parser.add_argument("--no-pushes", action="store_true", help="random pushes off")
     parser.add_argument("--allow-finetune", action="store_true", help="PPO when S < 0.7")

@@ -47,10 +47,11 @@ def perceive(args: argparse.Namespace) -> int:
 
 def train(args: argparse.Namespace) -> int:
     from perception.evaluate import train
+    from rsg.paths import user_classifier
 
-    accuracy = train(per_class=args.per_class)
+    accuracy = train(per_class=args.per_class, path=user_classifier())
     print(f"terrain classifier trained on {args.per_class} frames per class: "
-          f"training accuracy {accuracy:.1%}")
+          f"training accuracy {accuracy:.1%}; saved to {user_classifier()}")
     return 0
 
 

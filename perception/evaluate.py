@@ -17,7 +17,7 @@ from rich.progress import track
 
 from perception.consistency import consistent
 from perception.ground import fit_ground, level_points
-from perception.offline import CLASSIFIER_PATH, OfflineTerrainModel, train_classifier
+from perception.offline import OfflineTerrainModel, train_classifier
 from sim.cameras import SETTLE_STEPS, CameraFrame, camera_frame, render_ego
 from sim.core import SimConfig
 from sim.course import Course
@@ -50,8 +50,13 @@ def render_frames(per_class: int, seed: int, progress: bool = True
     return out
 
 
-def train(per_class: int = 30, path: Path = CLASSIFIER_PATH, progress: bool = True) -> float:
-    """Render training frames and fit the shipped class model; returns training accuracy."""
+def train(per_class: int = 30, path: Path | None = None, progress: bool = True) -> float:
+    """Render training frames and fit the class model, written to ``path`` (default: the
+    user's, ``rsg.paths.user_classifier``; the shipped one is only read); returns the
+    training accuracy."""
+    from rsg.paths import user_classifier
+
+    path = path or user_classifier()
     data = render_frames(per_class, TRAIN_SEED, progress)
     return train_classifier([f for _, f in data], [p.env_class for p, _ in data], path)
 

@@ -25,11 +25,11 @@ import numpy as np
 from perception.consistency import consistent
 from perception.ground import GroundFit, measure_ground
 from rsg.contexts import EnvQuery, QuerySource
+from rsg.paths import classifier_to_read
 from sim.cameras import CameraFrame
 from sim.files import atomic_path
 from sim.terrain import ENV_CLASSES, FLATNESS_M_PER_UNIT, EnvClass
 
-CLASSIFIER_PATH = Path(__file__).parent / "data" / "terrain_classifier.npz"
 FEATURE_VERSION = 1  # bump when ``rgb_features`` changes: a stale file is refused
 FEATURE_SIZE = (160, 120)  # frames are resized to this (width, height) first
 GROUND_ROWS = 0.25  # the rows below this fraction of the height see the ground
@@ -86,8 +86,10 @@ def train_classifier(frames: Sequence[CameraFrame], labels: Sequence[str], path:
     return float(model.score(scaler.transform(x), list(labels)))
 
 
-def load_classifier(path: Path = CLASSIFIER_PATH) -> dict[str, np.ndarray]:
-    """The shipped class model's arrays (no pickle); errors say how to rebuild it."""
+def load_classifier(path: Path | None = None) -> dict[str, np.ndarray]:
+    """The class model's arrays (no pickle): ``path``, else the user's retrained one, else
+    the shipped one (``rsg.paths.classifier_to_read``); errors say how to rebuild it."""
+    path = path or classifier_to_read()
     if not path.is_file():
         raise FileNotFoundError(f"no terrain classifier at {path}; build it with "
                                 "`rsg train perception`")
@@ -105,7 +107,7 @@ def load_classifier(path: Path = CLASSIFIER_PATH) -> dict[str, np.ndarray]:
 class OfflineTerrainModel:
     """Frames -> ``EnvQuery`` with no network (see the module docstring)."""
 
-    def __init__(self, path: Path = CLASSIFIER_PATH, clamp: bool = True) -> None:
+    def __init__(self, path: Path | None = None, clamp: bool = True) -> None:
         self.weights = load_classifier(path)
         self.classes = self.weights["classes"].tolist()
         self.clamp = clamp

@@ -53,7 +53,8 @@ def _by_what(handlers: dict[str, tuple[str, str]]):
     return lambda args: _run(*handlers[args.what])(args)
 
 
-DEFAULT_LIBRARY = Path(__file__).parent / "data" / "library"
+LIBRARY_HELP = ("the library (default: the user's, $RSG_HOME/library, when there is one, "
+                "else the shipped one; commands that change it copy the shipped one there)")
 
 
 def _library(args: argparse.Namespace) -> int:
@@ -142,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
                        default="sim")
     bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
                        help="adapt: jfc (jump to form a circle), slope, sketch")
-    bench.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    bench.add_argument("--path", type=Path, help=LIBRARY_HELP)
     bench.add_argument("--seeds", type=count, help="adapt: seeds (5); parkour: runs (20)")
     bench.add_argument("--first-seed", type=seed, default=0, help="parkour: the first run seed")
     bench.add_argument("--course", help="parkour: default, random (course seed = run seed) "
@@ -161,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     library = sub.add_parser("library", help="build, describe, verify (every checksum) or "
                              "evaluate the skill library")
     library.add_argument("action", choices=["build", "info", "verify", "report", "contexts"])
-    library.add_argument("--path", type=Path, default=DEFAULT_LIBRARY)
+    library.add_argument("--path", type=Path, help=LIBRARY_HELP)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=count, default=2,
                          help="build, report, contexts: processes")
@@ -187,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     perceive.set_defaults(func=_run("perception.cli", "perceive"))
     graph = sub.add_parser("graph", help="the skill graph's structure: counts, export")
     graph.add_argument("action", choices=["info", "export"])
-    graph.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    graph.add_argument("--path", type=Path, help=LIBRARY_HELP)
     graph.add_argument("--out", help="export: FILE.graphml or FILE.json")
     graph.add_argument("--json", action="store_true")
     graph.set_defaults(func=_run("rsg.graph.cli", "graph_info"))
@@ -201,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     query.add_argument("--k", type=count, default=5)
     query.add_argument("--execute", type=float, default=0.9, help="execute threshold")
     query.add_argument("--compose", type=float, default=0.7, help="compose threshold")
-    query.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="the library")
+    query.add_argument("--path", type=Path, help=LIBRARY_HELP)
     query.add_argument("--json", action="store_true")
     query.set_defaults(func=_run("rsg.graph.cli", "query"))
     from agent.cli import add_arguments
@@ -224,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--method", choices=["transh", "transe"], default="transh",
                        help="graph: the embedding")
     train.add_argument("--steps", type=count, help="graph: optimiser steps")
-    train.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
+    train.add_argument("--path", type=Path, help=LIBRARY_HELP)
     train.add_argument("--refit", action="append", default=[], metavar="SKILL_ID",
                        help="graph: refit only this rebuilt skill's vector, all else kept "
                             "(repeatable)")
@@ -239,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--courses", type=count, default=10,
                           help="perception --course random: seeds 0 to N - 1")
     evaluate.add_argument("--steps", type=count, help="graph: optimiser steps")
-    evaluate.add_argument("--path", type=Path, default=DEFAULT_LIBRARY, help="graph: the library")
+    evaluate.add_argument("--path", type=Path, help=LIBRARY_HELP)
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
     evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
     evaluate.add_argument("--episodes", type=count, default=20, help="choice: per skill")
@@ -254,12 +255,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _default_library(args: argparse.Namespace) -> None:
+    """``--path`` left out: the library a command changes is the user's (a copy of the
+    shipped one), the one it reads the user's when there is one (``rsg.paths``)."""
+    if getattr(args, "path", False) is not None:
+        return
+    from rsg.paths import library_to_read, library_to_write
+
+    changes = ((args.command == "library" and args.action in ("build", "contexts"))
+               or (args.command == "train" and args.what == "graph"))
+    args.path = library_to_write() if changes else library_to_read()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command. The one error boundary: an error the user can fix (bad input, a
     missing or damaged file, a model that cannot answer) is one line on stderr and exit 2;
     anything else is one line naming where its traceback was written, and exit 70."""
     args = build_parser().parse_args(argv)
     try:
+        _default_library(args)
         return args.func(args)
     except KeyboardInterrupt:
         print(f"rsg {args.command}: interrupted", file=sys.stderr)

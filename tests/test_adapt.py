@@ -138,7 +138,7 @@ def test_a_stand_up_composite_is_tuned_from_lying():
     """A stand-up's composite is judged from lying, where it is asked for: R_target's LO and
     LORPY pay the shipped stand-up alone (7.5 over 2 s) more than the pace alone (5.2)."""
     from rsg.adapt.target import target_objective, target_task
-    from rsg.cli import DEFAULT_LIBRARY
+    from rsg.paths import SHIPPED_LIBRARY
     from rsg.skills.library import SkillLibrary
     from sim.tasks import get_task
     from sim.terrain import get_env_class
@@ -147,7 +147,7 @@ def test_a_stand_up_composite_is_tuned_from_lying():
     assert target_task(start_like=standup).init_pose == "lie"
     assert target_task(start_like=standup).lying_allowed
     assert target_task(start_like=get_task("Trot")) == target_task()
-    library = SkillLibrary(DEFAULT_LIBRARY)
+    library = SkillLibrary(SHIPPED_LIBRARY)
     policy = CompositePolicy([library.load("standup--indoor_floor"),
                               library.load("pace--indoor_floor")], [0.5, 0.5])
     floor = [get_env_class("Indoor Floor").midpoint()]

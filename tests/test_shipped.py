@@ -4,20 +4,20 @@ import numpy as np
 import pytest
 import torch
 
-from rsg.cli import DEFAULT_LIBRARY
 from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.cli import load_graph
 from rsg.graph.data import named_task_profile
+from rsg.paths import SHIPPED_LIBRARY
 from rsg.skills.library import LibraryError, SkillLibrary
 from sim.tasks import TASKS
 from sim.terrain import ENV_CLASSES
 
-pytestmark = pytest.mark.skipif(not (DEFAULT_LIBRARY / "manifest.json").is_file(),
+pytestmark = pytest.mark.skipif(not (SHIPPED_LIBRARY / "manifest.json").is_file(),
                                 reason="no shipped library")
 
 
 def test_the_shipped_library_is_complete_and_every_file_matches_its_checksum():
-    library = SkillLibrary(DEFAULT_LIBRARY)
+    library = SkillLibrary(SHIPPED_LIBRARY)
     assert 300 <= len(library) <= 340
     records = library.manifest.skills
     assert {r.meta.env_class for r in records} == set(ENV_CLASSES)
@@ -36,7 +36,7 @@ def test_the_shipped_library_is_complete_and_every_file_matches_its_checksum():
 def test_a_changed_file_is_refused(tmp_path):
     import shutil
 
-    shutil.copytree(DEFAULT_LIBRARY, tmp_path / "lib")
+    shutil.copytree(SHIPPED_LIBRARY, tmp_path / "lib")
     library = SkillLibrary(tmp_path / "lib")
     path = tmp_path / "lib" / library.record("crawl--indoor_floor").file
     data = bytearray(path.read_bytes())
@@ -47,8 +47,8 @@ def test_a_changed_file_is_refused(tmp_path):
 
 
 def test_the_shipped_graph_answers_a_query():
-    graph = load_graph(DEFAULT_LIBRARY)
-    assert len(graph.contexts.skills) == len(SkillLibrary(DEFAULT_LIBRARY))
+    graph = load_graph(SHIPPED_LIBRARY)
+    assert len(graph.contexts.skills) == len(SkillLibrary(SHIPPED_LIBRARY))
     # Ice's own friction (its midpoint, 0.055, is also Grass and Pebble's friction at its
     # lowest roughness: the two classes overlap there)
     env = EnvQuery(env_class="Ice Surface", friction=0.03, flatness=0.0, slope_rad=0.0)
@@ -69,7 +69,7 @@ def test_the_shipped_stair_walks_take_five_steps_of_10_cm(env_class, at_least):
     gives 18 and 20 of 20)."""
     from rsg.skills.report import stair_steps
 
-    skill = SkillLibrary(DEFAULT_LIBRARY).load(f"forward_walking--{env_class.lower()}")
+    skill = SkillLibrary(SHIPPED_LIBRARY).load(f"forward_walking--{env_class.lower()}")
     steps = [stair_steps(skill, seed) for seed in range(10)]
     assert sum(s >= 5 for s in steps) >= at_least, steps
 
@@ -83,7 +83,7 @@ def test_a_composed_skill_grown_into_the_shipped_graph_is_inferred_first(tmp_pat
     from rsg.adapt.composite import CompositePolicy
     from rsg.adapt.new_skill import add_new_skill
 
-    shutil.copytree(DEFAULT_LIBRARY, tmp_path / "lib")
+    shutil.copytree(SHIPPED_LIBRARY, tmp_path / "lib")
     library = SkillLibrary(tmp_path / "lib")
     parts = [library.load(f"{task}--marble_slope_uphill")
              for task in ("forward_right", "forward_walking", "forward_noise")]
