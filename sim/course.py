@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from scipy.ndimage import map_coordinates
 
 from sim.terrain import (
@@ -33,6 +33,9 @@ from sim.terrain import (
 )
 
 GRID_RESOLUTION_M = 0.04
+MAX_SEGMENTS = 100  # each segment is a material; mujoco's limit is reached near 1000
+MAX_COURSE_M = 500.0  # a 500 x 50 m course is a 16-million-cell height map (125 MB)
+MIN_RUN_M = 1.0  # a course reaches at least this far past its spawn point
 APPROACH_SPAWN_X_M = 2.0  # floor behind the robot on an approach course
 RANDOM_SEGMENTS = (6, 10)  # a random course draws this many segments, then its run-out
 RANDOM_LENGTH_M = (1.5, 4.0)  # drawn in steps of 0.1 m
@@ -84,7 +87,17 @@ class Course(BaseModel):
     name: str = "course"
     width_m: float = Field(default=4.0, gt=0.5, le=50.0)
     spawn_x_m: float = Field(default=1.0, ge=0.0)
-    segments: list[Segment] = Field(min_length=1)
+    segments: list[Segment] = Field(min_length=1, max_length=MAX_SEGMENTS)
+
+    @model_validator(mode="after")
+    def _a_course_to_run(self) -> Course:
+        if self.length_m > MAX_COURSE_M:
+            raise ValueError(f"a course is at most {MAX_COURSE_M:g} m long, not "
+                             f"{self.length_m:g} m")
+        if self.spawn_x_m > self.length_m - MIN_RUN_M:
+            raise ValueError(f"the spawn point must be at least {MIN_RUN_M:g} m before the "
+                             f"course's end ({self.length_m:g} m), not at {self.spawn_x_m:g} m")
+        return self
 
     @property
     def length_m(self) -> float:

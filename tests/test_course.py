@@ -1,6 +1,7 @@
 """Courses: the shipped default, segment lookup and height continuity, file validation."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -75,6 +76,20 @@ def test_bad_course_files_say_what_is_wrong(tmp_path):
         load_course(path)
     with pytest.raises(FileNotFoundError):
         load_course(tmp_path / "missing.json")
+
+
+def test_courses_too_large_or_ending_before_their_spawn_are_refused(tmp_path):
+    floor = {"env_class": "Indoor Floor", "length_m": 2.0}
+    cases = {"many": ({"segments": [floor] * 1000}, "at most 100 items"),
+             "long": ({"segments": [{**floor, "length_m": 200.0}] * 3}, "at most 500 m long"),
+             "spawn": ({"spawn_x_m": 1.5, "segments": [floor]},
+                       "at least 1 m before the course's end (2 m), not at 1.5 m")}
+    for name, (data, message) in cases.items():
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps(data))
+        with pytest.raises(ValueError, match=re.escape(message)):
+            load_course(path)
+    assert Course(spawn_x_m=1.0, segments=[Segment(**floor)]).length_m == 2.0
 
 
 # ---------------------------------------------------------------- random courses

@@ -6,8 +6,14 @@ import hashlib
 import pytest
 
 from rsg.cli import main
-from rsg.paths import (SHIPPED_CLASSIFIER, SHIPPED_LIBRARY, classifier_to_read, library_to_read,
-                       library_to_write, user_home)
+from rsg.paths import (
+    SHIPPED_CLASSIFIER,
+    SHIPPED_LIBRARY,
+    classifier_to_read,
+    library_to_read,
+    library_to_write,
+    user_home,
+)
 
 
 def digest(folder) -> str:
