@@ -29,6 +29,7 @@ from scipy.sparse.csgraph import shortest_path
 from agent.intents import TaskIntent
 from rsg.contexts import PROFILE_POINTS, TaskQuery, constant_profile, profile_rows
 from rsg.graph.data import GraphContexts, named_task_profile
+from sim.files import read_rgb
 
 Heading = Literal["tangent", "fixed"]
 SHIPPED_SKETCH = Path(__file__).parent / "data" / "sketch_s_curve.png"  # an S, 2.4 m at 5 mm/px
@@ -158,7 +159,4 @@ def load_sketch(path: Path, metres_per_pixel: float = 0.01) -> np.ndarray:
         if points.ndim != 2 or points.shape[1] != 2 or not np.isfinite(points).all():
             raise ValueError(f"{path}: a sketch is a JSON list of [x, y] points")
         return points
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise ValueError(f"cannot read the sketch image {path}")
-    return path_from_image(image, metres_per_pixel)
+    return path_from_image(cv2.cvtColor(read_rgb(path), cv2.COLOR_RGB2GRAY), metres_per_pixel)

@@ -24,13 +24,10 @@ def frames_of(args: argparse.Namespace) -> list:
         raise ValueError("give an image file, an instance as JSON, or --render CLASS")
     path = Path(source)
     if path.suffix.lower() in (".png", ".jpg", ".jpeg"):
-        import cv2
+        from sim.files import read_rgb
 
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"cannot read the image {path}")
-        return [CameraFrame(rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth_m=None,
-                            fovy_deg=70.0, world_from_camera=np.eye(3))]
+        return [CameraFrame(rgb=read_rgb(path), depth_m=None, fovy_deg=70.0,
+                            world_from_camera=np.eye(3))]
     text = path.read_text() if path.is_file() else source
     return [render_ego(EnvParams.model_validate_json(text), seed=args.seed)]
 

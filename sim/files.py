@@ -14,6 +14,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 FILE_MODE = 0o644  # mkstemp makes files private; a published result is readable
 STALE_TEMP_S = 60.0  # a temporary file this old belongs to a write that was killed
 
@@ -61,3 +63,27 @@ def write_json(path: str | Path, data: Any) -> None:
     """Write ``data`` as indented JSON, atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=2) + "\n")
+
+
+MAX_IMAGE_PIXELS = 4096 * 4096  # a camera frame or a sketch; far beyond either
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """An image file as RGB [H, W, 3] uint8; a file that is not a readable image, or one of
+    more than ``MAX_IMAGE_PIXELS`` pixels, is a ``ValueError`` naming it (opencv refuses a
+    header claiming over 2^30 pixels before it allocates)."""
+    import cv2
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no image file {path}")
+    try:
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    except cv2.error as err:
+        raise ValueError(f"{path}: not a readable image ({' '.join(str(err).split())})") from None
+    if bgr is None:
+        raise ValueError(f"{path}: not a readable image")
+    if bgr.shape[0] * bgr.shape[1] > MAX_IMAGE_PIXELS:
+        raise ValueError(f"{path}: {bgr.shape[1]} x {bgr.shape[0]} pixels; an image is at most "
+                         f"{MAX_IMAGE_PIXELS} pixels")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
