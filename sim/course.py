@@ -36,6 +36,7 @@ GRID_RESOLUTION_M = 0.04
 MAX_SEGMENTS = 100  # each segment is a material; mujoco's limit is reached near 1000
 MAX_COURSE_M = 500.0  # a 500 x 50 m course is a 16-million-cell height map (125 MB)
 MIN_RUN_M = 1.0  # a course reaches at least this far past its spawn point
+MAX_COURSE_FILE_BYTES = 1_000_000  # 100 segments with every value given are about 15 kB
 APPROACH_SPAWN_X_M = 2.0  # floor behind the robot on an approach course
 RANDOM_SEGMENTS = (6, 10)  # a random course draws this many segments, then its run-out
 RANDOM_LENGTH_M = (1.5, 4.0)  # drawn in steps of 0.1 m
@@ -195,9 +196,11 @@ def load_course(name_or_path: str | Path) -> Course:
     path = Path(str(shipped)) if shipped.is_file() else Path(name_or_path)
     if not path.is_file():
         raise FileNotFoundError(f"no course named {name_or_path!r} and no such file")
+    if path.stat().st_size > MAX_COURSE_FILE_BYTES:
+        raise ValueError(f"invalid course file {path}: over {MAX_COURSE_FILE_BYTES} bytes")
     try:
         return Course.model_validate(json.loads(path.read_text()))
-    except (json.JSONDecodeError, ValidationError) as err:
+    except (json.JSONDecodeError, RecursionError, UnicodeDecodeError, ValidationError) as err:
         raise ValueError(f"invalid course file {path}: {err}") from err
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import re
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -25,7 +26,7 @@ from typing import Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, field_validator
 
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery
 from rsg.graph.data import GraphContexts, SkillInfo
@@ -59,6 +60,16 @@ class GraphManifest(BaseModel):
     weights_file: str
     weights_sha256: str
     train_seconds: float | None = None
+
+    @field_validator("weights_file")
+    @classmethod
+    def _beside_the_manifest(cls, name: str) -> str:
+        """The weights are a file beside ``graph.json``: any other path would be read from
+        outside the graph's folder."""
+        if not re.fullmatch(r"weights-[0-9a-f]+\.npz", name):
+            raise ValueError(f"the weights file is weights-<hex>.npz beside graph.json, not "
+                             f"{name!r}")
+        return name
 
 
 class GraphLoadError(ValueError):
