@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import re
 import time
 from dataclasses import asdict, replace
@@ -230,10 +231,21 @@ class TrainedGraph:
                                        for k, v in manifest.embedding.items()})
         config = TrainConfig(embedding=embedding, **manifest.train)
         model = GraphEmbedding(len(ids), embedding)
-        with np.load(io.BytesIO(raw), allow_pickle=False) as data:
-            model.load_state_dict({k: torch.from_numpy(data[k]) for k in data.files})
-        scale = ContextScale(**{k: tuple(v) if isinstance(v, list) else v
-                                for k, v in manifest.scale.items()})
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+                state = {k: torch.from_numpy(data[k]) for k in data.files}
+            model.load_state_dict(state)
+            scale = ContextScale(**{k: tuple(v) if isinstance(v, list) else v
+                                    for k, v in manifest.scale.items()})
+        except (OSError, ValueError, TypeError, RuntimeError) as err:  # unreadable, misshapen
+            raise GraphLoadError(f"{weights}: weights that do not fit the graph "
+                                 f"({' '.join(str(err).split())[:300]})") from err
+        bad = [k for k, v in state.items() if not torch.isfinite(v).all()]
+        values = [*scale.env_max, scale.speed_max, scale.yaw_rate_max]
+        if bad or not all(math.isfinite(v) and v > 0 for v in values):
+            raise GraphLoadError(f"{folder}: non-finite or non-positive values in "
+                                 f"{', '.join(bad) or 'the context scale'}; retrain with "
+                                 "`rsg train graph`")
         return cls(contexts, model, scale, config, manifest.train_seconds)
 
 
