@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from rsg.cli_types import count, seed
+from rsg.cli_types import episodes, seed, steps, workers
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering on machines without a screen
 
@@ -144,16 +144,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
                        help="adapt: jfc (jump to form a circle), slope, sketch")
     bench.add_argument("--path", type=Path, help=LIBRARY_HELP)
-    bench.add_argument("--seeds", type=count, help="adapt: seeds (5); parkour: runs (20)")
+    bench.add_argument("--seeds", type=episodes, help="adapt: seeds (5); parkour: runs (20)")
     bench.add_argument("--first-seed", type=seed, default=0, help="parkour: the first run seed")
     bench.add_argument("--course", help="parkour: default, random (course seed = run seed) "
                        "or a course JSON file")
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
-    bench.add_argument("--workers", type=count, default=2, help="parkour: worker processes")
-    bench.add_argument("--evaluations", type=count, default=50, help="adapt: BO budget")
-    bench.add_argument("--scratch-steps", type=count, default=2_000_000, help="adapt sketch")
-    bench.add_argument("--finetune-steps", type=count, default=200_000, help="adapt sketch")
+    bench.add_argument("--workers", type=workers, default=2, help="parkour: worker processes")
+    bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")
+    bench.add_argument("--scratch-steps", type=steps, default=2_000_000, help="adapt sketch")
+    bench.add_argument("--finetune-steps", type=steps, default=200_000, help="adapt sketch")
     bench.add_argument("--out", help="adapt, parkour: folder for JSON and plots "
                        "(out/adapt, out/bench_parkour)")
     bench.add_argument("--seconds", type=float, default=20.0, help="agent: simulated seconds")
@@ -164,13 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("action", choices=["build", "info", "verify", "report", "contexts"])
     library.add_argument("--path", type=Path, help=LIBRARY_HELP)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
-    library.add_argument("--workers", type=count, default=2,
+    library.add_argument("--workers", type=workers, default=2,
                          help="build, report, contexts: processes")
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
                          help="build: drop this skill (id), or the skills of this env class "
                               "or task, first (repeatable)")
     library.add_argument("--json", action="store_true")
-    library.add_argument("--episodes", type=count, default=20, help="report: episodes per skill")
+    library.add_argument("--episodes", type=episodes, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append",
                          help="report, contexts: only these skill ids")
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
@@ -199,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     query.add_argument("--slope", type=float, help="rad, uphill positive")
     query.add_argument("--task", help="a task name (its profile from the library)")
     query.add_argument("--task-profile", help="JSON: an 11 x 7 list, or a TaskQuery object")
-    query.add_argument("--k", type=count, default=5)
+    query.add_argument("--k", type=episodes, default=5)
     query.add_argument("--execute", type=float, default=0.9, help="execute threshold")
     query.add_argument("--compose", type=float, default=0.7, help="compose threshold")
     query.add_argument("--path", type=Path, help=LIBRARY_HELP)
@@ -221,10 +221,11 @@ def build_parser() -> argparse.ArgumentParser:
     parkour.set_defaults(func=_run("agent.cli", "parkour"))
     train = sub.add_parser("train", help="train a learned component")
     train.add_argument("what", choices=["perception", "graph"])
-    train.add_argument("--per-class", type=count, default=30, help="perception: frames per class")
+    train.add_argument("--per-class", type=episodes, default=30,
+                       help="perception: frames per class")
     train.add_argument("--method", choices=["transh", "transe"], default="transh",
                        help="graph: the embedding")
-    train.add_argument("--steps", type=count, help="graph: optimiser steps")
+    train.add_argument("--steps", type=steps, help="graph: optimiser steps")
     train.add_argument("--path", type=Path, help=LIBRARY_HELP)
     train.add_argument("--refit", action="append", default=[], metavar="SKILL_ID",
                        help="graph: refit only this rebuilt skill's vector, all else kept "
@@ -233,18 +234,18 @@ def build_parser() -> argparse.ArgumentParser:
                                       "graph": ("rsg.graph.cli", "train")}))
     evaluate = sub.add_parser("eval", help="measure a component on held-out data")
     evaluate.add_argument("what", choices=["perception", "graph", "choice", "decisions"])
-    evaluate.add_argument("--per-class", type=count, default=20,
+    evaluate.add_argument("--per-class", type=episodes, default=20,
                           help="perception: frames per class")
     evaluate.add_argument("--course", help="perception: along a course instead (default, "
                           "random, or a course JSON file)")
-    evaluate.add_argument("--courses", type=count, default=10,
+    evaluate.add_argument("--courses", type=episodes, default=10,
                           help="perception --course random: seeds 0 to N - 1")
-    evaluate.add_argument("--steps", type=count, help="graph: optimiser steps")
+    evaluate.add_argument("--steps", type=steps, help="graph: optimiser steps")
     evaluate.add_argument("--path", type=Path, help=LIBRARY_HELP)
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
     evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
-    evaluate.add_argument("--episodes", type=count, default=20, help="choice: per skill")
-    evaluate.add_argument("--workers", type=count, default=2, help="choice, decisions: processes")
+    evaluate.add_argument("--episodes", type=episodes, default=20, help="choice: per skill")
+    evaluate.add_argument("--workers", type=workers, default=2, help="choice, decisions: processes")
     evaluate.add_argument("--quick", action="store_true",
                           help="decisions: 3 instances per class, 5 tasks, 4 out of range")
     evaluate.add_argument("--json", action="store_true")

@@ -1,26 +1,43 @@
-"""Argument types for the command line: a count below 1 or a seed below 0 is refused by
-argparse itself (a one-line message and exit status 2), before anything runs or is written."""
+"""Argument types for the command line: a count outside its bounds or a seed below 0 is
+refused by argparse itself (a one-line message naming the limit, exit status 2), before
+anything runs or is written."""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+
+MAX_COUNT = 1_000_000  # any count's ceiling; the counts with a smaller one name it
+MAX_WORKERS = 64
+MAX_EPISODES = 10_000  # episodes, seeds, frames per class, courses, BO evaluations, k
+MAX_STEPS = 1_000_000_000  # optimiser and PPO steps
 
 
-def _int(text: str, low: int, what: str) -> int:
+def _int(text: str, low: int, high: int, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < low:
-        raise argparse.ArgumentTypeError(f"{what}, not {value}")
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"{what} is from {low} to {high}, not {value}")
     return value
 
 
-def count(text: str) -> int:
-    """A count (steps, episodes, seeds, workers, k): a whole number of at least 1."""
-    return _int(text, 1, "a count is at least 1")
+def count_upto(high: int, what: str = "a count") -> Callable[[str], int]:
+    """A count of at least 1 and at most ``high``."""
+    def parse(text: str) -> int:
+        return _int(text, 1, high, what)
+
+    parse.__name__ = what  # argparse names the type in its messages
+    return parse
+
+
+count = count_upto(MAX_COUNT)
+workers = count_upto(MAX_WORKERS, "workers")
+episodes = count_upto(MAX_EPISODES, "a number of episodes, seeds, frames or candidates")
+steps = count_upto(MAX_STEPS, "a number of steps")
 
 
 def seed(text: str) -> int:
-    """A random seed: a whole number of at least 0 (numpy refuses negative seeds)."""
-    return _int(text, 0, "a seed is at least 0")
+    """A random seed: a whole number from 0 to 2^32 - 1 (numpy's range)."""
+    return _int(text, 0, 2**32 - 1, "a seed")
