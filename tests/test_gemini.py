@@ -121,3 +121,37 @@ def test_intents_from_gemini_and_the_offline_fallback():
         client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
         with pytest.raises(IntentError):
             GeminiIntentModel(client).parse("sing a song")
+
+
+def test_a_hung_endpoint_costs_one_deadline_then_is_not_asked_again(monkeypatch):
+    """An endpoint that accepts and never answers: the call ends at the deadline (not after
+    attempts x timeout), and the next call to it fails at once, so the fallback answers."""
+    from perception.offline import OfflineTerrainModel
+
+    with FakeGemini([Reply.text("[Ice Surface, 0.05, 0, 0]")]) as fake:
+        fake.replies[0].delay_s = 30.0
+        config = GeminiConfig(model="gemini-test", api_key="k", base_url=fake.url,
+                              timeout_s=30.0, deadline_s=0.8, attempts=3)
+        start = time.monotonic()
+        with pytest.raises(ModelUnavailable, match=r"no answer within the 0\.8 s deadline"):
+            GeminiTerrainModel(config).perceive([FRAME])
+        assert time.monotonic() - start < 2.0
+        fallback = FallbackTerrainModel(GeminiTerrainModel(config), OfflineTerrainModel())
+        start = time.monotonic()
+        query = fallback.perceive([FRAME])
+        assert time.monotonic() - start < 0.5 and query.source == "offline"
+        assert "not asked again for 60 s" in query.corrections[0]
+        assert len(fake.requests) == 1
+
+
+def test_the_deadline_comes_from_the_environment(monkeypatch):
+    from perception.llm import DEFAULT_DEADLINE_S, deadline_from_env
+
+    monkeypatch.delenv("RSG_LLM_DEADLINE_S", raising=False)
+    assert deadline_from_env() == DEFAULT_DEADLINE_S == 10.0
+    monkeypatch.setenv("RSG_LLM_DEADLINE_S", "2.5")
+    assert deadline_from_env() == 2.5
+    for bad in ("0", "-1", "soon", "inf", "nan"):
+        monkeypatch.setenv("RSG_LLM_DEADLINE_S", bad)
+        with pytest.raises(ValueError, match="RSG_LLM_DEADLINE_S is a number of seconds"):
+            deadline_from_env()
