@@ -57,3 +57,16 @@ def test_training_without_a_path_leaves_the_shipped_graph_as_it_was(capsys):
     assert digest(SHIPPED_LIBRARY) == shipped
     assert f"saved to {user_home() / 'library' / 'graph'}" in capsys.readouterr().out
     assert library_to_read() == user_home() / "library"
+
+
+def test_retraining_perception_writes_the_users_classifier_and_reads_it_back(capsys):
+    from perception.offline import OfflineTerrainModel
+    from rsg.paths import user_classifier
+
+    shipped = SHIPPED_CLASSIFIER.read_bytes()
+    assert main(["train", "perception", "--per-class", "1"]) == 0
+    assert SHIPPED_CLASSIFIER.read_bytes() == shipped  # the probe: the shipped file untouched
+    assert f"saved to {user_classifier()}" in capsys.readouterr().out
+    assert classifier_to_read() == user_classifier()
+    assert (set(OfflineTerrainModel().weights["classes"])
+            == set(OfflineTerrainModel(SHIPPED_CLASSIFIER).weights["classes"]))
