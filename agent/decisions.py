@@ -237,8 +237,7 @@ class _Worker:
                 profile = named_task_query(ranker, self.graph.contexts, task, query)
                 inference = infer(ranker, query, profile, k=self.config.oracle_top)
                 candidates |= {r.skill for r in inference.ranked}
-                realized = self.realizer.realize(inference, query, profile, task,
-                                                 task=get_task(task))
+                realized = self.realizer.realize(inference, query, profile, task)
                 chosen[name] = (realized.name, realized.mode, realized.policy)
             pick = lookup_skill(ids, task, query)
             chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))

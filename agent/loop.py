@@ -334,8 +334,7 @@ class Agent:
                 profile: TaskQuery, skip: set[str]) -> _Active:
         """The skill (or composite) to act for an inference, skipping stalled skills."""
         purpose = json.dumps([intent.task, intent.command])
-        chosen = self.realizer.realize(inference, env, profile, purpose, skip,
-                                       get_task(intent.task) if intent.task else None)
+        chosen = self.realizer.realize(inference, env, profile, purpose, skip)
         return _Active(chosen.policy, chosen.name, chosen.mode, chosen.score, chosen.parts)
 
     def run(self, intents: list[TaskIntent], course: Course, seed: int = 0,

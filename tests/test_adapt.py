@@ -134,29 +134,6 @@ def test_the_target_objective_scores_candidates_deterministically():
     assert torch.equal(policy.params01, torch.as_tensor(encode([0.5, 0.5])))  # restored
 
 
-def test_a_stand_up_composite_is_tuned_from_lying():
-    """A stand-up's composite is judged from lying, where it is asked for: R_target's LO and
-    LORPY pay the shipped stand-up alone (7.5 over 2 s) more than the pace alone (5.2)."""
-    from rsg.adapt.target import target_objective, target_task
-    from rsg.paths import SHIPPED_LIBRARY
-    from rsg.skills.library import SkillLibrary
-    from sim.tasks import get_task
-    from sim.terrain import get_env_class
-
-    standup = get_task("Standup")
-    assert target_task(start_like=standup).init_pose == "lie"
-    assert target_task(start_like=standup).lying_allowed
-    assert target_task(start_like=get_task("Trot")) == target_task()
-    library = SkillLibrary(SHIPPED_LIBRARY)
-    policy = CompositePolicy([library.load("standup--indoor_floor"),
-                              library.load("pace--indoor_floor")], [0.5, 0.5])
-    floor = [get_env_class("Indoor Floor").midpoint()]
-    alone = np.stack([encode([1.0, 1e-9]), encode([1e-9, 1.0])])
-    from_lying = target_objective(policy, floor, constant_profile(0.0, 0.0, 0.0), 2.0,
-                                  start_like=standup)(alone)
-    assert from_lying[0] > from_lying[1] + 1.0, from_lying
-
-
 def test_a_named_composite_is_stored_and_rebuilt_by_the_library(tmp_path):
     from rsg.adapt.target import target_task
     from rsg.skills.collect import make_skill, task_contexts

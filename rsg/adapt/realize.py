@@ -4,8 +4,7 @@ becomes the policy that acts.
 * execute (top score >= alpha_high): the top skill;
 * compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
-  from the scores' weights and from each skill alone, its episodes starting as the named
-  task does (lying for a stand-up or a roll);
+  from the scores' weights and from each skill alone;
 * fine-tune (below): PPO is minutes of work and is not run inside this step: the policy is
   the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
   (``rsg bench adapt sketch`` runs the fine-tuning itself).
@@ -32,7 +31,6 @@ from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.inference import Inference, Mode, Thresholds
 from rsg.skills.library import SkillLibrary
-from sim.tasks import Task
 
 
 @dataclass(frozen=True)
@@ -81,11 +79,9 @@ class PolicyRealizer:
         return "compose" if mode == "finetune" and not self.config.allow_finetune else mode
 
     def realize(self, inference: Inference, env: EnvQuery, profile: TaskQuery,
-                purpose: str = "", skip: frozenset[str] | set[str] = frozenset(),
-                task: Task | None = None) -> Realized:
+                purpose: str = "", skip: frozenset[str] | set[str] = frozenset()) -> Realized:
         """The policy for ``inference`` on ``env`` doing ``profile`` (``purpose`` names the
-        intent in the composite cache), skipping the skills in ``skip`` while any is left;
-        ``task``: the named task asked for, whose start a composite is tuned from."""
+        intent in the composite cache), skipping the skills in ``skip`` while any is left."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         top = ranked[0]
         mode = self.mode(top.score)
@@ -94,18 +90,17 @@ class PolicyRealizer:
                             (top.skill,))
         top_k = ranked[: self.config.k]
         parts = tuple(r.skill for r in top_k)
-        key = json.dumps([env.env_class, purpose, parts, task.init_pose if task else "stand"])
+        key = json.dumps([env.env_class, purpose, parts])
         if key not in self._composed:
-            self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile,
-                                                task)
+            self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile)
         name = "+".join(sid.split("--")[0] for sid in parts)
         return Realized(self._composed[key], f"composite({name})", mode, top.score, parts)
 
     def _compose(self, parts: tuple[str, ...], scores: list[float], env: EnvQuery,
-                 profile: TaskQuery, task: Task | None) -> CompositePolicy:
+                 profile: TaskQuery) -> CompositePolicy:
         policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
         objective = target_objective(policy, [env.instance()], profile.array(),
-                                     self.config.compose_episode_s, start_like=task)
+                                     self.config.compose_episode_s)
         starts = np.vstack([score_x(scores), vertex_x(len(parts))])
         result = compose(objective, starts, "bo",
                          ComposeConfig(evaluations=self.config.compose_evaluations))

@@ -3,9 +3,7 @@
 ``R_target = 5 LVT + 1.5 AVT + 0.3 LO + 0.3 LORPY - 0.3 FFC + 0.3 JBH - 0.003 AR - 0.00003 TS``,
 with the commanded velocities taken from the query's 11-point CoM profile, replayed as a
 periodic command: point k holds for one profile spacing (0.2 s, the spacing the profile was
-sampled at) and the sequence repeats every 11 points (2.2 s). The episodes start as the
-intended task does (``start_like``): lying for a stand-up or a roll, where lying is then no
-fall and LO and LORPY pay for righting the trunk; standing otherwise.
+sampled at) and the sequence repeats every 11 points (2.2 s).
 """
 
 from __future__ import annotations
@@ -23,13 +21,9 @@ TARGET_REWARD_SCALES: dict[str, float] = {
 PROFILE_SPACING_S = PROFILE_TIMES_S[1] - PROFILE_TIMES_S[0]
 
 
-def target_task(name: str = "Target", start_like: Task | None = None) -> Task:
-    """A task whose reward is R_target (its command is set along the episode), starting in
-    ``start_like``'s initial pose, lying allowed where that task allows it."""
-    if start_like is None or start_like.init_pose == "stand":
-        return Task(name, (0.0,) * 6, dict(TARGET_REWARD_SCALES))
-    return Task(name, (0.0,) * 6, dict(TARGET_REWARD_SCALES), kind=start_like.kind,
-                init_pose=start_like.init_pose)
+def target_task(name: str = "Target") -> Task:
+    """A task whose reward is R_target (its command is set along the episode)."""
+    return Task(name, (0.0,) * 6, dict(TARGET_REWARD_SCALES))
 
 
 def profile_command(profile: np.ndarray, t_s: np.ndarray | float) -> np.ndarray:
@@ -46,14 +40,13 @@ def profile_command(profile: np.ndarray, t_s: np.ndarray | float) -> np.ndarray:
 
 
 def target_objective(policy, instances: list, profile: np.ndarray, episode_s: float = 10.0,
-                     seed: int = 0, pushes: bool = False, start_like: Task | None = None):
+                     seed: int = 0, pushes: bool = False):
     """The composition objective: candidates ``x`` [C, P] -> mean episode return [C] of
     R_target under the profile's periodic command, on ``instances`` (``EnvParams``), each
-    candidate one robot of a batched env with common random numbers, starting as
-    ``start_like`` does (``target_task``)."""
+    candidate one robot of a batched env with common random numbers."""
     from rsg.skills.tune import episode_returns
 
-    task = target_task(start_like=start_like)
+    task = target_task()
 
     def objective(xs: np.ndarray) -> np.ndarray:
         return episode_returns(policy, np.atleast_2d(xs), instances, episode_s, seed,
