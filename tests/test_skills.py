@@ -568,3 +568,13 @@ def test_stacked_gaits_act_as_each_skill_alone():
         sim.step(together.numpy())
     with pytest.raises(ValueError, match="one gait"):
         stack_gaits([skills[0], make_skill("Pace", "Grassland")])
+
+
+def test_a_displacement_splits_along_the_command_and_to_its_left():
+    from rsg.skills.report import along_and_left
+
+    assert along_and_left(np.array([1.0, 1.0]), np.array([0.6, 0.0])) == (1.0, 1.0)
+    # Jump Right's command (0, -0.75): 1 m of x is 1 m to the command's left, -1 m of y along
+    assert along_and_left(np.array([1.0, -1.0]), np.array([0.0, -0.75])) == (1.0, 1.0)
+    assert along_and_left(np.array([-0.3, 0.4]), np.array([-1.0, 0.0])) == (0.3, -0.4)
+    assert along_and_left(np.array([0.5, 0.5]), np.zeros(2)) == (0.0, 0.0)

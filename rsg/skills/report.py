@@ -10,7 +10,11 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
 * ``distance_ratio`` (locomotion with a planar command): distance travelled along the command
   over the commanded distance, mean over episodes;
 * ``airborne_s`` (jumps): longest time with no foot on the ground, mean over episodes;
-  ``landed_upright``: episodes that end upright;
+  ``landed_upright``: episodes that end upright; for the directional jumps ``travel_m`` and
+  ``off_axis_m``: the trunk's displacement along the commanded direction and to its left per
+  jump (a flight of at least ``MIN_FLIGHT_S``), mean over episodes, ``jumps``, the flights per
+  episode, and ``travelled``: episodes whose jumps travel ``JUMP_TRAVEL_M`` each in their
+  direction within ``JUMP_OFF_AXIS_M`` of it;
 * ``full_turns`` (roll): episodes in which the trunk turns at least once all the way round its
   long axis;
 * ``reached_stand`` (stand-up): episodes in which the trunk reaches ``rollout.STAND_HEIGHT_M``,
@@ -53,6 +57,9 @@ from sim.tasks import get_task
 from sim.terrain import FLATNESS_M_PER_UNIT, get_env_class
 
 STAIR_TEST_STEP_M = 0.10
+MIN_FLIGHT_S = 0.1  # a time with no foot on the ground that counts as a jump
+JUMP_TRAVEL_M = 0.20  # per jump, along its direction (the jumps' criterion, issue 21)
+JUMP_OFF_AXIS_M = 0.10  # per jump, off that direction
 STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
 
 
@@ -83,6 +90,15 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False,
     if skill.meta.family == "jump":
         figures["airborne_s"] = float(np.mean([e["airborne_s"] for e in per_episode]))
         figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
+        if np.linalg.norm(cmd[:2]) > 0:
+            jumps = np.array([e["jumps"] for e in per_episode])
+            travel = np.array([e["distance_m"] for e in per_episode]) / np.maximum(jumps, 1)
+            off_axis = np.array([e["left_m"] for e in per_episode]) / np.maximum(jumps, 1)
+            figures["jumps"] = float(jumps.mean())
+            figures["travel_m"] = float(travel.mean())
+            figures["off_axis_m"] = float(off_axis.mean())
+            figures["travelled"] = int(np.sum((jumps > 0) & (travel >= JUMP_TRAVEL_M)
+                                              & (np.abs(off_axis) <= JUMP_OFF_AXIS_M)))
     if skill.meta.family == "roll":
         figures["full_turns"] = int(sum(abs(e["roll_rad"]) >= 2 * np.pi for e in per_episode))
     if skill.meta.family == "standup":
@@ -97,7 +113,7 @@ def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> d
     st = sim.state
     start = st.base_pos[0].copy()
     total, fell, stood, velocity = 0.0, False, False, np.zeros(3)
-    flight, airborne, steps = 0.0, 0.0, 0
+    flight, airborne, steps, jumps = 0.0, 0.0, 0, 0
     roll = prev_roll = start_roll = float(roll_pitch(st.projected_gravity)[0, 0])
     for step in range(sim.config.max_steps):
         _, reward, terminated, truncated, _ = act(skill, sim)
@@ -105,7 +121,11 @@ def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> d
         if step >= SETTLE_STEPS:
             velocity += np.r_[st.base_lin_vel[0, :2], st.base_ang_vel[0, 2]]
             steps += 1
-        flight = 0.0 if st.foot_contact[0].any() else flight + POLICY_DT_S
+        if st.foot_contact[0].any():
+            jumps += flight >= MIN_FLIGHT_S  # a flight that ends here
+            flight = 0.0
+        else:
+            flight += POLICY_DT_S
         airborne = max(airborne, flight)
         now = float(roll_pitch(st.projected_gravity)[0, 0])
         roll += roll_change(prev_roll, now)  # unwrapped
@@ -116,11 +136,24 @@ def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> d
             break
     cmd = np.array(task.command[:2])
     commanded = np.linalg.norm(cmd) * sim.config.max_steps * POLICY_DT_S
-    along = float((st.base_pos[0] - start)[:2] @ cmd) / max(np.linalg.norm(cmd), 1e-9)
+    along, left = along_and_left((st.base_pos[0] - start)[:2], cmd)
     return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
             "distance_ratio": along / commanded if commanded > 0 else 0.0, "distance_m": along,
-            "airborne_s": airborne, "upright": bool(st.projected_gravity[0, 2] < -0.8),
-            "stood": stood, "roll_rad": roll - start_roll}
+            "left_m": left, "jumps": int(jumps), "airborne_s": airborne,
+            "upright": bool(st.projected_gravity[0, 2] < -0.8), "stood": stood,
+            "roll_rad": roll - start_roll}
+
+
+def along_and_left(displacement: np.ndarray, direction: np.ndarray) -> tuple[float, float]:
+    """A planar displacement [2] (m) split into its signed parts along ``direction`` [2] and
+    to that direction's left (rotated +90 degrees); (0, 0) for a zero direction (the robot
+    starts facing +x, so the body-frame command is the world direction)."""
+    norm = float(np.linalg.norm(direction))
+    if norm == 0.0:
+        return 0.0, 0.0
+    u = np.asarray(direction, dtype=float) / norm
+    d = np.asarray(displacement, dtype=float)
+    return float(d @ u), float(d @ np.array([-u[1], u[0]]))
 
 
 def stair_steps(skill: Skill, seed: int, env_class: str | None = None,
