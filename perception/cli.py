@@ -46,9 +46,10 @@ def train(args: argparse.Namespace) -> int:
     from perception.evaluate import train
     from rsg.paths import user_classifier
 
-    accuracy = train(per_class=args.per_class, path=user_classifier())
+    path = user_classifier()
+    accuracy = train(per_class=args.per_class, path=path)
     print(f"terrain classifier trained on {args.per_class} frames per class: "
-          f"training accuracy {accuracy:.1%}; saved to {user_classifier()}")
+          f"training accuracy {accuracy:.1%}; saved to {path}")
     return 0
 
 

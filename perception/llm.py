@@ -14,6 +14,7 @@ deadline, not one per frame. Every failure comes out as ``ModelUnavailable``.
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import threading
 import time
@@ -130,10 +131,10 @@ class GeminiClient:
         (structured output, the model's JSON schema sent as ``response_json_schema``).
         Raises ``ModelUnavailable`` on any failure, at the latest after ``deadline_s``."""
         endpoint, deadline_s = self.config.endpoint, self.config.deadline_s
-        missed = _missed_at.get(endpoint)
-        if missed is not None and time.monotonic() - missed < SKIP_AFTER_MISS_S:
+        since_miss_s = time.monotonic() - _missed_at.get(endpoint, -math.inf)
+        if since_miss_s < SKIP_AFTER_MISS_S:
             raise ModelUnavailable(f"{endpoint} missed its {deadline_s:g} s deadline "
-                                   f"{time.monotonic() - missed:.0f} s ago; not asked again "
+                                   f"{since_miss_s:.0f} s ago; not asked again "
                                    f"for {SKIP_AFTER_MISS_S:g} s")
         answer: Future[str] = Future()
 

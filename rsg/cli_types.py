@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
-MAX_COUNT = 1_000_000  # any count's ceiling; the counts with a smaller one name it
 MAX_WORKERS = 64
 MAX_EPISODES = 10_000  # episodes, seeds, frames per class, courses, BO evaluations, k
 MAX_STEPS = 1_000_000_000  # optimiser and PPO steps
@@ -32,7 +31,6 @@ def count_upto(high: int, what: str = "a count") -> Callable[[str], int]:
     return parse
 
 
-count = count_upto(MAX_COUNT)
 workers = count_upto(MAX_WORKERS, "workers")
 episodes = count_upto(MAX_EPISODES, "a number of episodes, seeds, frames or candidates")
 steps = count_upto(MAX_STEPS, "a number of steps")

@@ -207,6 +207,6 @@ def test_the_cli_measures_perception_along_a_course_file(tmp_path, capsys):
     assert result["frames"] == 13 and result["courses"][0]["course"] == "tiny"
     assert len(result["misses"]) == round((1 - result["right"]) * 13)
     assert json.loads((tmp_path / "perception_courses.json").read_text()) == result
-    with pytest.raises(SystemExit) as exit_info:  # argparse refuses it (rsg.cli_types.count)
+    with pytest.raises(SystemExit) as exit_info:  # argparse refuses it (rsg.cli_types.episodes)
         main(["eval", "perception", "--course", "random", "--courses", "0"])
     assert exit_info.value.code == 2 and "--courses" in capsys.readouterr().err

@@ -24,12 +24,12 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from rsg.paths import MANIFEST
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import GaitSkill
 from rsg.skills.motion import JumpSkill, RollSkill, StandupSkill
 from sim.files import atomic_path
 
-MANIFEST = "manifest.json"
 VERSION = 1
 
 

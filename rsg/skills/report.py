@@ -92,8 +92,9 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False,
         figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
         if np.linalg.norm(cmd[:2]) > 0:
             jumps = np.array([e["jumps"] for e in per_episode])
-            travel = np.array([e["distance_m"] for e in per_episode]) / np.maximum(jumps, 1)
-            off_axis = np.array([e["left_m"] for e in per_episode]) / np.maximum(jumps, 1)
+            per_jump = np.maximum(jumps, 1)
+            travel = np.array([e["distance_m"] for e in per_episode]) / per_jump
+            off_axis = np.array([e["left_m"] for e in per_episode]) / per_jump
             figures["jumps"] = float(jumps.mean())
             figures["travel_m"] = float(travel.mean())
             figures["off_axis_m"] = float(off_axis.mean())
