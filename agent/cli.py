@@ -9,23 +9,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from rsg.cli_types import seed
-
-FLAT_COURSE_M = 30.0
-
-
-def resolve_course(name: str | None, default: str, seed: int = 0):
-    """``flat``, ``random`` (``sim.course.random_course(seed)``), a shipped course's name or
-    a course JSON file."""
-    from sim.course import Course, Segment, load_course, random_course
-
-    name = name or default
-    if name == "flat":
-        return Course(name="flat", width_m=6.0, spawn_x_m=1.5,
-                      segments=[Segment(env_class="Indoor Floor", length_m=FLAT_COURSE_M)])
-    if name == "random":
-        return random_course(seed)
-    return load_course(name)
+from rsg.cli_types import LIBRARY_HELP, seed
 
 
 def _agent(args: argparse.Namespace):
@@ -58,9 +42,10 @@ def run(args: argparse.Namespace) -> int:
     command. ``startup_wall_s``: from here to the agent's start (``first_action_wall_s``
     counts from there)."""
     from agent.llm_intents import parse_intents
+    from sim.course import course_by_name
 
     started = time.perf_counter()
-    course = resolve_course(args.course, "flat", args.seed)
+    course = course_by_name(args.course or "flat", args.seed)
     with ThreadPoolExecutor(1) as pool:
         parsing = pool.submit(parse_intents, args.text, args.llm)
         agent = None if args.llm == "offline" or args.plan_only else _agent(args)
@@ -87,22 +72,17 @@ def plan(parsed) -> dict:
             "source": parsed.source}
 
 
-def parkour_intents() -> list:
-    """What ``rsg parkour`` asks: walk forward until the course's end."""
-    from agent.intents import TaskIntent
-
-    return [TaskIntent(task="Forward Walking", text="cross the course")]
-
-
 def parkour(args: argparse.Namespace) -> int:
-    course = resolve_course(args.course, "default", args.seed)
+    from agent.intents import parkour_intents
+    from sim.course import course_by_name
+
+    course = course_by_name(args.course or "default", args.seed)
     summary = _agent(args).run(parkour_intents(), course, args.seed, Path(args.out),
                                knock_at_s=args.knock_at, until_end=True)
     return _report(summary, args)
 
 
 def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
-    from rsg.cli import LIBRARY_HELP
 
     parser.add_argument("--course", help="flat, default, or a course JSON file")
     parser.add_argument("--llm", choices=["offline", "gemini"], default="offline")
@@ -125,6 +105,7 @@ def bench(args: argparse.Namespace) -> int:
     from perception.offline import OfflineTerrainModel
     from rsg.graph.cli import load_graph
     from rsg.skills.library import SkillLibrary
+    from sim.course import course_by_name
 
     graph, library = load_graph(args.path), SkillLibrary(args.path)
     base = AgentConfig(video=False, pushes=False, max_sim_s=args.seconds)
@@ -132,7 +113,7 @@ def bench(args: argparse.Namespace) -> int:
     figures = {}
     for name, hz in (("perception_off", 0.0), ("perception_2hz", 2.0)):
         agent = Agent(graph, library, OfflineTerrainModel(), replace(base, perception_hz=hz))
-        summary = agent.run([intent], resolve_course("flat", "flat"), seed=0)
+        summary = agent.run([intent], course_by_name("flat"), seed=0)
         figures[name] = {"sim_s": summary["sim_s"], "wall_s": summary["wall_s"],
                          "real_time_factor": round(summary["sim_s"] / summary["wall_s"], 2)}
     print(json.dumps(figures) if args.json else json.dumps(figures, indent=2))
@@ -143,6 +124,7 @@ def bench_parkour(args: argparse.Namespace) -> int:
     """``rsg bench parkour``: the agent over seeds (``agent.parkour_bench``); JSON and plot
     to ``--out``."""
     from agent.parkour_bench import ParkourBenchConfig, plot_parkour, run_parkour_bench
+    from sim.course import course_by_name
     from sim.files import write_json
 
     seeds = ParkourBenchConfig.seeds if args.seeds is None else args.seeds
@@ -151,7 +133,7 @@ def bench_parkour(args: argparse.Namespace) -> int:
     config = ParkourBenchConfig(seeds=seeds, first_seed=args.first_seed,
                                 course=args.course or "default", knock_at_s=args.knock_at,
                                 pushes=not args.no_pushes, workers=args.workers)
-    resolve_course(config.course, "default", config.first_seed)  # a bad course: exit 2 now
+    course_by_name(config.course, config.first_seed)  # a bad course: exit 2 now
     result = run_parkour_bench(Path(args.path), config, progress=not args.json)
     out = Path(args.out or "out/bench_parkour")
     write_json(out / "parkour_bench.json", result)
@@ -165,7 +147,8 @@ def decisions(args: argparse.Namespace) -> int:
     """``rsg eval decisions``: regret of the agent's choices per ranker (``agent.decisions``)."""
     from dataclasses import replace
 
-    from agent.decisions import DecisionConfig, evaluate_decisions, plot_regret
+    from agent.decision_figures import plot_regret
+    from agent.decisions import DecisionConfig, evaluate_decisions
     from sim.files import write_json
 
     config = DecisionConfig.quick() if args.quick else DecisionConfig()

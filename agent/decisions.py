@@ -31,11 +31,14 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
 
+from agent.decision_figures import pair_figures, summarise
 from rsg.contexts import EnvQuery
+from rsg.skills.base import Policy
 from rsg.skills.gait import GaitSkill, stack_gaits
 from rsg.skills.rollout import roll_change, standing, task_sim
 from sim.constants import POLICY_DT_S
@@ -45,8 +48,6 @@ from sim.tasks import Task, get_task
 from sim.terrain import ENV_CLASSES, EnvParams, nearest_class
 
 DECISION_SEED = 20_000
-RANKERS = ("rsg", "sbm", "lookup")
-WITHIN = 0.10  # a pair's regret counted as small
 QUICK_TASKS = ("Forward Walking", "Sidestep Left", "Spin Clockwise Slow", "Jump Forward",
                "Standup")
 
@@ -126,7 +127,7 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
     return np.where(outcome["fell"], 0.0, value)
 
 
-def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task, seed: int,
+def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: int,
                  episode_s: float) -> dict[str, np.ndarray]:
     """One episode per policy, one robot each, on one instance with one seed (common random
     numbers, pushes off); per robot [R]: fell, displacement [R, 2] (m, world x-y),
@@ -167,20 +168,21 @@ def run_policies(policies: list[torch.nn.Module], params: EnvParams, task: Task,
             "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}
 
 
-def _act_groups(policies: list[torch.nn.Module]) -> list[tuple[torch.Tensor, torch.nn.Module]]:
+def _act_groups(policies: list[Policy]) -> list[tuple[torch.Tensor, Policy]]:
     """(robot rows, policy) pairs acting for ``policies``, one robot each: plain gait skills
     of one gait stacked into one (``stack_gaits``), every other policy alone; all reset."""
     by_gait: dict[str, list[int]] = {}
-    groups = []
+    groups: list[tuple[torch.Tensor, Policy]] = []
     for i, policy in enumerate(policies):
         if type(policy) is GaitSkill and policy.residual is None:
             by_gait.setdefault(policy.meta.kind, []).append(i)
         else:
             groups.append((torch.tensor([i]), policy))
     for rows in by_gait.values():
-        groups.append((torch.tensor(rows), stack_gaits([policies[i] for i in rows])))
-    for rows, policy in groups:
-        policy.reset(len(rows))
+        gaits = cast("list[GaitSkill]", [policies[i] for i in rows])  # GaitSkills only
+        groups.append((torch.tensor(rows), stack_gaits(gaits)))
+    for robots, policy in groups:
+        policy.reset(len(robots))
     return groups
 
 
@@ -205,13 +207,14 @@ class _Worker:
         from perception.offline import OfflineTerrainModel
         from rsg.adapt.realize import PolicyRealizer, RealizeConfig
         from rsg.graph.cli import load_graph
-        from rsg.graph.inference import SimilarityRanker
+        from rsg.graph.inference import Ranker, SimilarityRanker
         from rsg.skills.library import SkillLibrary
 
         torch.set_num_threads(1)
         self.graph = load_graph(Path(library_root))
         self.library = SkillLibrary(library_root)
-        self.rankers = {"rsg": self.graph.ranker(), "sbm": SimilarityRanker(self.graph.contexts)}
+        self.rankers: dict[str, Ranker] = {"rsg": self.graph.ranker(),
+                                           "sbm": SimilarityRanker(self.graph.contexts)}
         self.realizer = PolicyRealizer(self.library, RealizeConfig())
         self.perception = OfflineTerrainModel()
         self.config = config
@@ -231,7 +234,7 @@ class _Worker:
                  and (self.config.tasks is None or s.task in self.config.tasks)]
         rows = []
         for task in tasks:
-            chosen: dict[str, tuple[str, str, torch.nn.Module]] = {}
+            chosen: dict[str, tuple[str, str, Policy]] = {}
             candidates = {s.id for s in self.graph.contexts.skills if s.task == task}
             for name, ranker in self.rankers.items():
                 profile = named_task_query(ranker, self.graph.contexts, task, query)
@@ -275,45 +278,6 @@ def _evaluate(instance: Instance) -> list[dict]:
     return _WORKER.evaluate(instance)
 
 
-def pair_figures(rows: list[dict]) -> list[dict]:
-    """Per (group, task) pair and ranker: regret against the oracle and the falls."""
-    pairs: dict[tuple[str, str], list[dict]] = {}
-    for row in rows:
-        pairs.setdefault((row["group"], row["task"]), []).append(row)
-    out = []
-    for (group, task), runs in sorted(pairs.items()):
-        ids = sorted(set.intersection(*(set(r["candidates"]) for r in runs)))
-        mean = {sid: np.mean([r["candidates"][sid][0] for r in runs]) for sid in ids}
-        oracle = max(ids, key=lambda sid: mean[sid])
-        oracle_falls = sum(r["candidates"][oracle][1] for r in runs)
-        figures = {"group": group, "task": task, "episodes": len(runs), "oracle": oracle,
-                   "oracle_performance": float(mean[oracle])}
-        for ranker in RANKERS:
-            chosen = float(np.mean([r["chosen"][ranker]["performance"] for r in runs]))
-            falls = sum(r["chosen"][ranker]["fell"] for r in runs)
-            figures[ranker] = {
-                "regret": 1.0 - chosen / mean[oracle] if mean[oracle] > 0 else 0.0,
-                "performance": chosen, "falls": int(falls), "oracle_falls": int(oracle_falls),
-                "policies": sorted({r["chosen"][ranker]["policy"] for r in runs}),
-                "modes": sorted({r["chosen"][ranker]["mode"] for r in runs})}
-        out.append(figures)
-    return out
-
-
-def summarise(pairs: list[dict], rankers: tuple[str, ...] = RANKERS) -> dict:
-    """median_regret, within_0_10 (share of pairs), pairs, worse_falls (pairs whose chosen
-    policy falls in more episodes than the oracle's by more than 1 in 5) per ranker."""
-    out = {}
-    for ranker in rankers:
-        regret = np.array([p[ranker]["regret"] for p in pairs])
-        worse = sum((p[ranker]["falls"] - p[ranker]["oracle_falls"]) / p["episodes"] > 0.2
-                    for p in pairs)
-        out[ranker] = {"median_regret": float(np.median(regret)) if len(regret) else 0.0,
-                       "within_0_10": float(np.mean(regret <= WITHIN)) if len(regret) else 0.0,
-                       "pairs": len(pairs), "worse_falls": int(worse)}
-    return out
-
-
 def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
                        progress: bool = True) -> dict:
     """The benchmark's JSON (module docstring): per ranker in range, RSG and lookup out of
@@ -338,26 +302,3 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
     outside = [p for p in pairs if p["group"].startswith("out of range")]
     return {**summarise(inside), "out_of_range": summarise(outside, ("rsg", "sbm", "lookup")),
             "config": asdict(config), "pairs": pairs}
-
-
-def plot_regret(result: dict, path: Path) -> None:
-    """Mean regret per class (and out of range, pooled) for each ranker."""
-    from rsg.plots import pyplot, save_figure
-
-    plt = pyplot()
-    groups = sorted({p["group"] for p in result["pairs"] if not p["group"].startswith("out")})
-    groups.append("out of range")
-    fig, ax = plt.subplots(figsize=(10, 4))
-    x = np.arange(len(groups))
-    for k, ranker in enumerate(RANKERS):
-        means = [np.mean([p[ranker]["regret"] for p in result["pairs"]
-                          if p["group"] == g or (g == "out of range"
-                                                 and p["group"].startswith("out of range"))])
-                 for g in groups]
-        ax.bar(x + (k - 1) * 0.27, means, 0.27, label=ranker)
-    ax.set_xticks(x, groups, rotation=45, ha="right", fontsize=7)
-    ax.set_ylabel("mean regret (1 - chosen / oracle)")
-    ax.set_title("what the agent's skill choices lose against the library's best, per class")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path)

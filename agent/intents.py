@@ -191,7 +191,8 @@ def _parse_clause(clause: str) -> tuple[list[TaskIntent], list[str]]:
     if m:
         until = _until_env(m["what"])
         clause = clause[: m.start()] + clause[m.end():]
-    amounts = {"m": None, "s": None, "deg": None, "rad": None, "mps": None, "times": None}
+    amounts: dict[str, float | None] = {"m": None, "s": None, "deg": None, "rad": None,
+                                        "mps": None, "times": None}
     for a in _AMOUNT.finditer(clause):
         unit = a["unit"]
         key = ("mps" if unit in ("m/s", "mps") else "times" if unit == "times"
@@ -285,3 +286,8 @@ def _free(d: set[str], speed: float, extra: dict) -> TaskIntent:
         vx = 1.0
     norm = math.hypot(vx, vy)
     return TaskIntent(vx_mps=speed * vx / norm, vy_mps=speed * vy / norm, **extra)
+
+
+def parkour_intents() -> list[TaskIntent]:
+    """What ``rsg parkour`` asks: walk forward until the course's end."""
+    return [TaskIntent(task="Forward Walking", text="cross the course")]

@@ -47,13 +47,14 @@ def _start_worker(library_root: str, config: ParkourBenchConfig) -> None:
 def _run_seed(seed: int) -> dict:
     """One run, by a fresh agent (no composites cached from the worker's earlier runs, so a
     run does not depend on which worker ran what before it)."""
-    from agent.cli import parkour_intents, resolve_course
+    from agent.intents import parkour_intents
     from agent.loop import GOAL_MARGIN_M, Agent, AgentConfig
+    from sim.course import course_by_name
 
     config: ParkourBenchConfig = _WORKER["config"]
     agent = Agent(_WORKER["graph"], _WORKER["library"], _WORKER["terrain"],
                   AgentConfig(video=False, pushes=config.pushes, max_sim_s=config.max_sim_s))
-    course = resolve_course(config.course, "default", seed)
+    course = course_by_name(config.course, seed)
     summary = agent.run(parkour_intents(), course, seed, knock_at_s=config.knock_at_s,
                         until_end=True)
     goal_m = course.length_m - GOAL_MARGIN_M - course.spawn_x_m

@@ -67,8 +67,11 @@ class PerceptionWorker:
         with self._lock:
             while self._due and self._due[0][0] <= step:
                 _, ticket = self._due.popleft()
-                if not self._lock.wait_for(lambda t=ticket: t in self._done or self._stop,
-                                           ANSWER_TIMEOUT_S):
+
+                def answered(t: int = ticket) -> bool:
+                    return t in self._done or self._stop
+
+                if not self._lock.wait_for(answered, ANSWER_TIMEOUT_S):
                     raise RuntimeError(f"perception gave no answer in {ANSWER_TIMEOUT_S} s")
                 answer = self._done.pop(ticket, None)
                 if answer is not None:

@@ -88,23 +88,7 @@ def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
     """
     if query.env_class is None:
         return query
-    named = ENV_CLASSES[query.env_class]
-    chosen, notes = named, []
-    if not _fits(named, query.slope_rad):
-        lo, hi = slope_window(named)
-        why = (f"{named.name} contradicted by slope_rad {query.slope_rad:.4g} "
-               f"(fits {lo:.4g} to {hi:.4g})")
-        fitting = [c for c in ENV_CLASSES.values() if _fits(c, query.slope_rad)]
-        if fitting and probabilities is not None:
-            chosen = max(fitting, key=lambda c: (probabilities.get(c.name, 0.0),
-                                                 tuple(-d for d in _rank(c, query))))
-            notes.append(f"{why}: read as {chosen.name}, the most probable class it fits "
-                         f"(p {probabilities.get(chosen.name, 0.0):.3g})")
-        elif fitting:
-            chosen = min(fitting, key=lambda c: _rank(c, query))
-            notes.append(f"{why}: read as {chosen.name}, the nearest class it fits")
-        else:
-            notes.append(f"{why}, and no class fits it: {named.name} kept")
+    chosen, notes = _class_for_slope(ENV_CLASSES[query.env_class], query, probabilities)
     values = {}
     ranges = (chosen.friction, chosen.flatness, slope_range(chosen))
     for field, (lo, hi) in zip(_FIELDS, ranges, strict=True):
@@ -117,3 +101,24 @@ def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
         return query
     return query.model_copy(update={"env_class": chosen.name, **values,
                                     "corrections": (*query.corrections, *notes)})
+
+
+def _class_for_slope(named: EnvClass, query: EnvQuery,
+                     probabilities: Mapping[str, float] | None) -> tuple[EnvClass, list[str]]:
+    """``consistent``'s class: ``named`` when the slope fits it, else the class chosen
+    among those it fits; with the note of the change."""
+    if _fits(named, query.slope_rad):
+        return named, []
+    lo, hi = slope_window(named)
+    why = (f"{named.name} contradicted by slope_rad {query.slope_rad:.4g} "
+           f"(fits {lo:.4g} to {hi:.4g})")
+    fitting = [c for c in ENV_CLASSES.values() if _fits(c, query.slope_rad)]
+    if fitting and probabilities is not None:
+        chosen = max(fitting, key=lambda c: (probabilities.get(c.name, 0.0),
+                                             tuple(-d for d in _rank(c, query))))
+        return chosen, [f"{why}: read as {chosen.name}, the most probable class it fits "
+                        f"(p {probabilities.get(chosen.name, 0.0):.3g})"]
+    if fitting:
+        chosen = min(fitting, key=lambda c: _rank(c, query))
+        return chosen, [f"{why}: read as {chosen.name}, the nearest class it fits"]
+    return named, [f"{why}, and no class fits it: {named.name} kept"]

@@ -1,7 +1,9 @@
 """The typed errors of perception: callers catch ``PerceptionError`` and fall back."""
 
+from rsg.errors import UserError
 
-class PerceptionError(RuntimeError):
+
+class PerceptionError(RuntimeError, UserError):
     """A terrain model gave no usable answer (the caller falls back to the offline estimator)."""
 
 

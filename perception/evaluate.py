@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import zlib
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from rich.progress import track
@@ -58,7 +58,8 @@ def train(per_class: int = 30, path: Path | None = None, progress: bool = True) 
 
     path = path or user_classifier()
     data = render_frames(per_class, TRAIN_SEED, progress)
-    return train_classifier([f for _, f in data], [p.env_class for p, _ in data], path)
+    labels = cast("list[str]", [p.env_class for p, _ in data])  # sampled from a class
+    return train_classifier([f for _, f in data], labels, path)
 
 
 def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_OUT_SEED,
@@ -71,6 +72,8 @@ def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_O
     slope_ok, raw_ok = [], []
     for params, frame in render_frames(per_class, seed, progress):
         query = model.perceive([frame])
+        # sampled from a class, and the offline model always names one
+        assert params.env_class is not None and query.env_class is not None
         confusion[classes.index(params.env_class), classes.index(query.env_class)] += 1
         slope_ok.append(abs(query.slope_rad - params.slope_rad) <= SLOPE_TOLERANCE_RAD)
         fit = fit_ground(level_points(frame))
@@ -115,7 +118,8 @@ def evaluate_courses(model: TerrainModel, courses: list[Course], step_m: float =
     bar = track(range(sum(map(len, xs))), description="frames along the courses",
                 disable=not progress)
     ticks = iter(bar)
-    per_course, misses = [], []
+    per_course: list[dict[str, Any]] = []
+    misses: list[dict[str, Any]] = []
     for course, course_xs in zip(courses, xs, strict=True):
         env = QuadrupedEnv(config=SimConfig(pushes=False), width=width, height=height)
         right = 0

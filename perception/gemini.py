@@ -5,7 +5,7 @@ the one parser (which still accepts the paper's ``[Class, friction, flatness, sl
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, Field
 
@@ -16,7 +16,10 @@ from rsg.contexts import EnvQuery
 from sim.cameras import CameraFrame
 from sim.terrain import ENV_CLASSES
 
-TerrainClassName = Literal[tuple(ENV_CLASSES)]  # type: ignore[valid-type]
+if TYPE_CHECKING:  # a Literal built at run time from the table's names: a str to mypy
+    TerrainClassName = str
+else:
+    TerrainClassName = Literal[tuple(ENV_CLASSES)]
 
 
 class TerrainAnswer(BaseModel):

@@ -108,8 +108,10 @@ class GeminiClient:
         from google import genai
         from google.genai import types
 
-        if config.deadline_s is None:
-            config = replace(config, deadline_s=deadline_from_env())
+        deadline_s = config.deadline_s
+        if deadline_s is None:
+            deadline_s = deadline_from_env()
+            config = replace(config, deadline_s=deadline_s)
         key = config.api_key or api_key_from_env()
         if not key:
             raise ModelUnavailable(f"no Gemini API key: set {' or '.join(API_KEY_VARIABLES)}")
@@ -117,7 +119,7 @@ class GeminiClient:
                                        initial_delay=config.initial_backoff_s,
                                        max_delay=8 * config.initial_backoff_s, jitter=0.0,
                                        http_status_codes=list(RETRY_STATUS_CODES))
-        attempt_s = min(config.timeout_s, config.deadline_s)
+        attempt_s = min(config.timeout_s, deadline_s)
         http = types.HttpOptions(base_url=config.base_url, timeout=round(attempt_s * 1e3),
                                  retry_options=retry)
         self.config = config

@@ -7,8 +7,12 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from rsg.cli_types import episodes, seed, steps, workers
+from rsg.cli_types import LIBRARY_HELP, episodes, seed, steps, workers
+
+if TYPE_CHECKING:
+    from rsg.skills.library import SkillLibrary
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering on machines without a screen
 
@@ -53,37 +57,16 @@ def _by_what(handlers: dict[str, tuple[str, str]]):
     return lambda args: _run(*handlers[args.what])(args)
 
 
-LIBRARY_HELP = ("the library (default: the user's, $RSG_HOME/library, when there is one, "
-                "else the shipped one; commands that change it copy the shipped one there)")
-
 
 def _library(args: argparse.Namespace) -> int:
+    """``rsg library build|info|verify|report|contexts``."""
     from rsg.skills.library import MANIFEST, SkillLibrary
 
-    if args.action != "build" and not (Path(args.path) / MANIFEST).is_file():
+    if args.action == "build":
+        return _library_build(args)
+    if not (Path(args.path) / MANIFEST).is_file():
         raise FileNotFoundError(f"no skill library in {args.path} (build one with "
                                 f"`rsg library build`)")
-    if args.action == "build":
-        from rsg.skills.collect import BuildConfig, build_library
-        from sim.tasks import TASKS, get_task
-        from sim.terrain import get_env_class
-
-        config = BuildConfig.quick() if args.quick else BuildConfig(workers=args.workers)
-        only = None
-        if args.quick:
-            only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
-                    ("Forward Walking", "Grassland")]
-        if args.rebuild:
-            stale = SkillLibrary(args.path)
-            tasks = {t.lower() for t in TASKS}
-            ids = {n for n in args.rebuild if n in stale.ids}
-            names = {get_task(n).name if n.strip().lower() in tasks else get_env_class(n).name
-                     for n in args.rebuild if n not in ids}
-            stale.remove([r.meta.id for r in stale.manifest.skills
-                          if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
-        library = build_library(str(args.path), config, only=only)
-        print(f"{len(library)} skills in {args.path}")
-        return 0
     library = SkillLibrary(args.path)
     if args.action == "contexts":
         from rsg.skills.collect import record_task_contexts
@@ -99,19 +82,54 @@ def _library(args: argparse.Namespace) -> int:
         print(f"{len(library) - len(problems)} of {len(library)} skill files good in {args.path}")
         return 2 if problems else 0
     if args.action == "info":
-        records = library.manifest.skills
-        info = {"n_skills": len(records), "tasks": sorted({r.meta.task for r in records}),
-                "envs": sorted({r.meta.env_class for r in records}), "path": str(args.path),
-                "skills": [{"id": r.meta.id, "task": r.meta.task, "env": r.meta.env_class,
-                            "family": r.meta.family} for r in records]}
-        if args.json:
-            print(json.dumps(info))
-        else:
-            print(f"{info['n_skills']} skills, {len(info['tasks'])} tasks, "
-                  f"{len(info['envs'])} environment classes in {args.path}")
-            for r in records:
-                print(f"  {r.meta.id:55s} {r.meta.family:11s} return {r.meta.train_return}")
-        return 0
+        return _library_info(library, args)
+    return _library_report(library, args)
+
+
+def _library_build(args: argparse.Namespace) -> int:
+    """Build (or resume) a library, the ``--rebuild`` skills dropped first."""
+    from rsg.skills.budgets import BuildConfig
+    from rsg.skills.collect import build_library
+    from rsg.skills.library import SkillLibrary
+    from sim.tasks import TASKS, get_task
+    from sim.terrain import get_env_class
+
+    config = BuildConfig.quick() if args.quick else BuildConfig(workers=args.workers)
+    only = None
+    if args.quick:
+        only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
+                ("Forward Walking", "Grassland")]
+    if args.rebuild:
+        stale = SkillLibrary(args.path)
+        tasks = {t.lower() for t in TASKS}
+        ids = {n for n in args.rebuild if n in stale.ids}
+        names = {get_task(n).name if n.strip().lower() in tasks else get_env_class(n).name
+                 for n in args.rebuild if n not in ids}
+        stale.remove([r.meta.id for r in stale.manifest.skills
+                      if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
+    library = build_library(str(args.path), config, only=only)
+    print(f"{len(library)} skills in {args.path}")
+    return 0
+
+
+def _library_info(library: SkillLibrary, args: argparse.Namespace) -> int:
+    records = library.manifest.skills
+    info: dict[str, Any] = {
+        "n_skills": len(records), "tasks": sorted({r.meta.task for r in records}),
+        "envs": sorted({r.meta.env_class for r in records}), "path": str(args.path),
+        "skills": [{"id": r.meta.id, "task": r.meta.task, "env": r.meta.env_class,
+                    "family": r.meta.family} for r in records]}
+    if args.json:
+        print(json.dumps(info))
+    else:
+        print(f"{info['n_skills']} skills, {len(info['tasks'])} tasks, "
+              f"{len(info['envs'])} environment classes in {args.path}")
+        for r in records:
+            print(f"  {r.meta.id:55s} {r.meta.family:11s} return {r.meta.train_return}")
+    return 0
+
+
+def _library_report(library: SkillLibrary, args: argparse.Namespace) -> int:
     from rsg.skills.report import heatmap, report
 
     rows = report(library, args.skill or None, args.episodes, args.pushes, args.workers,

@@ -39,3 +39,7 @@ steps = count_upto(MAX_STEPS, "a number of steps")
 def seed(text: str) -> int:
     """A random seed: a whole number from 0 to 2^32 - 1 (numpy's range)."""
     return _int(text, 0, 2**32 - 1, "a seed")
+
+
+LIBRARY_HELP = ("the library (default: the user's, $RSG_HOME/library, when there is one, "
+                "else the shipped one; commands that change it copy the shipped one there)")

@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, field_validator
@@ -149,7 +149,7 @@ class ContextScale:
         """From [M, 3] environment and [K, 11, 7] task contexts."""
         env_max = np.maximum(np.abs(np.asarray(env)).max(axis=0), 1e-6)
         task = np.asarray(task)
-        return cls(env_max=tuple(float(v) for v in env_max),
+        return cls(env_max=cast(tuple[float, float, float], tuple(float(v) for v in env_max)),
                    speed_max=max(float(task[..., 3].max()), 1e-6),
                    yaw_rate_max=max(float(task[..., 6].max()), 1e-6))
 

@@ -8,11 +8,17 @@ import traceback
 
 from pydantic import ValidationError
 
-from perception.errors import PerceptionError
 from rsg.paths import user_home
 from sim.files import atomic_path
 
-USER_ERRORS = (ValueError, OSError, KeyError, PerceptionError, MemoryError)
+
+class UserError(Exception):
+    """A failure the user can act on that is not a bad value or file: the base of the
+    upper layers' own errors (``perception.errors.PerceptionError``: a model that cannot
+    answer)."""
+
+
+USER_ERRORS = (ValueError, OSError, KeyError, UserError, MemoryError)
 USAGE, SOFTWARE = 2, 70
 MAX_MESSAGE_CHARS = 1000  # of an error's text: a 100 kB command is not echoed back
 MAX_LISTED = 3  # validation errors named in the one line

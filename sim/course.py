@@ -190,6 +190,20 @@ def is_staircase(params: EnvParams, length_m: float) -> bool:
     return tread >= MIN_TREAD_M and length_m / tread >= MIN_RISERS
 
 
+FLAT_COURSE_M = 30.0
+
+
+def course_by_name(name: str, seed: int = 0) -> Course:
+    """``flat`` (30 m of Indoor Floor), ``random`` (``random_course(seed)``), a shipped
+    course's name or a course JSON file (``load_course``)."""
+    if name == "flat":
+        return Course(name="flat", width_m=6.0, spawn_x_m=1.5,
+                      segments=[Segment(env_class="Indoor Floor", length_m=FLAT_COURSE_M)])
+    if name == "random":
+        return random_course(seed)
+    return load_course(name)
+
+
 def load_course(name_or_path: str | Path) -> Course:
     """A shipped course by name (``default``) or a course JSON file; errors name the problem."""
     shipped = resources.files("sim") / "courses" / f"{name_or_path}.json"

@@ -41,6 +41,7 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
     """Run the demo into folder ``out`` (``seconds`` of video in all); returns the summary."""
     env = QuadrupedEnv(render_mode="rgb_array", width=640, height=360)
     env.reset(seed=seed, options={"course": "default"})
+    assert env.world is not None and env.sim is not None  # reset builds them
     course = env.world.course
     per_segment = max(round(seconds / len(course.segments) / c.POLICY_DT_S), 1)
     frame_every = round(1.0 / (VIDEO_FPS * c.POLICY_DT_S))
@@ -56,7 +57,9 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
                 heights.append(float(env.sim.state.base_height[0]))
                 fell = fell or terminated
                 if step % frame_every == 0:
-                    video.write(overlay(env.render(), [
+                    frame = env.render()
+                    assert frame is not None  # render_mode="rgb_array"
+                    video.write(overlay(frame, [
                         f"segment {k + 1}/{len(course.segments)}: {params.env_class}",
                         f"friction {params.friction:.2f}  flatness {params.flatness:.1f}  "
                         f"slope {params.slope_rad:+.2f} rad",

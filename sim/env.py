@@ -23,7 +23,7 @@ much as the rest of the observation, so a plain rollout skips it).
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -55,7 +55,8 @@ def as_task(task: Task | str) -> Task:
 class QuadrupedEnv(gym.Env):
     """One A1 doing one of the 31 tasks on a terrain instance or a course."""
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    # declared as gymnasium's Env declares it (mypy rejects a ClassVar over its attribute)
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
 
     def __init__(self, env: EnvParams | dict | str = ANCHOR_ENV, task: Task | str = DEFAULT_TASK,
                  config: SimConfig = SimConfig(), privileged: bool = False,
@@ -94,6 +95,7 @@ class QuadrupedEnv(gym.Env):
         if world_changed:
             self.world = build_world(self._course, seed=self._terrain_seed)
             self._close_renderer()
+        assert self.world is not None  # built just above when there was none
         if world_changed or task != self._task or self.sim is None:
             self._task = task
             self.sim = QuadrupedSim(self.world, task, 1, self.config)
@@ -102,6 +104,7 @@ class QuadrupedEnv(gym.Env):
         return self.sim.obs[0].astype(np.float32), self._info({})
 
     def step(self, action):
+        assert self.sim is not None, "reset() first"
         obs, reward, terminated, truncated, terms = self.sim.step(action)
         return (obs[0].astype(np.float32), float(reward[0]), bool(terminated[0]),
                 bool(truncated[0]), self._info(terms))
@@ -122,6 +125,7 @@ class QuadrupedEnv(gym.Env):
     @property
     def data(self) -> mujoco.MjData:
         """The robot's MuJoCo data (positions, velocities, contacts)."""
+        assert self.sim is not None, "reset() first"
         return self.sim.datas[0]
 
     def render_camera(self, camera: str = CHASE_CAMERA, depth: bool = False,
@@ -129,6 +133,7 @@ class QuadrupedEnv(gym.Env):
         """An RGB frame [H, W, 3] uint8 (or a depth map [H, W] in metres) from a named camera;
         ``shadows=False`` renders about 3 times faster on a CPU (for long videos)."""
         if self._renderer is None:
+            assert self.sim is not None, "reset() first"
             self._renderer = mujoco.Renderer(self.sim.models[0], self.height, self.width)
         r = self._renderer
         if depth:
@@ -141,6 +146,7 @@ class QuadrupedEnv(gym.Env):
         return frame
 
     def _info(self, terms: dict[str, np.ndarray]) -> dict[str, Any]:
+        assert self.sim is not None, "reset() first"
         st = self.sim.state
         info = {
             "reward_terms": {k: float(v[0]) for k, v in terms.items()},

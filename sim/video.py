@@ -30,21 +30,23 @@ class VideoWriter:
         self._tmp: Path | None = None
 
     def write(self, rgb: np.ndarray) -> None:
-        if self._writer is None:
-            self._open(rgb.shape[1], rgb.shape[0])
-        self._writer.write(cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
+        writer = self._writer
+        if writer is None:
+            writer = self._open(rgb.shape[1], rgb.shape[0])
+        writer.write(cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
         self.frames += 1
 
-    def _open(self, width: int, height: int) -> None:
+    def _open(self, width: int, height: int) -> cv2.VideoWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(suffix=".mp4", dir=self.path.parent)
         os.close(fd)
         self._tmp = Path(tmp)
-        writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*_CODEC), self.fps,
+        writer = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter.fourcc(*_CODEC), self.fps,
                                  (width, height))
         if not writer.isOpened():
             raise RuntimeError(f"opencv cannot write {_CODEC} video to {self._tmp}")
         self._writer = writer
+        return writer
 
     def close(self, keep: bool = True) -> None:
         """Finish the file and move it into place (``keep=False`` discards it)."""
@@ -52,6 +54,7 @@ class VideoWriter:
             return
         self._writer.release()
         self._writer = None
+        assert self._tmp is not None  # _open sets it before the writer
         if keep and self.frames:
             publish(self._tmp, self.path)
         else:

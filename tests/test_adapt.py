@@ -136,8 +136,9 @@ def test_the_target_objective_scores_candidates_deterministically():
 
 def test_a_named_composite_is_stored_and_rebuilt_by_the_library(tmp_path):
     from rsg.adapt.target import target_task
-    from rsg.skills.collect import make_skill, task_contexts
+    from rsg.skills.collect import make_skill
     from rsg.skills.library import SkillLibrary
+    from rsg.skills.recording import task_contexts
     from sim.terrain import get_env_class
 
     library = SkillLibrary(tmp_path)

@@ -11,7 +11,8 @@ import torch
 from test_adapt import assert_clear_ranking, tiny_graph
 
 from agent.intents import parse_command
-from agent.loop import Agent, AgentConfig, steered_command
+from agent.loop import Agent, AgentConfig
+from agent.steering import steered_command
 from perception.errors import ModelUnavailable
 from perception.fake import ScriptedTerrainModel
 from perception.offline import OfflineTerrainModel
@@ -155,13 +156,13 @@ def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
 
 
 def test_new_terrain_seen_twice_gives_stalled_skills_another_chance():
-    from agent.loop import _Run
+    from agent.run_state import RunState
     from rsg.contexts import EnvQuery
 
     def seen(env_class: str, slope_rad: float = 0.0) -> EnvQuery:
         return EnvQuery(env_class=env_class, friction=0.75, flatness=0.0, slope_rad=slope_rad)
 
-    run = _Run(parse_command("walk forward").intents, False, seen("Indoor Floor"))
+    run = RunState(parse_command("walk forward").intents, False, seen("Indoor Floor"))
     run.skip = {"forward_walking--indoor_floor"}
     run.perceived(seen("Ice Surface"), 1, 2.0)  # one odd frame: not believed yet
     assert run.env_query.env_class == "Indoor Floor" and run.skip
@@ -172,12 +173,12 @@ def test_new_terrain_seen_twice_gives_stalled_skills_another_chance():
 
 
 def test_the_top_of_the_stairs_is_handed_over_once_the_hind_legs_are_off_them():
-    from agent.loop import HANDOVER_M, _Run
+    from agent.run_state import HANDOVER_M, RunState
     from rsg.contexts import EnvQuery
 
     stairs = EnvQuery(env_class="UpStairs", friction=1.3, flatness=8.0, slope_rad=0.3)
     floor = EnvQuery(env_class="Indoor Floor", friction=0.8, flatness=0.0, slope_rad=0.0)
-    run = _Run(parse_command("walk forward").intents, False, floor)
+    run = RunState(parse_command("walk forward").intents, False, floor)
     run.perceived(stairs, 1, 7.4)
     run.perceived(stairs, 2, 7.5)  # steeper ground: its skill at once, for the front legs
     assert run.env_query.env_class == "UpStairs"
@@ -203,7 +204,7 @@ def test_a_robot_reared_up_on_its_hind_legs_counts_as_down():
 
     import mujoco
 
-    from agent.loop import FALL_TILT_RAD, fall_cause
+    from agent.falls import FALL_TILT_RAD, fall_cause
     from sim.core import SimConfig
     from sim.env import QuadrupedEnv
 
@@ -393,7 +394,7 @@ def test_a_recovery_that_cannot_stand_up_is_counted_once_and_gives_up(small, tmp
 
 
 def on_its_back():
-    """A stand-in for the env as ``_watch_falls`` reads it: a robot on its back (its state
+    """A stand-in for the env as ``Recovery.watch`` reads it: a robot on its back (its state
     fields can be set), and its fallen() that says so while gravity points up the trunk."""
     from types import SimpleNamespace
 
@@ -407,30 +408,31 @@ FLOOR = EnvQuery(env_class="Indoor Floor", friction=0.75, flatness=0.0, slope_ra
 
 
 def test_lying_during_a_commanded_roll_or_stand_up_is_not_a_fall(small):
-    from agent.loop import _Run
+    from agent.run_state import RunState
 
     graph, library, _ = small
     env = on_its_back()
-    run = _Run(parse_command("roll, then get up, then walk forward").intents, False, FLOOR)
+    run = RunState(parse_command("roll, then get up, then walk forward").intents, False, FLOOR)
     agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
     for index in (0, 1):  # Roll, Standup: lying is what was asked for
         run.index = index
-        agent._watch_falls(run, env, 1.0, 1.0, "Indoor Floor")
+        agent.recovery.watch(run, env, 1.0, 1.0, "Indoor Floor")
         assert run.falls == 0 and run.attempt == -1
     run.index = 2  # the walk catches a robot still down
-    agent._watch_falls(run, env, 5.0, 1.0, "Indoor Floor")
+    agent.recovery.watch(run, env, 5.0, 1.0, "Indoor Floor")
     assert run.falls == 1 and run.attempt == 0
 
 
 def test_a_stand_up_counts_only_once_the_robot_has_stood_level_for_half_a_second(small):
-    from agent.loop import STOOD_HOLD_S, UPRIGHT_HEIGHT_M, _Run
+    from agent.falls import STOOD_HOLD_S, UPRIGHT_HEIGHT_M
+    from agent.run_state import RunState
 
     graph, library, _ = small
     env = on_its_back()
     state = env.sim.state
-    run = _Run(parse_command("walk forward").intents, True, FLOOR)
+    run = RunState(parse_command("walk forward").intents, True, FLOOR)
     agent = Agent(graph, library, OfflineTerrainModel(), AgentConfig(video=False))
-    agent._watch_falls(run, env, 0.0, 1.0, "Indoor Floor")
+    agent.recovery.watch(run, env, 0.0, 1.0, "Indoor Floor")
     assert run.falls == 1 and run.attempt == 0
     # level at 0.20 m (above 0.18) from 1.0 s, tipped at 1.875 s, level again from 2.0 s:
     # 0.5 s level in a row (and 2 s since the attempt began), so it stood at 2.5 s
@@ -439,7 +441,7 @@ def test_a_stand_up_counts_only_once_the_robot_has_stood_level_for_half_a_second
     for t in np.arange(1.0, 5.0, 0.125):  # steps exact in binary
         state.projected_gravity = tipped if t == 1.875 else level
         state.base_height = np.array([0.20])
-        agent._watch_falls(run, env, float(t), 1.0, "Indoor Floor")
+        agent.recovery.watch(run, env, float(t), 1.0, "Indoor Floor")
         if run.attempt < 0:
             stood_at = float(t)
             break
@@ -464,14 +466,14 @@ def test_stand_still_holds_the_standing_pose(small, tmp_path):
 
 
 def test_roll_over_is_one_full_turn():
-    from agent.loop import _Run
+    from agent.run_state import RunState
 
-    run = _Run(parse_command("roll over, then get up").intents, False, FLOOR)
+    run = RunState(parse_command("roll over, then get up").intents, False, FLOOR)
     run.intent_roll_rad = -6.2  # a little short of 2 pi, after 1.5 s of its 4 s
     assert not run.advance(1.5, 1.0) and run.index == 0
     run.intent_roll_rad = -6.3
     assert not run.advance(1.52, 1.0) and run.index == 1 and run.intent_roll_rad == 0.0
-    timed = _Run(parse_command("roll for 2 s").intents + parse_command("get up").intents,
+    timed = RunState(parse_command("roll for 2 s").intents + parse_command("get up").intents,
                  False, FLOOR)
     timed.intent_roll_rad = 20.0  # a roll given a duration runs for it, whatever it turned
     assert not timed.advance(1.9, 1.0) and timed.index == 0

@@ -5,7 +5,8 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from rsg.skills.collect import BuildConfig, build_library, excluded, pairs, skill_id
+from rsg.skills.budgets import BuildConfig
+from rsg.skills.collect import build_library, excluded, pairs, skill_id
 from rsg.skills.gait import PARAM_RANGES
 from rsg.skills.library import SkillLibrary
 from sim.tasks import TASKS
@@ -93,7 +94,7 @@ def test_warm_starts_per_pair_class_and_anchor(tmp_path):
 
 
 def test_budget_per_family_and_class():
-    from rsg.skills.collect import FOCUS, budget
+    from rsg.skills.budgets import FOCUS, budget
 
     config = BuildConfig()
     # Forward Walking transferred to Grass and Pebble: the focus budget, 3 + 16 instances
@@ -117,3 +118,10 @@ def test_budget_per_family_and_class():
     # stand-up: the motion budget on the time stood, no reward terms
     rise = budget("Standup", "UpStairs", True, config)
     assert (rise.tune.fitness, rise.tune.terms) == ("standing_s", None)
+    # the directional jumps: a gait's budget on their travel; Jump in Place on its return
+    left = budget("Jump Left", "Grassland", True, config)
+    assert (left.tune.fitness, left.tune.generations) == ("jump_travel", config.hard.generations)
+    assert budget("Jump Forward", "Indoor Floor", False, config).tune.fitness == "jump_travel"
+    assert budget("Jump in Place", "Indoor Floor", False, config).tune.fitness == "returns"
+    focus = budget("Jump Backward", "Marble Slope Uphill", True, config)
+    assert (focus.tune.fitness, focus.held_out) == ("jump_travel", FOCUS.held_out)

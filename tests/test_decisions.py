@@ -4,13 +4,8 @@ choice evaluation's verdict; the label lookup."""
 import numpy as np
 import pytest
 
-from agent.decisions import (
-    lookup_skill,
-    out_of_range_instances,
-    pair_figures,
-    performance,
-    summarise,
-)
+from agent.decision_figures import pair_figures, summarise
+from agent.decisions import lookup_skill, out_of_range_instances, performance
 from rsg.contexts import EnvQuery
 from rsg.graph.choice import _row
 from sim.tasks import get_task

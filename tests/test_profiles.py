@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from agent.intents import TaskIntent
-from agent.profiles import intent_profile, load_sketch, path_from_image, sketch_profile
+from agent.profiles import intent_profile
 from rsg.contexts import constant_profile
 from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.sketches import load_sketch, path_from_image, sketch_profile
 
 HALF_CIRCLE = np.stack([np.sin(np.linspace(0, np.pi, 60)),
                         1 - np.cos(np.linspace(0, np.pi, 60))], 1)  # r = 1 m, turning left
@@ -56,7 +57,7 @@ def test_json_sketches_and_their_errors(tmp_path):
 
 
 def test_the_shipped_sketch_is_an_s():
-    from agent.profiles import SHIPPED_SKETCH
+    from rsg.sketches import SHIPPED_SKETCH
 
     q = sketch_profile(load_sketch(SHIPPED_SKETCH, 0.005), 0.4).array()
     signs = q[:, 4] - q[:, 5]

@@ -543,6 +543,25 @@ def test_episode_stats_count_the_roll_made_and_the_time_stood():
     assert 1.0 < stood[0] < 3.0  # up within 2 s, and it stays up
 
 
+def test_a_jump_leaning_its_feet_right_travels_left():
+    from rsg.skills.collect import make_skill
+    from rsg.skills.motion import JUMP_RANGES
+    from rsg.skills.rollout import act, skill_sim
+    from sim.terrain import get_env_class
+
+    jump = make_skill("Jump Left", "Indoor Floor")
+    params = np.repeat(jump.params01.numpy()[None], 3, axis=0)
+    params[:, list(JUMP_RANGES).index("push_hip")] = [0.25, 0.5, 0.75]  # -0.4, 0, +0.4 rad
+    jump.set_params(torch.from_numpy(params))
+    sim = skill_sim(jump, get_env_class("Indoor Floor").midpoint(), 3, seed=3)
+    start = sim.state.base_pos[:, 1].copy()
+    for _ in range(150):  # 3 s: two jumps
+        act(jump, sim)
+    left_m = sim.state.base_pos[:, 1] - start
+    assert left_m[0] > 0.07 and left_m[2] < -0.07  # feet to the right push the trunk left
+    assert abs(left_m[1]) < 0.05
+
+
 def test_stacked_gaits_act_as_each_skill_alone():
     from rsg.skills.collect import make_skill
     from rsg.skills.gait import stack_gaits
@@ -568,13 +587,3 @@ def test_stacked_gaits_act_as_each_skill_alone():
         sim.step(together.numpy())
     with pytest.raises(ValueError, match="one gait"):
         stack_gaits([skills[0], make_skill("Pace", "Grassland")])
-
-
-def test_a_displacement_splits_along_the_command_and_to_its_left():
-    from rsg.skills.report import along_and_left
-
-    assert along_and_left(np.array([1.0, 1.0]), np.array([0.6, 0.0])) == (1.0, 1.0)
-    # Jump Right's command (0, -0.75): 1 m of x is 1 m to the command's left, -1 m of y along
-    assert along_and_left(np.array([1.0, -1.0]), np.array([0.0, -0.75])) == (1.0, 1.0)
-    assert along_and_left(np.array([-0.3, 0.4]), np.array([-1.0, 0.0])) == (0.3, -0.4)
-    assert along_and_left(np.array([0.5, 0.5]), np.zeros(2)) == (0.0, 0.0)

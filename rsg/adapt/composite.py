@@ -10,7 +10,8 @@ space of BO and CMA-ES: ``logits = LOGIT_RANGE (2 x_w - 1)``, ``b = BIAS_MAX (2 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import cast
 
 import numpy as np
 import torch
@@ -58,8 +59,10 @@ class CompositePolicy(nn.Module):
     recorded and stored in a library like any skill (family "composite", ``meta.parts``
     naming its skills)."""
 
-    def __init__(self, skills: Sequence[Skill], initial_weights: Sequence[float] | None = None,
-                 meta: SkillMeta | None = None):
+    meta: SkillMeta
+
+    def __init__(self, skills: Sequence[Skill | CompositePolicy],
+                 initial_weights: Sequence[float] | None = None, meta: SkillMeta | None = None):
         super().__init__()
         if not skills:
             raise ValueError("a composite needs at least one skill")
@@ -106,7 +109,7 @@ class CompositePolicy(nn.Module):
         return weights_and_bias(self.x, len(self.skills))
 
     def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
-        for skill in self.skills:
+        for skill in cast("Iterable[Skill | CompositePolicy]", self.skills):  # built in __init__
             skill.reset(n, ids)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

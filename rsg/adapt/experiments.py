@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from rsg.adapt.compose import ComposeConfig, compose
+from rsg.adapt.compose import ComposeConfig
 from rsg.adapt.composite import CompositePolicy, encode, score_x, uniform_x
 from rsg.adapt.ppo import PPOConfig, train_ppo
+from rsg.adapt.realize import tune_composite
 from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery, TaskQuery, constant_profile
 from rsg.graph.data import named_task_profile
@@ -63,13 +64,13 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     env = EnvQuery(**get_env_class("Indoor Floor").midpoint().model_dump())
     task = circle_profile(graph)
     policy, result = inferred_composite(graph, library, env, task)
-    objective = target_objective(policy, [env.instance()], task.array(), episode_s)
-    curves = {"score_init": [], "uniform_init": []}
+    curves: dict[str, list[list[float]]] = {"score_init": [], "uniform_init": []}
     for seed in range(seeds):
         config = ComposeConfig(evaluations=evaluations, seed=seed)
         for name, x0 in (("score_init", score_x([r.score for r in result.ranked])),
                          ("uniform_init", uniform_x(len(result.ranked)))):
-            curves[name].append(compose(objective, x0, "bo", config).best_so_far.tolist())
+            tuned = tune_composite(policy, env, task.array(), x0, config, episode_s)
+            curves[name].append(tuned.best_so_far.tolist())
     mean = {k: np.mean(v, axis=0) for k, v in curves.items()}
     final = mean["score_init"][-1]
     start = mean["score_init"][0]
@@ -115,9 +116,10 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
         objective = target_objective(policy, [env.instance()], stand.array(), episode_s, seed)
         n = len(result.ranked)
         singles = objective(np.stack([encode(np.eye(n)[i] + 1e-9) for i in range(n)]))
-        composed = compose(objective, score_x([r.score for r in result.ranked]), "bo",
-                           ComposeConfig(evaluations=evaluations, seed=seed))
-        policy.set_params(composed.best_x)
+        composed = tune_composite(policy, env, stand.array(),
+                                  score_x([r.score for r in result.ranked]),
+                                  ComposeConfig(evaluations=evaluations, seed=seed), episode_s,
+                                  seed)
         weights, _ = policy.weights_and_bias()
         standing = [i for i, r in enumerate(result.ranked) if r.task in ("Standup", "Roll")
                     or r.task.startswith("Jump in Place")]
@@ -177,7 +179,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                  config: PPOConfig = PPOConfig()) -> dict:
     """Experiment 3 (module docstring). Slow (about 20 min of one core per seed), so the
     figures so far are written to ``<out>/sketch.json`` and the plot after every seed."""
-    from agent.profiles import SHIPPED_SKETCH, load_sketch, sketch_profile
+    from rsg.sketches import SHIPPED_SKETCH, load_sketch, sketch_profile
     from sim.files import write_json
 
     if seeds < 1:

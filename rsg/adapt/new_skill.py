@@ -4,7 +4,7 @@ added to the graph with the growth step (section 3.4, "RSG evolution").
 Its environment contexts are ``count`` instances around the query's environment (the
 instance it was adapted on, jittered by ``ENV_JITTER``: it is a skill for that place, not for
 a whole class); its task contexts are its own rollouts on the first of those instances, as
-for every skill (``rsg.skills.collect.task_contexts``).
+for every skill (``rsg.skills.recording.task_contexts``).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from rsg.adapt.target import target_task
 from rsg.contexts import EnvQuery
 from rsg.graph.data import SkillInfo
 from rsg.graph.trained import TrainedGraph
-from rsg.skills.collect import context_instances, task_contexts
 from rsg.skills.library import SkillLibrary
+from rsg.skills.recording import context_instances, task_contexts
 from sim.terrain import nearest_class
 
 ENV_JITTER = (0.05, 0.5, 0.02)  # friction, flatness, slope (rad): half-widths

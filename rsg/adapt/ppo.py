@@ -14,8 +14,9 @@ gamma 0.99, lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -25,7 +26,7 @@ from torch import nn
 
 from rsg.adapt.composite import CompositePolicy, mix, weights_and_bias
 from rsg.adapt.target import profile_command, target_task
-from rsg.skills.base import Residual
+from rsg.skills.base import Residual, Skill
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.terrain import EnvParams
@@ -73,7 +74,8 @@ class SkillVecEnv:
         self.profile, self.skills = np.asarray(profile), list(skills)
         self.num_envs, self.num_actions = config.num_envs, 12
         self.max_episode_length = self.venv.max_episode_length
-        self.device, self.cfg = "cpu", {}
+        self.device = "cpu"
+        self.cfg: dict[str, Any] = {}
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.returns: list[float] = []  # completed episodes' returns, in order
         self._episode_return = np.zeros(self.num_envs)
@@ -121,7 +123,8 @@ class CompositeMean(nn.Module):
         self.n = len(composite.skills)
         self.x = nn.Parameter(composite.x.detach().clone().to(torch.float32))
         self.residuals = nn.ModuleList(
-            s.residual if s.residual is not None else Residual() for s in composite.skills)
+            s.residual if s.residual is not None else Residual()
+            for s in cast("Iterable[Skill]", composite.skills))
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
         obs, base = latent[..., :44], latent[..., 44:]

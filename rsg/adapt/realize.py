@@ -14,7 +14,8 @@ perceived class, the purpose and the parts: a composite tuned on one instance of
 serves the next segment or instance of that class that infers the same parts, so the same
 question never stops the robot for a second optimisation (keyed by the query's values, the
 default course composed at almost every perception answer on its stairs). The agent and the
-decision benchmark use it.
+decision benchmark use it; its composition step, ``tune_composite``, is also what ``rsg bench
+adapt`` runs.
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ import json
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 
-from rsg.adapt.compose import ComposeConfig, compose
+from rsg.adapt.compose import ComposeConfig, ComposeResult, compose
 from rsg.adapt.composite import CompositePolicy, score_x, vertex_x
 from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.inference import Inference, Mode, Thresholds
+from rsg.skills.base import Policy
 from rsg.skills.library import SkillLibrary
 
 
@@ -47,7 +48,7 @@ class Realized:
     """The policy for one inference: ``name`` (a skill id, or ``composite(a+b+c)``), the
     ``mode`` used, the top ``score`` and the library skills acting (``parts``)."""
 
-    policy: torch.nn.Module
+    policy: Policy
     name: str
     mode: Mode
     score: float
@@ -59,7 +60,7 @@ class PolicyRealizer:
 
     def __init__(self, library: SkillLibrary, config: RealizeConfig = RealizeConfig()) -> None:
         self.library, self.config = library, config
-        self._skills: dict[str, torch.nn.Module] = {}
+        self._skills: dict[str, Policy] = {}
         self._composed: dict[str, CompositePolicy] = {}
 
     @property
@@ -67,7 +68,7 @@ class PolicyRealizer:
         """Composites built so far (each one BO run)."""
         return len(self._composed)
 
-    def skill(self, skill_id: str) -> torch.nn.Module:
+    def skill(self, skill_id: str) -> Policy:
         """The library's skill, loaded once."""
         if skill_id not in self._skills:
             self._skills[skill_id] = self.library.load(skill_id)
@@ -99,10 +100,22 @@ class PolicyRealizer:
     def _compose(self, parts: tuple[str, ...], scores: list[float], env: EnvQuery,
                  profile: TaskQuery) -> CompositePolicy:
         policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
-        objective = target_objective(policy, [env.instance()], profile.array(),
-                                     self.config.compose_episode_s)
-        starts = np.vstack([score_x(scores), vertex_x(len(parts))])
-        result = compose(objective, starts, "bo",
-                         ComposeConfig(evaluations=self.config.compose_evaluations))
-        policy.set_params(result.best_x)
+        tune_composite(policy, env, profile.array(),
+                       np.vstack([score_x(scores), vertex_x(len(parts))]),
+                       ComposeConfig(evaluations=self.config.compose_evaluations),
+                       self.config.compose_episode_s)
         return policy
+
+
+def tune_composite(policy: CompositePolicy, env: EnvQuery, profile: np.ndarray,
+                   starts: np.ndarray, config: ComposeConfig, episode_s: float,
+                   seed: int = 0) -> ComposeResult:
+    """Appendix B's composition, the one adaptation step the agent and ``rsg bench adapt``
+    share: BO over the composite's weights and bias (``starts`` [S, P] first) on the
+    composition target R_target under the periodic command of ``profile`` [11, 7], on the
+    queried instance ``env`` (episodes of ``episode_s`` seeded ``seed``); the policy keeps
+    the best parameters."""
+    objective = target_objective(policy, [env.instance()], profile, episode_s, seed)
+    result = compose(objective, starts, "bo", config)
+    policy.set_params(result.best_x)
+    return result

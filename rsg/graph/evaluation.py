@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -63,7 +64,8 @@ def evaluate_graph(contexts: GraphContexts, config: TrainConfig = TrainConfig(),
     rankers: dict[str, Ranker] = {name: g.ranker() for name, g in graphs.items()}
     rankers["sbm"] = SimilarityRanker(train)
     groups = [s.group for s in contexts.skills]
-    result = {name: metrics(*score_matrix(r, held), groups) for name, r in rankers.items()}
+    result: dict[str, Any] = {name: metrics(*score_matrix(r, held), groups)
+                              for name, r in rankers.items()}
     for name, graph in graphs.items():
         result[name]["train_seconds"] = graph.train_seconds
     result["held_out_pairs"] = int(held.env.shape[0] * held.env.shape[1])

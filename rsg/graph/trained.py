@@ -23,7 +23,7 @@ import re
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -227,16 +227,18 @@ class TrainedGraph:
             raise GraphLoadError(f"{folder}: trained on other skills than the library holds; "
                                  "retrain with `rsg train graph`")
         contexts = contexts.subset(ids)  # the vectors' order
-        embedding = EmbeddingConfig(**{k: tuple(v) if isinstance(v, list) else v
-                                       for k, v in manifest.embedding.items()})
+        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
+                                  for k, v in manifest.embedding.items()}
+        embedding = EmbeddingConfig(**fields)
         config = TrainConfig(embedding=embedding, **manifest.train)
         model = GraphEmbedding(len(ids), embedding)
         try:
             with np.load(io.BytesIO(raw), allow_pickle=False) as data:
                 state = {k: torch.from_numpy(data[k]) for k in data.files}
             model.load_state_dict(state)
-            scale = ContextScale(**{k: tuple(v) if isinstance(v, list) else v
-                                    for k, v in manifest.scale.items()})
+            scale_fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
+                                            for k, v in manifest.scale.items()}
+            scale = ContextScale(**scale_fields)
         except (OSError, ValueError, TypeError, RuntimeError) as err:  # unreadable, misshapen
             raise GraphLoadError(f"{weights}: weights that do not fit the graph "
                                  f"({' '.join(str(err).split())[:300]})") from err

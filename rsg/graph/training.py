@@ -9,6 +9,7 @@ Adam; the relation normals are renormalised after every step.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import cast
 
 import numpy as np
 import torch
@@ -124,7 +125,7 @@ def optimise(model: GraphEmbedding, data: Tensors, config: TrainConfig, env_max:
         job = bar.add_task("training the graph", total=steps)
         for step in range(steps):
             terms = step_loss(model, data, rng, config, env_max, focus)
-            loss = sum(terms.values())
+            loss = cast(torch.Tensor, sum(terms.values()))  # the terms are not empty
             opt.zero_grad()
             loss.backward()
             opt.step()

@@ -75,6 +75,7 @@ def sample_triples(contexts: ContextArrays, batch: int, rng: np.random.Generator
         pos[half] = own[rng.integers(0, len(own), size=int(half.sum()))]
     soft = contexts.rows_of_other_classes(pos, rng)
     if env:
+        assert env_max is not None, "environment triples need env_max"
         kappa = kappa_env(contexts.values[pos], contexts.values[soft], env_max)
     else:
         kappa = kappa_task(contexts.values[pos], contexts.values[soft]) / KAPPA_TASK_MAX

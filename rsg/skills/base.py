@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import ClassVar, Literal
+from typing import ClassVar, Literal, Protocol
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -37,6 +37,27 @@ class SkillMeta(BaseModel):
     params: list[float] = Field(description="the structured policy's parameters, in [0, 1]")
     train_return: float | None = None
     parts: list[str] = Field(default_factory=list, description="a composite's skill ids")
+
+
+class Policy(Protocol):
+    """The contract every policy the library stores keeps (a ``Skill``, and a composite of
+    skills, ``rsg.adapt.composite.CompositePolicy``): what running, tuning and choosing a
+    policy use. A structural type for the checker only: neither class derives from it."""
+
+    meta: SkillMeta
+
+    @property
+    def params01(self) -> torch.Tensor:
+        """The parameters in [0, 1] being searched: [P], or [N, P] one row per robot."""
+        ...
+
+    def set_params(self, params01: torch.Tensor, /) -> None: ...
+
+    def reset(self, n: int, ids: torch.Tensor | None = None) -> None: ...
+
+    def __call__(self, obs: torch.Tensor, /) -> tuple[torch.Tensor, torch.Tensor]:
+        """[N, 44] observations -> (mean, std) of the action [N, 12]."""
+        ...
 
 
 class Residual(nn.Module):
@@ -78,6 +99,7 @@ class Skill(nn.Module):
 
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {}
     param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}  # what ``meta.params`` map to
+    params01: torch.Tensor  # a buffer: [P], or [N, P] one row per robot (``set_params``)
 
     def __init__(self, meta: SkillMeta, action_std: float = DEFAULT_ACTION_STD,
                  residual: bool = False):

@@ -192,6 +192,16 @@ class GaitSkill(Skill):
         "stumbled": ((4,), 0.0),  # 1 for a swing foot held back by an edge, until it lands
         "lost": ((3,), 0.0),  # integral of the velocity error (m, m, rad), v_cmd - v
     }
+    # the episode state, allocated by ``reset`` (each [N, *shape]), and the buffers
+    phase: torch.Tensor
+    velocity: torch.Tensor
+    last_q: torch.Tensor
+    slope_gravity: torch.Tensor
+    last_feet: torch.Tensor
+    stumbled: torch.Tensor
+    lost: torch.Tensor
+    offsets: torch.Tensor  # [4] phase offset per leg
+    command: torch.Tensor  # [3] vx vy wz, or [N, 3] when stacked
 
     def __init__(self, meta: SkillMeta, command: tuple[float, float, float], **kwargs):
         super().__init__(meta, **kwargs)
@@ -238,18 +248,7 @@ class GaitSkill(Skill):
         swing_xy = stride * (smoothstep(s_move) - 0.5)[..., None]
         xy = torch.where(in_stance[..., None], stance_xy, swing_xy)
         q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
-        held = ((self.lost[:, :2].norm(dim=1) / MAX_LOST[0] - STALL_START)
-                / (1.0 - STALL_START)).clamp(0.0, 1.0)
-        arc = torch.sin(torch.pi * s_swing)
-        height = (p["swing_height_m"] + p["stall_lift_m"] * held)[:, None]
-        lift = torch.where(in_stance, 0.0, height * arc)
-        if p["stumble_lift_m"].any():  # its forward kinematics cost 15 % of a step: only if on
-            lag = torch.nan_to_num((self.last_feet - foot_positions(q_meas))[..., [0, 2]]
-                                   .norm(dim=-1))
-            self.stumbled = torch.where(in_stance, 0.0, torch.maximum(
-                self.stumbled, (lag > STUMBLE_LAG_M).double()))
-            lift = lift + torch.where(in_stance, 0.0, p["stumble_lift_m"][:, None]
-                                      * self.stumbled * arc.clamp(min=0.5))
+        lift = self._swing_lift(p, in_stance, s_swing, q_meas)
         sign_x = torch.tensor(c.LEG_FRONT, dtype=obs.dtype)
         ground_roll = _roll(self.slope_gravity)
         attitude = (p["k_pitch"][:, None] * pitch[:, None] * sign_x
@@ -270,6 +269,26 @@ class GaitSkill(Skill):
         self.phase = torch.remainder(self.phase + p["freq_hz"] * c.POLICY_DT_S, 1.0)
         action = (q - torch.as_tensor(c.DEFAULT_JOINT_POS)) / c.ACTION_SCALE
         return action.to(torch.float32)
+
+    def _swing_lift(self, p: dict[str, torch.Tensor], in_stance: torch.Tensor,
+                    s_swing: torch.Tensor, q_meas: torch.Tensor) -> torch.Tensor:
+        """[N, 4] swing heights (m): a sine arc of ``swing_height_m``, raised by
+        ``stall_lift_m`` as the travel lost grows (held at a step) and by ``stumble_lift_m``
+        once a swing foot lags its target by ``STUMBLE_LAG_M`` (stopped by a riser); 0 in
+        stance."""
+        held = ((self.lost[:, :2].norm(dim=1) / MAX_LOST[0] - STALL_START)
+                / (1.0 - STALL_START)).clamp(0.0, 1.0)
+        arc = torch.sin(torch.pi * s_swing)
+        height = (p["swing_height_m"] + p["stall_lift_m"] * held)[:, None]
+        lift = torch.where(in_stance, 0.0, height * arc)
+        if p["stumble_lift_m"].any():  # its forward kinematics cost 15 % of a step: only if on
+            lag = torch.nan_to_num((self.last_feet - foot_positions(q_meas))[..., [0, 2]]
+                                   .norm(dim=-1))
+            self.stumbled = torch.where(in_stance, 0.0, torch.maximum(
+                self.stumbled, (lag > STUMBLE_LAG_M).double()))
+            lift = lift + torch.where(in_stance, 0.0, p["stumble_lift_m"][:, None]
+                                      * self.stumbled * arc.clamp(min=0.5))
+        return lift
 
 
 def stack_gaits(skills: list[GaitSkill]) -> GaitSkill:

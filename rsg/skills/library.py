@@ -19,6 +19,7 @@ import io
 import json
 import zipfile
 from pathlib import Path, PurePosixPath
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -29,6 +30,9 @@ from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.gait import GaitSkill
 from rsg.skills.motion import JumpSkill, RollSkill, StandupSkill
 from sim.files import atomic_path
+
+if TYPE_CHECKING:  # rsg.adapt builds on the skills: imported at run time only where used
+    from rsg.adapt.composite import CompositePolicy
 
 VERSION = 1
 
@@ -82,7 +86,8 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def skill_arrays(skill: Skill, extra: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+def skill_arrays(skill: Skill | CompositePolicy, extra: dict[str, np.ndarray] | None = None
+                 ) -> dict[str, np.ndarray]:
     """The tensors that define a skill (its torch state), plus ``extra`` arrays (contexts)."""
     arrays = {f"state/{k}": v.detach().cpu().numpy() for k, v in skill.state_dict().items()}
     return {**arrays, **(extra or {})}
@@ -120,14 +125,16 @@ class SkillLibrary:
                 return r
         raise KeyError(f"no skill {skill_id!r} in {self.root}")
 
-    def add(self, skill: Skill, extra: dict[str, np.ndarray] | None = None) -> SkillRecord:
+    def add(self, skill: Skill | CompositePolicy, extra: dict[str, np.ndarray] | None = None
+            ) -> SkillRecord:
         """Write the skill's file, then the manifest with its record (replacing one of the
         same id; records sorted by id, so a library's order does not depend on build order)."""
         if skill.params01.ndim != 1:
             raise ValueError(f"skill {skill.meta.id}: parameters of shape "
                              f"{tuple(skill.params01.shape)}, one row expected")
         buffer = io.BytesIO()
-        np.savez(buffer, **skill_arrays(skill, extra))
+        # numpy's stubs: **arrays read as allow_pickle (a bool), hence the ignore
+        np.savez(buffer, **skill_arrays(skill, extra))  # type: ignore[arg-type]
         digest = hashlib.sha256(buffer.getvalue()).hexdigest()
         rel = f"skills/{skill.meta.id}-{digest[:12]}.npz"  # a new name for new content
         with atomic_path(self.root / rel) as tmp:
@@ -179,8 +186,8 @@ class SkillLibrary:
                 problems.append(str(err))
         return problems
 
-    def load(self, skill_id: str) -> Skill:
-        """Rebuild a skill from its record and tensors."""
+    def load(self, skill_id: str) -> Skill | CompositePolicy:
+        """Rebuild a skill (or a stored composite) from its record and tensors."""
         record = self.record(skill_id)
         arrays = self.arrays(skill_id)
         state = {k.removeprefix("state/"): torch.from_numpy(v) for k, v in arrays.items()

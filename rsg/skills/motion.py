@@ -1,8 +1,8 @@
 """Motion skills: jumps (joint-space keyframes), roll and stand-up (poses by the measured roll).
 
-A jump is a cycle of keyframes, each a pose of the front and the rear legs (hip, thigh,
-calf; left and right mirrored in the hip) reached by smooth interpolation over the
-keyframe's duration; a pose past what the soft PD can reach is how a keyframe asks for full
+A jump is a cycle of keyframes, each a pose of the front and the rear legs (thigh, calf)
+and a sideways lean of all four hips, reached by smooth interpolation over the keyframe's
+duration; a pose past what the soft PD can reach is how a keyframe asks for full
 torque. A jump cycles: stand, crouch, push (the legs extend towards the push pose, leaning
 for a directed jump), tuck in the air, then ease back into the default pose until the next
 crouch. The roll is state feedback instead: joint targets blended from a pose per quarter
@@ -28,7 +28,7 @@ JUMP_RANGES: dict[str, tuple[float, float]] = {
     "push_front_thigh": (-0.4, 1.2),  # rad: the lean of the push (thrust direction)
     "push_rear_thigh": (-0.4, 1.2),
     "push_calf": (-1.4, -0.9),
-    "push_hip": (-0.4, 0.4),  # rad, left legs' sign: sideways thrust
+    "push_hip": (-0.8, 0.8),  # rad, every hip (+: feet to the left) in crouch and push
     "tuck_s": (0.05, 0.3),
     "tuck_thigh": (0.6, 1.6),
     "tuck_calf": (-2.6, -1.4),
@@ -36,17 +36,26 @@ JUMP_RANGES: dict[str, tuple[float, float]] = {
 }
 STAND_S = 0.4  # in the default pose before the first crouch
 JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3)
+# Starts of the sideways jumps' anchors (the feet leant 0.6 rad against the jump): 16 CMA-ES
+# generations of 10 from the defaults on the travel (``flight.travel_score``, 4 Indoor Floor
+# instances), 0.24 and 0.23 m a jump within 0.02 m of the line in 20 and 18 of 20 report
+# episodes; from the defaults with the build's seeds the same budget reached 0.15 and 0.11.
+JUMP_STARTS: dict[str, tuple[float, ...]] = {
+    "Jump Left": (0.71, 0.32, 0.83, 0.24, 0.48, 0.98, 0.99, 0.125, 0.65, 0.23, 0.05, 0.2),
+    "Jump Right": (0.23, 0.67, 0.29, 0.47, 0.66, 0.81, 0.92, 0.875, 0.46, 0.04, 0.29, 0.22),
+}
 
 
-def leg_pose(hip: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
+def leg_pose(lean: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
              rear: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
-    """[N, 12] joints from a hip angle (left legs; right legs mirrored) and the (thigh, calf)
-    of the front and rear legs."""
-    side = torch.tensor(c.LEG_SIDE, dtype=hip.dtype)
+    """[N, 12] joints from a lean [N] (rad, the same hip angle on every leg: the hips turn
+    about the trunk's forward axis, so a + lean puts every foot to the left of its hip and
+    a push from it drives the trunk to the right) and the (thigh, calf) of the front and
+    rear legs."""
     rows = []
     for leg in range(4):
         thigh, calf = front if c.LEG_FRONT[leg] > 0 else rear
-        rows.append(torch.stack([hip * side[leg], thigh, calf], dim=-1))
+        rows.append(torch.stack([lean, thigh, calf], dim=-1))
     return torch.stack(rows, dim=1).reshape(-1, 12)
 
 
@@ -55,13 +64,14 @@ class JumpSkill(Skill):
 
     param_ranges = JUMP_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {"time_s": ((), 0.0)}
+    time_s: torch.Tensor  # [N], allocated by ``reset``
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         n = obs.shape[0]
         p = decode_params(JUMP_RANGES, self.params01.expand(n, -1))
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         zero = torch.zeros(n, dtype=torch.float64)
-        crouch = leg_pose(zero, (p["crouch_thigh"], p["crouch_calf"]),
+        crouch = leg_pose(p["push_hip"], (p["crouch_thigh"], p["crouch_calf"]),
                           (p["crouch_thigh"], p["crouch_calf"]))
         push = leg_pose(p["push_hip"], (p["push_front_thigh"], p["push_calf"]),
                         (p["push_rear_thigh"], p["push_calf"]))
@@ -142,6 +152,7 @@ class RollSkill(Skill):
     param_ranges = ROLL_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "direction": ((), 0.0)}
+    direction: torch.Tensor  # [N], allocated by ``reset``
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.to(torch.float64)
@@ -194,6 +205,11 @@ class StandupSkill(Skill):
         "anchor_rad": ((), 0.0),  # the stall watch's last roll
         "stalled_s": ((), 0.0),
     }
+    # [N] each, allocated by ``reset``
+    rise: torch.Tensor
+    direction: torch.Tensor
+    anchor_rad: torch.Tensor
+    stalled_s: torch.Tensor
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         obs = obs.to(torch.float64)

@@ -12,9 +12,9 @@ drawn with seed k), domain randomisation on, pushes off unless asked. Figures:
 * ``airborne_s`` (jumps): longest time with no foot on the ground, mean over episodes;
   ``landed_upright``: episodes that end upright; for the directional jumps ``travel_m`` and
   ``off_axis_m``: the trunk's displacement along the commanded direction and to its left per
-  jump (a flight of at least ``MIN_FLIGHT_S``), mean over episodes, ``jumps``, the flights per
-  episode, and ``travelled``: episodes whose jumps travel ``JUMP_TRAVEL_M`` each in their
-  direction within ``JUMP_OFF_AXIS_M`` of it;
+  jump (``rsg.skills.flight``), mean over episodes, ``jumps``, the flights per
+  episode, and ``travelled``: episodes whose jumps travel ``flight.JUMP_TRAVEL_M`` each in
+  their direction within ``flight.JUMP_OFF_AXIS_M`` of it;
 * ``full_turns`` (roll): episodes in which the trunk turns at least once all the way round its
   long axis;
 * ``reached_stand`` (stand-up): episodes in which the trunk reaches ``rollout.STAND_HEIGHT_M``,
@@ -39,7 +39,8 @@ from pathlib import Path
 import numpy as np
 from rich.progress import track
 
-from rsg.skills.base import Skill
+from rsg.skills.base import Policy
+from rsg.skills.flight import FlightCounter, along_and_left, per_jump, travelled
 from rsg.skills.library import SkillLibrary
 from rsg.skills.rollout import (
     SETTLE_STEPS,
@@ -57,13 +58,10 @@ from sim.tasks import get_task
 from sim.terrain import FLATNESS_M_PER_UNIT, get_env_class
 
 STAIR_TEST_STEP_M = 0.10
-MIN_FLIGHT_S = 0.1  # a time with no foot on the ground that counts as a jump
-JUMP_TRAVEL_M = 0.20  # per jump, along its direction (the jumps' criterion, issue 21)
-JUMP_OFF_AXIS_M = 0.10  # per jump, off that direction
 STAIR_TEST_SLOPE_RAD = {"UpStairs": 0.3, "DownStairs": -0.25}  # treads of 33 and 39 cm
 
 
-def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False,
+def evaluate(skill: Policy, episodes: int = 20, pushes: bool = False,
              env_class: str | None = None, task_name: str | None = None) -> dict:
     """The figures of one skill (see the module docstring) on instances of its own class
     doing its own task, or of ``env_class`` under ``task_name``."""
@@ -91,15 +89,13 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False,
         figures["airborne_s"] = float(np.mean([e["airborne_s"] for e in per_episode]))
         figures["landed_upright"] = int(sum(e["upright"] and not e["fell"] for e in per_episode))
         if np.linalg.norm(cmd[:2]) > 0:
-            jumps = np.array([e["jumps"] for e in per_episode])
-            per_jump = np.maximum(jumps, 1)
-            travel = np.array([e["distance_m"] for e in per_episode]) / per_jump
-            off_axis = np.array([e["left_m"] for e in per_episode]) / per_jump
+            jumps, along, left = (np.array([e[k] for e in per_episode])
+                                  for k in ("jumps", "distance_m", "left_m"))
+            travel, off_axis = per_jump(along, left, jumps)
             figures["jumps"] = float(jumps.mean())
             figures["travel_m"] = float(travel.mean())
             figures["off_axis_m"] = float(off_axis.mean())
-            figures["travelled"] = int(np.sum((jumps > 0) & (travel >= JUMP_TRAVEL_M)
-                                              & (np.abs(off_axis) <= JUMP_OFF_AXIS_M)))
+            figures["travelled"] = int(travelled(along, left, jumps).sum())
     if skill.meta.family == "roll":
         figures["full_turns"] = int(sum(abs(e["roll_rad"]) >= 2 * np.pi for e in per_episode))
     if skill.meta.family == "standup":
@@ -107,14 +103,14 @@ def evaluate(skill: Skill, episodes: int = 20, pushes: bool = False,
     return figures
 
 
-def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> dict:
+def _episode(skill: Policy, params, seed: int, pushes: bool, task_name: str) -> dict:
     """One seeded episode on one instance (the sim stepped directly: no auto-reset)."""
     task = get_task(task_name)
     sim = skill_sim(skill, params, 1, seed, pushes, task=task)
     st = sim.state
     start = st.base_pos[0].copy()
     total, fell, stood, velocity = 0.0, False, False, np.zeros(3)
-    flight, airborne, steps, jumps = 0.0, 0.0, 0, 0
+    flights, steps = FlightCounter(1, POLICY_DT_S), 0
     roll = prev_roll = start_roll = float(roll_pitch(st.projected_gravity)[0, 0])
     for step in range(sim.config.max_steps):
         _, reward, terminated, truncated, _ = act(skill, sim)
@@ -122,12 +118,7 @@ def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> d
         if step >= SETTLE_STEPS:
             velocity += np.r_[st.base_lin_vel[0, :2], st.base_ang_vel[0, 2]]
             steps += 1
-        if st.foot_contact[0].any():
-            jumps += flight >= MIN_FLIGHT_S  # a flight that ends here
-            flight = 0.0
-        else:
-            flight += POLICY_DT_S
-        airborne = max(airborne, flight)
+        flights.update(st.foot_contact)
         now = float(roll_pitch(st.projected_gravity)[0, 0])
         roll += roll_change(prev_roll, now)  # unwrapped
         prev_roll = now
@@ -137,27 +128,16 @@ def _episode(skill: Skill, params, seed: int, pushes: bool, task_name: str) -> d
             break
     cmd = np.array(task.command[:2])
     commanded = np.linalg.norm(cmd) * sim.config.max_steps * POLICY_DT_S
-    along, left = along_and_left((st.base_pos[0] - start)[:2], cmd)
+    along, left = (float(x) for x in along_and_left((st.base_pos[0] - start)[:2], cmd))
     return {"return": total, "fell": fell, "velocity": velocity / max(steps, 1),
             "distance_ratio": along / commanded if commanded > 0 else 0.0, "distance_m": along,
-            "left_m": left, "jumps": int(jumps), "airborne_s": airborne,
+            "left_m": left, "jumps": int(flights.jumps[0]),
+            "airborne_s": float(flights.longest_s[0]),
             "upright": bool(st.projected_gravity[0, 2] < -0.8), "stood": stood,
             "roll_rad": roll - start_roll}
 
 
-def along_and_left(displacement: np.ndarray, direction: np.ndarray) -> tuple[float, float]:
-    """A planar displacement [2] (m) split into its signed parts along ``direction`` [2] and
-    to that direction's left (rotated +90 degrees); (0, 0) for a zero direction (the robot
-    starts facing +x, so the body-frame command is the world direction)."""
-    norm = float(np.linalg.norm(direction))
-    if norm == 0.0:
-        return 0.0, 0.0
-    u = np.asarray(direction, dtype=float) / norm
-    d = np.asarray(displacement, dtype=float)
-    return float(d @ u), float(d @ np.array([-u[1], u[0]]))
-
-
-def stair_steps(skill: Skill, seed: int, env_class: str | None = None,
+def stair_steps(skill: Policy, seed: int, env_class: str | None = None,
                 task_name: str | None = None) -> float:
     """Steps of ``STAIR_TEST_STEP_M`` the skill climbs (or descends) in one 10 s episode from
     floor 1 m before a staircase of its class (or ``env_class``; until the end or a fall),

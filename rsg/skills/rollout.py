@@ -3,10 +3,12 @@ an episode stays visible), for evaluations and context recordings."""
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import numpy as np
 import torch
 
-from rsg.skills.base import Skill
+from rsg.skills.base import Policy
 from sim.core import QuadrupedSim, SimConfig
 from sim.course import Course, single_env_course
 from sim.state import SimState
@@ -16,6 +18,7 @@ from sim.world import build_world
 
 SETTLE_STEPS = 50  # velocities are judged after the first second (50 policy steps)
 STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
+Radians = TypeVar("Radians", float, np.ndarray, torch.Tensor)  # a reading, or readings [...]
 
 
 def standing(state: SimState, height_m: float = STAND_HEIGHT_M) -> np.ndarray:
@@ -24,8 +27,7 @@ def standing(state: SimState, height_m: float = STAND_HEIGHT_M) -> np.ndarray:
     return (state.base_height > height_m) & (state.projected_gravity[:, 2] < -0.9)
 
 
-def roll_change(before_rad: np.ndarray | torch.Tensor, after_rad: np.ndarray | torch.Tensor
-                ) -> np.ndarray | torch.Tensor:
+def roll_change(before_rad: Radians, after_rad: Radians) -> Radians:
     """The roll turned between two readings in (-pi, pi], as the short way round: summed
     over steps it gives the unwrapped roll."""
     return (after_rad - before_rad + np.pi) % (2 * np.pi) - np.pi
@@ -63,7 +65,7 @@ def task_sim(params: EnvParams, task: Task, n: int, seed: int, pushes: bool = Fa
     return course_sim(single_env_course(params), task, n, seed, pushes, config, common_seed)
 
 
-def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool = False,
+def skill_sim(skill: Policy, params: EnvParams, n: int, seed: int, pushes: bool = False,
               task: Task | None = None) -> QuadrupedSim:
     """``task_sim`` for the skill's task (or ``task``), with the skill reset for them."""
     sim = task_sim(params, task or get_task(skill.meta.task), n, seed, pushes)
@@ -71,7 +73,7 @@ def skill_sim(skill: Skill, params: EnvParams, n: int, seed: int, pushes: bool =
     return sim
 
 
-def act(skill: Skill, sim: QuadrupedSim):
+def act(skill: Policy, sim: QuadrupedSim):
     """One policy step of the skill's mean action; returns what ``sim.step`` returns."""
     with torch.no_grad():
         action, _ = skill(torch.from_numpy(sim.obs.astype(np.float32)))

@@ -4,7 +4,7 @@ A generation is evaluated in batches: per environment instance (sampled from the
 class, domain randomisation on) one ``BatchedQuadrupedEnv`` with a robot per candidate, for
 whole episodes; a candidate's fitness is its mean episode return (the sum of the task's
 reward terms until the episode ends), or for roll and stand-up the roll made or the time
-stood (``TuneConfig.fitness``). The instances
+stood, for the directional jumps their travel (``TuneConfig.fitness``). The instances
 and their seeds stay the same across generations, so the objective is deterministic and
 CMA-ES's ranking is not noise; generalisation is for a held-out evaluation to show.
 """
@@ -20,16 +20,19 @@ import numpy as np
 import torch
 from rich.progress import Progress
 
-from rsg.skills.base import Skill
+from rsg.skills.base import Policy, Skill
+from rsg.skills.flight import FlightCounter, along_and_left, travel_score
 from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.state import roll_pitch
-from sim.tasks import Task
+from sim.tasks import Task, get_task
 from sim.terrain import EnvParams
 from sim.vec_env import BatchedQuadrupedEnv
 
 ROLL_TURNS_CAP = 2.0  # turns an episode counts at most: rolling on and on earns nothing more
+# What CMA-ES can maximise (``TuneConfig.fitness``): an ``EpisodeStats`` field
+Fitness = Literal["returns", "roll_turns", "standing_s", "jump_travel"]
 
 
 @dataclass(frozen=True)
@@ -45,25 +48,27 @@ class TuneConfig:
     clip_negative: bool = True
     pushes: bool = False  # random pushes during the evaluation episodes
     # What CMA-ES maximises, an ``EpisodeStats`` field: the return, or for motions the task
-    # reward cannot judge, the roll made or the time stood
-    fitness: Literal["returns", "roll_turns", "standing_s"] = "returns"
+    # reward cannot judge, the roll made, the time stood or the jumps' travel
+    fitness: Fitness = "returns"
 
 
 @dataclass(frozen=True)
 class EpisodeStats:
     """Per candidate [C], over the instances: mean episode ``returns``, ``falls`` (episodes
     ended by a fall, summed), ``velocity`` [C, 3] (vx, vy, wz in the trunk frame, mean after
-    ``SETTLE_STEPS`` while the robot is in its first episode), ``roll_turns`` and
-    ``standing_s`` (means over instances)."""
+    ``SETTLE_STEPS`` while the robot is in its first episode), ``roll_turns``,
+    ``standing_s`` and ``jump_travel`` (``flight.travel_score`` of the first episode along
+    the task's planar command; means over instances)."""
 
     returns: np.ndarray
     falls: np.ndarray
     velocity: np.ndarray
     roll_turns: np.ndarray  # full turns about the long axis, capped at ROLL_TURNS_CAP
     standing_s: np.ndarray  # time at the standing height, upright (``rollout.standing``)
+    jump_travel: np.ndarray
 
 
-def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
+def episode_stats(skill: Policy, params01: np.ndarray, instances: list[EnvParams],
                   episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
                   clip_negative: bool = False, pushes: bool = False,
                   task: Task | None = None,
@@ -76,59 +81,71 @@ def episode_stats(skill: Skill, params01: np.ndarray, instances: list[EnvParams]
     ``skill`` is anything with the skill's ``params01`` / ``set_params`` / ``reset`` /
     ``forward`` contract (a composite too); ``task`` replaces its own, and ``command(t_s)``
     sets a time-varying (vx, vy, vz, wx, wy, wz) command before each step."""
-    n_cand = params01.shape[0]
     own_params = skill.params01
+    task = task or get_task(skill.meta.task)
     config = SimConfig(episode_length_s=episode_s, pushes=pushes)
-    returns = np.zeros((len(instances), n_cand))
-    falls = np.zeros((len(instances), n_cand))
-    velocity = np.zeros((len(instances), n_cand, 3))
-    roll_rad = np.zeros((len(instances), n_cand))
-    standing_s = np.zeros((len(instances), n_cand))
     try:
         skill.set_params(torch.from_numpy(params01))
-        for k, params in enumerate(instances):
-            venv = BatchedQuadrupedEnv(n_cand, env=params, task=task or skill.meta.task,
-                                       config=config, seed=seed + k, terrain_seed=seed + k)
-            obs, _ = venv.reset(seeds=np.full(n_cand, seed + k))
-            skill.reset(n_cand)
-            alive = np.ones(n_cand, dtype=bool)
-            judged = np.zeros(n_cand)
-            state = venv.sim.state
-            roll_before = roll_pitch(state.projected_gravity)[:, 0]
-            for step in range(venv.max_episode_length):
-                if command is not None:
-                    venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
-                with torch.no_grad():
-                    action, _ = skill(obs)
-                obs, reward, terminated, truncated, info = venv.step(action)
-                if terms is not None:
-                    reward = sum(info["reward_terms"][t] for t in terms)
-                if clip_negative:
-                    reward = reward.clamp(min=0.0)
-                returns[k] += reward.numpy() * alive
-                ended = (terminated | truncated).numpy()
-                falls[k] += terminated.numpy() * alive
-                live = alive & ~ended  # the state after the step, before a reset
-                roll_now = roll_pitch(state.projected_gravity)[:, 0]
-                roll_rad[k] += roll_change(roll_before, roll_now) * live
-                roll_before = roll_now
-                standing_s[k] += standing(state) * live * POLICY_DT_S
-                if step >= SETTLE_STEPS:
-                    velocity[k, live] += np.c_[state.base_lin_vel[live, :2],
-                                               state.base_ang_vel[live, 2]]
-                    judged += live
-                alive &= ~ended  # the env resets them: ignored
-                if not alive.any():
-                    break
-            velocity[k] /= np.maximum(judged, 1)[:, None]
+        rows = [_instance_stats(skill, BatchedQuadrupedEnv(
+                    params01.shape[0], env=params, task=task, config=config, seed=seed + k,
+                    terrain_seed=seed + k), seed + k, terms, clip_negative, task, command)
+                for k, params in enumerate(instances)]
     finally:
         skill.set_params(own_params)  # evaluating does not change the skill
-    turns = np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP)
+    returns, falls, velocity, turns, standing_s, travel = (
+        np.stack([getattr(r, f) for r in rows]) for f in EpisodeStats.__dataclass_fields__)
     return EpisodeStats(returns.mean(0), falls.sum(0), velocity.mean(0), turns.mean(0),
-                        standing_s.mean(0))
+                        standing_s.mean(0), travel.mean(0))
 
 
-def episode_returns(skill: Skill, params01: np.ndarray, instances: list[EnvParams],
+def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
+                    terms: tuple[str, ...] | None, clip_negative: bool, task: Task,
+                    command: Callable[[float], np.ndarray] | None) -> EpisodeStats:
+    """``episode_stats`` of the candidates [C] on one instance (its ``venv``, a robot per
+    candidate), each over its first episode."""
+    n_cand = venv.num_envs
+    obs, _ = venv.reset(seeds=np.full(n_cand, seed))
+    skill.reset(n_cand)
+    returns, falls, roll_rad, standing_s = (np.zeros(n_cand) for _ in range(4))
+    velocity, judged = np.zeros((n_cand, 3)), np.zeros(n_cand)
+    alive = np.ones(n_cand, dtype=bool)
+    state = venv.sim.state
+    roll_before = roll_pitch(state.projected_gravity)[:, 0]
+    start = last = state.base_pos[:, :2].copy()
+    flights = FlightCounter(n_cand, POLICY_DT_S)
+    for step in range(venv.max_episode_length):
+        if command is not None:
+            venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
+        with torch.no_grad():
+            action, _ = skill(obs)
+        obs, reward, terminated, truncated, info = venv.step(action)
+        if terms is not None:
+            reward = sum(info["reward_terms"][t] for t in terms)
+        if clip_negative:
+            reward = reward.clamp(min=0.0)
+        returns += reward.numpy() * alive
+        ended = (terminated | truncated).numpy()
+        falls += terminated.numpy() * alive
+        live = alive & ~ended  # the state after the step, before a reset
+        roll_now = roll_pitch(state.projected_gravity)[:, 0]
+        roll_rad += roll_change(roll_before, roll_now) * live
+        roll_before = roll_now
+        standing_s += standing(state) * live * POLICY_DT_S
+        flights.update(state.foot_contact, live)
+        last = np.where(live[:, None], state.base_pos[:, :2], last)
+        if step >= SETTLE_STEPS:
+            velocity[live] += np.c_[state.base_lin_vel[live, :2], state.base_ang_vel[live, 2]]
+            judged += live
+        alive &= ~ended  # the env resets them: ignored
+        if not alive.any():
+            break
+    along, left = along_and_left(last - start, np.asarray(task.command[:2]))
+    return EpisodeStats(returns, falls, velocity / np.maximum(judged, 1)[:, None],
+                        np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP), standing_s,
+                        travel_score(along, left, flights.jumps, flights.longest_s, falls))
+
+
+def episode_returns(skill: Policy, params01: np.ndarray, instances: list[EnvParams],
                     episode_s: float, seed: int, terms: tuple[str, ...] | None = None,
                     clip_negative: bool = False, pushes: bool = False,
                     task: Task | None = None,

@@ -1,0 +1,146 @@
+"""How each skill of the library is tuned: its CMA-ES budget, instances and objective.
+
+Objective. CMA-ES maximises the task's goal terms with each step's reward floored at zero
+(legged_gym's ``only_positive_rewards``); the regularisers (``REGULARISERS``: torques, action
+rate and smoothness, joint acceleration and power) are left out of the objective but kept in
+the reported return. With the table's weights a standing A1 out-scores any gait under the
+soft PD (torques squared at -0.01: a tuned 0.6 m/s trot returns -33 per 10 s episode, standing
++4.6), so optimising them would optimise the gait away. Roll and stand-up skills are tuned
+on the roll made and the time stood instead (``MOTION_FITNESS``): Standup's terms score lying
+folded on the belly almost as high as standing. The directional jumps are tuned on their
+travel per jump (``flight.travel_score``): the table's jump reward pays for height, and
+tuned on it Jump Forward and Backward travelled -0.24 to +0.52 m a jump and the sideways
+jumps moved up to 0.40 m forward or back.
+
+Budgets are sized for a full build of about 1 hour on 2 cores (``BuildConfig``); pairs the
+class budgets leave short get their own (``PAIR_BUDGETS``) or keep a start searched for them
+(``PAIR_STARTS``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+from rsg.skills.gait import CLIMB_PARAMS
+from rsg.skills.tune import Fitness, TuneConfig
+from sim.tasks import Task, get_task
+
+REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
+                          "joint_power", "joint_power_distribution"})
+# what tunes the roll and stand-up skills (a task kind -> its fitness)
+MOTION_FITNESS: dict[str, Fitness] = {"roll": "roll_turns", "standup": "standing_s"}
+
+
+class Budget(NamedTuple):
+    """How one skill is tuned: the CMA-ES ``tune`` config, the gait's tuning ``instances``
+    (jumps, roll and stand-up are tuned on ``BuildConfig.motion_instances`` of their own) and
+    the ``held_out`` instances the finalists are compared on."""
+
+    tune: TuneConfig
+    instances: int
+    held_out: int
+
+
+# With the hard budget and 4 held-out instances, Forward Walking on Grass and Pebble kept its
+# start, which fell in 6 of 20 report episodes; tuned on three instances for 20 generations of
+# 12 and chosen on 16 held-out ones it falls in 1 and travels 0.77 of its command (0.70).
+# Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, then 20.
+# Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none) and
+# UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes with pushes
+# choose does not carry over there.
+FOCUS = Budget(TuneConfig(generations=20, popsize=12, sigma0=0.25, pushes=True), 3, 16)
+# A start searched for one pair offline, kept as it is: no budget of the build judges a climb
+# (the hard budget's candidates never beat WALK_UP_PARAMS, which fell in 13 of 30 episodes on
+# unseen instances; CLIMB_PARAMS falls in 2 of 90).
+KEEP = Budget(TuneConfig(generations=0), 1, 4)
+# The graph cannot tell the three walks of the Forward Walking group apart by their profiles
+# (one command), so on UpStairs all three climb: tuned from WALK_UP_PARAMS, Forward Noise fell
+# in 7 of 20 report episodes and climbed five steps in 11, and was ranked first for Forward
+# Walking; from CLIMB_PARAMS Forward Noise falls in 1 and climbs in 17, Forward Mass in 0
+# and 16.
+CLIMB_TASKS = ("Forward Walking", "Forward Noise", "Forward Mass")
+PAIR_STARTS = {(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS}
+PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
+                ("Jump Backward", "Marble Slope Uphill"): FOCUS,
+                **{(task, "UpStairs"): KEEP for task in CLIMB_TASKS}}
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    """Budgets of a build; ``quick()`` is the tiny one the tests use."""
+
+    # Budgets sized for a full build of about 1 hour on 2 cores (82 minutes measured): physics
+    # dominates (a 10 s episode of one robot costs about 0.3 s of a core on a height field), so
+    # a transferred skill gets about 30 episodes. Pushes on while tuning: tuned without them,
+    # Forward Walking fell in 4 of 20 pushed episodes; re-tuned with them, in none.
+    anchor: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=16, popsize=10, pushes=True))
+    transfer: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=4, popsize=6, sigma0=0.1, pushes=True))
+    # Classes far from the anchor get a longer, wider search: Forward Walking on Grass and
+    # Pebble went from 0.40 of its command (4 falls in 6) with a transfer budget to 0.62 (1 in
+    # 4) with 20 generations of 12.
+    hard: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=6, popsize=8, sigma0=0.25, pushes=True))
+    hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
+                                     "Grassland Slope Downhill", "Marble Slope Downhill",
+                                     "Grass and Sand")
+    # Pairs the hard budget leaves short get a ``Budget`` of their own (``PAIR_BUDGETS``).
+    pair_budgets: dict[tuple[str, str], Budget] = field(
+        default_factory=lambda: dict(PAIR_BUDGETS))
+    instances: int = 1  # environment instances per CMA-ES evaluation of a gait
+    # Held-out instances on which the start and CMA-ES's ``finalists`` best candidates are
+    # compared (``held_out_best``): tuned on one instance, Forward Walking on Grassland
+    # travelled 0.31 of its command on new instances (3 falls in 6), its anchor 0.60 (none).
+    held_out: int = 4
+    finalists: int = 3
+    # Roll and stand-up: CMA-ES on the roll made or the time stood in 5 s (their rewards
+    # cannot tell lying still from rolling or rising), over instances whose seeds also draw
+    # the lying pose (belly, side or back). Untuned, the Indoor Floor roll turned fully in
+    # 9 of 20 episodes on Marble Slope Uphill, stuck on its back across the slope.
+    motion: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=8, popsize=8, sigma0=0.1,
+                                           episode_s=5.0))
+    # Instances per CMA-ES evaluation of jumps, roll and stand-up (open-loop keyframes and
+    # poses do not carry from one slope to the next): tuned on one instance, Jump Left on
+    # Marble Slope Uphill flipped backwards in 7 of 20 episodes, on slopes of 0.21 rad or more.
+    motion_instances: int = 4
+    contexts: int = 100
+    workers: int = 2
+
+    @classmethod
+    def quick(cls) -> BuildConfig:
+        small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
+        pairs = {pair: Budget(small, 1, 1) for pair in PAIR_BUDGETS}
+        return cls(anchor=small, transfer=small, hard=small, motion=small, pair_budgets=pairs,
+                   held_out=1, finalists=2, motion_instances=1, contexts=8, workers=1)
+
+
+def objective(task: Task) -> tuple[str, ...]:
+    return tuple(k for k in task.reward_scales if k not in REGULARISERS)
+
+
+def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConfig,
+           seed: int = 0) -> Budget:
+    """The ``Budget`` of a (task, class) skill, tuned from a warm start or the defaults."""
+    task = get_task(task_name)
+    if task.kind in MOTION_FITNESS:
+        return Budget(replace(config.motion, fitness=MOTION_FITNESS[task.kind], seed=seed),
+                      config.instances, config.held_out)
+    directional_jump = task.kind == "jump" and any(task.command[:2])
+    fitness: Fitness = "jump_travel" if directional_jump else "returns"
+    own = config.pair_budgets.get((task.name, env_class)) if warm_started else None
+    if own is not None:
+        return own._replace(tune=replace(own.tune, terms=objective(task), seed=seed,
+                                         fitness=fitness))
+    # A directional jump's travel does not carry over from its anchor as a gait's tracking
+    # does (Jump Forward on Marble Slope Uphill travelled -0.27 m a jump after the transfer
+    # budget), so every class gets the hard budget.
+    hard = env_class in config.hard_classes or directional_jump
+    tune_config = (config.anchor if not warm_started
+                   else config.hard if hard else config.transfer)
+    return Budget(replace(tune_config, terms=objective(task), seed=seed, fitness=fitness),
+                  config.instances, config.held_out)
+
+

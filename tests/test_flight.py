@@ -1,0 +1,71 @@
+"""The jump measures of ``rsg.skills.flight``, against numbers worked out by hand."""
+
+import numpy as np
+import pytest
+
+from rsg.skills.flight import (
+    FlightCounter,
+    along_and_left,
+    per_jump,
+    travel_score,
+    travelled,
+)
+
+
+def test_a_displacement_splits_along_the_command_and_to_its_left():
+    along, left = along_and_left(np.array([[1.0, 1.0], [-0.3, 0.4]]), np.array([0.6, 0.0]))
+    np.testing.assert_allclose(along, [1.0, -0.3])
+    np.testing.assert_allclose(left, [1.0, 0.4])
+    # Jump Right's command (0, -0.75): 1 m of x is 1 m to the command's left, -1 m of y along
+    assert along_and_left(np.array([1.0, -1.0]), np.array([0.0, -0.75])) == (1.0, 1.0)
+    assert along_and_left(np.array([-0.3, 0.4]), np.array([-1.0, 0.0])) == (0.3, -0.4)
+    assert along_and_left(np.array([0.5, 0.5]), np.zeros(2)) == (0.0, 0.0)
+
+
+def test_travel_and_off_axis_are_per_jump_and_an_episode_without_a_jump_travels_nothing():
+    travel, off = per_jump(np.array([0.9, 0.3]), np.array([0.3, 0.0]), np.array([3, 0]))
+    np.testing.assert_allclose(travel, [0.3, 0.3])  # no jump: the whole displacement
+    np.testing.assert_allclose(off, [0.1, 0.0])
+    # 0.3 m a jump within 0.1 m passes; 0.19 m a jump does not; 0.11 m off the line does not
+    np.testing.assert_array_equal(
+        travelled(np.array([0.9, 0.3, 0.57, 0.6]), np.array([0.3, 0.0, 0.0, 0.22]),
+                  np.array([3, 0, 3, 2])),
+        [True, False, False, False])
+
+
+def test_travel_score_caps_the_travel_and_charges_drift_short_flights_and_falls():
+    score = travel_score(
+        along_m=np.array([0.6, 2.0, 0.2, 0.4, 0.4]),
+        left_m=np.array([0.05, 0.0, 0.0, -0.2, 0.0]),
+        jumps=np.array([2, 2, 0, 2, 2]),
+        airborne_s=np.array([0.3, 0.3, 0.0, 0.3, 0.1]),
+        fell=np.array([False, False, False, False, True]))
+    # 0.3 m and 0.025 m a jump: min(1.5, 1.5) - 0.25; 1 m a jump is capped at 1.5;
+    # no jump: no travel, short flight; 0.2 m and -0.1 m a jump: 1 - 1; fell: 1 - 1 - 2
+    np.testing.assert_allclose(score, [1.25, 1.5, -1.0, 0.0, -2.0])
+
+
+def test_the_flight_counter_counts_flights_of_a_tenth_of_a_second_and_the_longest():
+    counter = FlightCounter(2, dt_s=0.02)
+    down, up = np.ones((2, 4), bool), np.zeros((2, 4), bool)
+    one_foot = np.array([[False, True, False, False]] * 2)
+    steps = [down] + [up] * 6 + [one_foot] + [up] * 3 + [down]  # 0.12 s, then 0.06 s
+    for k, contact in enumerate(steps):
+        counter.update(contact, live=np.array([True, k < 4]))  # robot 1 stops in the air
+    np.testing.assert_array_equal(counter.jumps, [1, 0])
+    np.testing.assert_allclose(counter.longest_s, [0.12, 0.06])
+    np.testing.assert_allclose(counter.flight_s, [0.0, 0.06])
+
+
+@pytest.mark.parametrize("lean, sign", [(0.3, 1.0), (-0.3, -1.0)])
+def test_a_jump_lean_turns_every_hip_the_same_way(lean, sign):
+    import torch
+
+    from rsg.skills.motion import leg_pose
+
+    pose = leg_pose(torch.tensor([lean], dtype=torch.float64),
+                    (torch.tensor([0.9]), torch.tensor([-1.8])),
+                    (torch.tensor([1.1]), torch.tensor([-2.0]))).reshape(4, 3)
+    np.testing.assert_allclose(pose[:, 0], [sign * 0.3] * 4)  # FR, FL, RR, RL all alike
+    np.testing.assert_allclose(pose[:, 1], [0.9, 0.9, 1.1, 1.1])
+    np.testing.assert_allclose(pose[:, 2], [-1.8, -1.8, -2.0, -2.0])
