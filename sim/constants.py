@@ -1,7 +1,9 @@
 """Unitree A1 constants: the one home for joint names, leg order, default pose and control timing.
 
-Numbers come from ``shared/reference/a1.md`` (public A1 URDF/MJCF figures) and the paper's
-appendix ("Data collection details": PD Kp = 28, Kd = 0.7 at 200 Hz, policy at 50 Hz).
+Numbers come from the public A1 figures (Unitree's A1 URDF and the widely used MuJoCo
+description of it: joint ranges, link lengths and offsets, masses and inertias, the 33.5 N m
+torque limit) and the paper's appendix ("Data collection details": PD Kp = 28, Kd = 0.7 at
+200 Hz, policy at 50 Hz).
 Joint order is legged_gym's: legs FL, FR, RL, RR, each (hip, thigh, calf).
 """
 
