@@ -545,11 +545,11 @@ def test_episode_stats_count_the_roll_made_and_the_time_stood():
 
 def test_a_jump_leaning_its_feet_right_travels_left():
     from rsg.skills.collect import make_skill
-    from rsg.skills.motion import JUMP_RANGES
+    from rsg.skills.motion import JUMP_DEFAULT_PARAMS, JUMP_RANGES
     from rsg.skills.rollout import act, skill_sim
     from sim.terrain import get_env_class
 
-    jump = make_skill("Jump Left", "Indoor Floor")
+    jump = make_skill("Jump Left", "Indoor Floor", list(JUMP_DEFAULT_PARAMS))
     params = np.repeat(jump.params01.numpy()[None], 3, axis=0)
     params[:, list(JUMP_RANGES).index("push_hip")] = [0.25, 0.5, 0.75]  # -0.4, 0, +0.4 rad
     jump.set_params(torch.from_numpy(params))
