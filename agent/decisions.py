@@ -39,6 +39,7 @@ import torch
 from agent.decision_figures import pair_figures, summarise
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
+from rsg.skills.flight import FlightCounter
 from rsg.skills.gait import GaitSkill, stack_gaits
 from rsg.skills.rollout import roll_change, standing, task_sim
 from sim.constants import POLICY_DT_S
@@ -141,7 +142,8 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
     start = st.base_pos[:, :2].copy()
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
-    flight, airborne, roll, yaw_sum = (np.zeros(n) for _ in range(4))
+    flights = FlightCounter(n, POLICY_DT_S)
+    roll, yaw_sum = np.zeros(n), np.zeros(n)
     judged = 0
     prev_roll = roll_pitch(st.projected_gravity)[:, 0]
     for step in range(sim.config.max_steps):
@@ -153,8 +155,7 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
         _, _, terminated, _, _ = sim.step(actions.numpy())
         fell |= terminated & alive
         alive &= ~terminated
-        flight = np.where(st.foot_contact.any(axis=1), 0.0, flight + POLICY_DT_S)
-        airborne = np.maximum(airborne, flight * alive)
+        flights.update(st.foot_contact, alive)
         now = roll_pitch(st.projected_gravity)[:, 0]
         roll += roll_change(prev_roll, now) * alive
         prev_roll = now
@@ -162,7 +163,7 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
             yaw_sum += st.base_ang_vel[:, 2] * alive
             judged += 1
     return {"fell": fell, "displacement": st.base_pos[:, :2] - start,
-            "mean_yaw_rate": yaw_sum / max(judged, 1), "airborne_s": airborne,
+            "mean_yaw_rate": yaw_sum / max(judged, 1), "airborne_s": flights.longest_s,
             "roll_rad": roll, "upright_at_end": st.projected_gravity[:, 2] < -0.8,
             "standing_at_end": standing(st) & alive,
             "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}

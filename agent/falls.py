@@ -59,7 +59,6 @@ class Recovery:
             return
         # a recovery is under way: its skill (``start``) acts
         assert run.active is not None and not isinstance(run.active.policy, HoldPose)
-        assert env.sim is not None  # reset builds it
         state = env.sim.state
         is_upright = upright(env)
         if not is_upright:
@@ -104,7 +103,6 @@ def fall_cause(env: QuadrupedEnv) -> str | None:
     (``sim.fallen``), ``"tilted"`` beyond ``FALL_TILT_RAD`` (reared up on its hind legs, a
     robot can balance there with no contact, and no walking skill gets it down), or
     ``"low"``, the trunk below ``FALL_HEIGHT_M``."""
-    assert env.sim is not None  # reset builds it
     state = env.sim.state
     gravity_z = state.projected_gravity[0, 2]
     if gravity_z > 0.0:
@@ -118,7 +116,6 @@ def fall_cause(env: QuadrupedEnv) -> str | None:
 
 def upright(env: QuadrupedEnv) -> bool:
     """On its legs: ``rollout.standing`` with the trunk above ``UPRIGHT_HEIGHT_M``."""
-    assert env.sim is not None  # reset builds it
     return bool(standing(env.sim.state, UPRIGHT_HEIGHT_M)[0])
 
 
@@ -140,5 +137,4 @@ def knock_over(env: QuadrupedEnv) -> None:
     env.data.qpos[3:7] = quat
     env.data.qpos[2] += 0.05
     env.data.qvel[:] = 0.0
-    assert env.sim is not None  # reset builds it (``env.data`` has checked)
     mujoco.mj_forward(env.sim.models[0], env.data)

@@ -171,7 +171,6 @@ class Agent:
             first_action_wall_s = time.perf_counter() - start_wall
             run = RunState(intents, until_end, first, intent_start_x=float(env.data.qpos[0]))
             step = self._drive(run, env, course, worker, video, knock_at_s)
-            assert env.sim is not None  # reset builds it
             end_height_m = float(env.sim.state.base_height[0])
         finally:
             worker.close()
@@ -212,7 +211,6 @@ class Agent:
         perceive_every = (max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
                           if cfg.perception_hz > 0 else None)  # None: the first frame only
         last_segment = -1
-        assert env.sim is not None and env.world is not None  # reset builds them
         obs = env.sim.obs[0].astype(np.float32)
         for step in range(round(cfg.max_sim_s / POLICY_DT_S)):
             t, x, y = step * POLICY_DT_S, float(env.data.qpos[0]), float(env.data.qpos[1])
@@ -233,7 +231,7 @@ class Agent:
                                 "y_m": round(y, 2)})
                 break
             here = course.segments[segment].env_class
-            if not self._control(run, env, t, x, here):
+            if not self._control(run, env, t, x, y, here):
                 break
             assert run.active is not None  # ``_control`` has chosen one
             obs, *_ = env.step(run.active.act(obs, cfg.blend_steps))
@@ -247,13 +245,12 @@ class Agent:
                     f"perceived {run.env_query.env_class} ({run.env_query.source})"]))
         return step
 
-    def _control(self, run: RunState, env: QuadrupedEnv, t: float, x: float,
+    def _control(self, run: RunState, env: QuadrupedEnv, t: float, x: float, y: float,
                  here: str) -> bool:
         """One step's decisions before acting: falls and recovery, the roll made, a new
         query when the terrain or the intent changed, stalls, steering. False when a
         recovery has failed and the run ends."""
         self.recovery.watch(run, env, t, x, here)
-        assert env.sim is not None  # reset builds it
         run.track_roll(float(roll_pitch(env.sim.state.projected_gravity)[0, 0])
                        if run.intent.task == "Roll" else None)
         if run.recovery_failed:
@@ -266,7 +263,7 @@ class Agent:
             self._ask(run, t, x, here, standing=upright(env))
         self._watch_stall(run, t, x)
         assert run.active is not None  # asked for just above when there was none
-        self._hold_heading(run.active.policy, env, float(env.data.qpos[1]), run.intent)
+        self._hold_heading(run.active.policy, env, y, run.intent)
         return True
 
     def _ask(self, run: RunState, t: float, x: float, here: str, standing: bool) -> None:

@@ -59,7 +59,6 @@ def bench_single(actions: np.ndarray) -> tuple[float, float]:
     """(env seconds, bare seconds) for ``actions`` on one env."""
     env = QuadrupedEnv(config=BENCH_CONFIG)
     env.reset(seed=0)
-    assert env.sim is not None  # reset builds it
     pairs = [(env.sim.models[0], env.data)]
     states = _save(pairs)
     start = time.perf_counter()

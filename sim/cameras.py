@@ -35,7 +35,6 @@ class CameraFrame:
 
 def camera_frame(env: QuadrupedEnv, camera: str = EGO_CAMERA) -> CameraFrame:
     """The current RGB-D frame of one of the env's cameras, with its pose."""
-    assert env.sim is not None, "reset() the env first"
     cam_id = mujoco.mj_name2id(env.sim.models[0], mujoco.mjtObj.mjOBJ_CAMERA, camera)
     return CameraFrame(rgb=env.render_camera(camera), depth_m=env.render_camera(camera, True),
                        fovy_deg=float(env.sim.models[0].cam_fovy[cam_id]),

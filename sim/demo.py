@@ -41,7 +41,6 @@ def run_demo(out: Path, seconds: float = 12.0, seed: int = 0, gallery_frames: bo
     """Run the demo into folder ``out`` (``seconds`` of video in all); returns the summary."""
     env = QuadrupedEnv(render_mode="rgb_array", width=640, height=360)
     env.reset(seed=seed, options={"course": "default"})
-    assert env.world is not None and env.sim is not None  # reset builds them
     course = env.world.course
     per_segment = max(round(seconds / len(course.segments) / c.POLICY_DT_S), 1)
     frame_every = round(1.0 / (VIDEO_FPS * c.POLICY_DT_S))

@@ -71,8 +71,8 @@ class QuadrupedEnv(gym.Env):
         self._course: Course = single_env_course(as_env_params(env))
         self._terrain_seed = 0
         self._task = as_task(task)
-        self.world: World | None = None
-        self.sim: QuadrupedSim | None = None
+        self._world: World | None = None
+        self._sim: QuadrupedSim | None = None
         self._renderer: mujoco.Renderer | None = None
 
     # ------------------------------------------------------------------ gym API
@@ -90,21 +90,19 @@ class QuadrupedEnv(gym.Env):
             self._course = single_env_course(as_env_params(options["env"]))
         self._terrain_seed = int(options.get("terrain_seed", self._terrain_seed))
         task = as_task(options.get("task", self._task))
-        world_changed = self.world is None or (self.world.course, self.world.seed) != (
+        world_changed = self._world is None or (self._world.course, self._world.seed) != (
             self._course, self._terrain_seed)
         if world_changed:
-            self.world = build_world(self._course, seed=self._terrain_seed)
+            self._world = build_world(self._course, seed=self._terrain_seed)
             self._close_renderer()
-        assert self.world is not None  # built just above when there was none
-        if world_changed or task != self._task or self.sim is None:
+        if world_changed or task != self._task or self._sim is None:
             self._task = task
-            self.sim = QuadrupedSim(self.world, task, 1, self.config)
+            self._sim = QuadrupedSim(self.world, task, 1, self.config)
         self.sim.reset(np.zeros(1, dtype=np.int64), self.np_random, options.get("init_pose"),
                        options.get("spawn_x_m"))
         return self.sim.obs[0].astype(np.float32), self._info({})
 
     def step(self, action):
-        assert self.sim is not None, "reset() first"
         obs, reward, terminated, truncated, terms = self.sim.step(action)
         return (obs[0].astype(np.float32), float(reward[0]), bool(terminated[0]),
                 bool(truncated[0]), self._info(terms))
@@ -119,13 +117,26 @@ class QuadrupedEnv(gym.Env):
 
     # ------------------------------------------------------------------ extras
     @property
+    def world(self) -> World:
+        """The compiled course and robot (built by ``reset``)."""
+        if self._world is None:
+            raise RuntimeError("reset() the env first")
+        return self._world
+
+    @property
+    def sim(self) -> QuadrupedSim:
+        """The one-robot simulator (built by ``reset``)."""
+        if self._sim is None:
+            raise RuntimeError("reset() the env first")
+        return self._sim
+
+    @property
     def task(self) -> Task:
         return self._task
 
     @property
     def data(self) -> mujoco.MjData:
         """The robot's MuJoCo data (positions, velocities, contacts)."""
-        assert self.sim is not None, "reset() first"
         return self.sim.datas[0]
 
     def render_camera(self, camera: str = CHASE_CAMERA, depth: bool = False,
@@ -133,8 +144,7 @@ class QuadrupedEnv(gym.Env):
         """An RGB frame [H, W, 3] uint8 (or a depth map [H, W] in metres) from a named camera;
         ``shadows=False`` renders about 3 times faster on a CPU (for long videos)."""
         if self._renderer is None:
-            assert self.sim is not None, "reset() first"
-            self._renderer = mujoco.Renderer(self.sim.models[0], self.height, self.width)
+                self._renderer = mujoco.Renderer(self.sim.models[0], self.height, self.width)
         r = self._renderer
         if depth:
             r.enable_depth_rendering()
@@ -146,7 +156,6 @@ class QuadrupedEnv(gym.Env):
         return frame
 
     def _info(self, terms: dict[str, np.ndarray]) -> dict[str, Any]:
-        assert self.sim is not None, "reset() first"
         st = self.sim.state
         info = {
             "reward_terms": {k: float(v[0]) for k, v in terms.items()},

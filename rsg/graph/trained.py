@@ -227,18 +227,14 @@ class TrainedGraph:
             raise GraphLoadError(f"{folder}: trained on other skills than the library holds; "
                                  "retrain with `rsg train graph`")
         contexts = contexts.subset(ids)  # the vectors' order
-        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
-                                  for k, v in manifest.embedding.items()}
-        embedding = EmbeddingConfig(**fields)
+        embedding = EmbeddingConfig(**_with_tuples(manifest.embedding))
         config = TrainConfig(embedding=embedding, **manifest.train)
         model = GraphEmbedding(len(ids), embedding)
         try:
             with np.load(io.BytesIO(raw), allow_pickle=False) as data:
                 state = {k: torch.from_numpy(data[k]) for k in data.files}
             model.load_state_dict(state)
-            scale_fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
-                                            for k, v in manifest.scale.items()}
-            scale = ContextScale(**scale_fields)
+            scale = ContextScale(**_with_tuples(manifest.scale))
         except (OSError, ValueError, TypeError, RuntimeError) as err:  # unreadable, misshapen
             raise GraphLoadError(f"{weights}: weights that do not fit the graph "
                                  f"({' '.join(str(err).split())[:300]})") from err
@@ -255,3 +251,8 @@ def _landing(model: GraphEmbedding, heads: torch.Tensor, r: int) -> torch.Tensor
     """Where a relation carries its heads on average: ``mean(h_perp) + d_r`` [D]."""
     w, d = model.relation(r)
     return (heads if w is None else project(heads, w)).mean(0) + d
+
+
+def _with_tuples(fields: dict[str, Any]) -> dict[str, Any]:
+    """A manifest's JSON fields with its lists back as the tuples the dataclasses hold."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}

@@ -142,5 +142,3 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
                    else config.hard if hard else config.transfer)
     return Budget(replace(tune_config, terms=objective(task), seed=seed, fitness=fitness),
                   config.instances, config.held_out)
-
-

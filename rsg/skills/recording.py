@@ -41,5 +41,3 @@ def task_contexts(skill: Policy, instances: list[EnvParams], count: int, seed: i
                 act(skill, sim)
         vectors.append(task_vector(np.stack(lin, axis=1), np.stack(yaw, axis=1)))
     return np.concatenate(vectors)
-
-
