@@ -118,9 +118,13 @@ def test_budget_per_family_and_class():
     # stand-up: the motion budget on the time stood, no reward terms
     rise = budget("Standup", "UpStairs", True, config)
     assert (rise.tune.fitness, rise.tune.terms) == ("standing_s", None)
-    # the directional jumps: a gait's budget on their travel; Jump in Place on its return
+    # the directional jumps: the jump budget (5 s episodes) on their travel; Jump in Place
+    # on its return
     left = budget("Jump Left", "Grassland", True, config)
-    assert (left.tune.fitness, left.tune.generations) == ("jump_travel", config.hard.generations)
+    assert (left.tune.fitness, left.tune.generations, left.tune.episode_s) == (
+        "jump_travel", config.jump.generations, 5.0)
+    assert budget("Jump in Place", "Grassland", True, config).tune.generations == (
+        config.transfer.generations)
     assert budget("Jump Forward", "Indoor Floor", False, config).tune.fitness == "jump_travel"
     assert budget("Jump in Place", "Indoor Floor", False, config).tune.fitness == "returns"
     focus = budget("Jump Backward", "Marble Slope Uphill", True, config)

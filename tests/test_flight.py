@@ -33,16 +33,18 @@ def test_travel_and_off_axis_are_per_jump_and_an_episode_without_a_jump_travels_
         [True, False, False, False])
 
 
-def test_travel_score_caps_the_travel_and_charges_drift_short_flights_and_falls():
+def test_travel_score_caps_the_travel_and_charges_drift_short_flights_falls_and_tipping():
     score = travel_score(
-        along_m=np.array([0.6, 2.0, 0.2, 0.4, 0.4]),
-        left_m=np.array([0.05, 0.0, 0.0, -0.2, 0.0]),
-        jumps=np.array([2, 2, 0, 2, 2]),
-        airborne_s=np.array([0.3, 0.3, 0.0, 0.3, 0.1]),
-        fell=np.array([False, False, False, False, True]))
+        along_m=np.array([0.6, 2.0, 0.2, 0.4, 0.4, 0.6, 0.4]),
+        left_m=np.array([0.05, 0.0, 0.0, -0.2, 0.0, 0.0, 0.0]),
+        jumps=np.array([2, 2, 0, 2, 2, 1, 2]),
+        airborne_s=np.array([0.3, 0.3, 0.0, 0.3, 0.1, 0.3, 0.1]),
+        fell=np.array([False, False, False, False, True, False, True]),
+        upright=np.array([True, True, True, True, True, False, False]))
     # 0.3 m and 0.025 m a jump: min(1.5, 1.5) - 0.25; 1 m a jump is capped at 1.5;
-    # no jump: no travel, short flight; 0.2 m and -0.1 m a jump: 1 - 1; fell: 1 - 1 - 2
-    np.testing.assert_allclose(score, [1.25, 1.5, -1.0, 0.0, -2.0])
+    # no jump: no travel, short flight; 0.2 m and -0.1 m a jump: 1 - 1; fell: 1 - 1 - 2;
+    # one 0.6 m jump left tipped: 1.5 - 2; fell and tipped pays once: 1 - 1 - 2
+    np.testing.assert_allclose(score, [1.25, 1.5, -1.0, 0.0, -2.0, -0.5, -2.0])
 
 
 def test_the_flight_counter_counts_flights_of_a_tenth_of_a_second_and_the_longest():

@@ -587,3 +587,15 @@ def test_stacked_gaits_act_as_each_skill_alone():
         sim.step(together.numpy())
     with pytest.raises(ValueError, match="one gait"):
         stack_gaits([skills[0], make_skill("Pace", "Grassland")])
+
+
+def test_tilt_feedback_is_the_gains_times_the_measured_pitch_and_roll():
+    from rsg.skills.motion import tilt_feedback
+
+    # nose 0.2 rad down, level: g = (sin 0.2, 0, -cos 0.2); right side 0.3 rad down, level
+    # pitch: g = (0, -sin 0.3, -cos 0.3)
+    obs = torch.tensor([[np.sin(0.2), 0.0, -np.cos(0.2)],
+                        [0.0, -np.sin(0.3), -np.cos(0.3)]])
+    d_thigh, d_lean = tilt_feedback(obs, torch.tensor([1.5, -1.0]), torch.tensor([0.5, 2.0]))
+    np.testing.assert_allclose(d_thigh.numpy(), [1.5 * 0.2, 0.0], atol=1e-6)
+    np.testing.assert_allclose(d_lean.numpy(), [0.0, 2.0 * 0.3], atol=1e-6)

@@ -83,6 +83,12 @@ class BuildConfig:
     # 4) with 20 generations of 12.
     hard: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=6, popsize=8, sigma0=0.25, pushes=True))
+    # Directional jumps off the anchor: with tilt feedback and the hard budget, Jump Forward
+    # on Marble Slope Uphill travelled 0.08 m a jump (none of 20 report episodes 0.20 m),
+    # with 16 generations of 10 0.20 m (11 of 20); 5 s episodes hold three jumps.
+    jump: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=14, popsize=10, sigma0=0.25,
+                                           episode_s=5.0, pushes=True))
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
@@ -113,7 +119,8 @@ class BuildConfig:
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
         pairs = {pair: Budget(small, 1, 1) for pair in PAIR_BUDGETS}
-        return cls(anchor=small, transfer=small, hard=small, motion=small, pair_budgets=pairs,
+        return cls(anchor=small, transfer=small, hard=small, jump=small, motion=small,
+                   pair_budgets=pairs,
                    held_out=1, finalists=2, motion_instances=1, contexts=8, workers=1)
 
 
@@ -136,9 +143,9 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
                                          fitness=fitness))
     # A directional jump's travel does not carry over from its anchor as a gait's tracking
     # does (Jump Forward on Marble Slope Uphill travelled -0.27 m a jump after the transfer
-    # budget), so every class gets the hard budget.
-    hard = env_class in config.hard_classes or directional_jump
+    # budget), so every class gets the jump budget.
     tune_config = (config.anchor if not warm_started
-                   else config.hard if hard else config.transfer)
+                   else config.jump if directional_jump
+                   else config.hard if env_class in config.hard_classes else config.transfer)
     return Budget(replace(tune_config, terms=objective(task), seed=seed, fitness=fitness),
                   config.instances, config.held_out)

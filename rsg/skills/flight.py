@@ -18,6 +18,8 @@ MIN_AIRBORNE_S = 0.15  # the longest flight of an episode, at least
 JUMP_TRAVEL_M = 0.20  # per jump, along its direction
 JUMP_OFF_AXIS_M = 0.10  # per jump, off that direction
 TRAVEL_CAP = 1.5  # travel_score counts at most this many JUMP_TRAVEL_M per jump
+# Upright: the projected gravity's z below this, the trunk within 37 degrees of level
+UPRIGHT_GRAVITY_Z = -0.8
 
 
 def along_and_left(displacement: np.ndarray, direction: np.ndarray
@@ -51,20 +53,23 @@ def travelled(along_m: np.ndarray, left_m: np.ndarray, jumps: np.ndarray) -> np.
 
 
 def travel_score(along_m: np.ndarray, left_m: np.ndarray, jumps: np.ndarray,
-                 airborne_s: np.ndarray, fell: np.ndarray) -> np.ndarray:
+                 airborne_s: np.ndarray, fell: np.ndarray, upright: np.ndarray) -> np.ndarray:
     """What the build maximises for a directional jump, per episode [...]:
 
         s = min(d / JUMP_TRAVEL_M, TRAVEL_CAP) - |o| / JUMP_OFF_AXIS_M
-            - [airborne_s < MIN_AIRBORNE_S] - 2 [fell],
+            - [airborne_s < MIN_AIRBORNE_S] - 2 [fell or not upright at the end],
 
     with ``d`` and ``o`` the travel and off-axis displacement per jump (``per_jump``), ``d``
     counted 0 in an episode without a jump. The cap makes a mean over instances pay for
-    every instance reaching the travel rather than one flying far."""
+    every instance reaching the travel rather than one flying far; ``upright`` (the trunk
+    ``UPRIGHT_GRAVITY_Z``, as the report's landing) pays for landing: without it, Jump
+    Forward's anchor was tuned to one 0.59 m jump that left it sitting tipped back."""
     travel, off_axis = per_jump(along_m, left_m, jumps)
     travel = np.where(np.asarray(jumps) > 0, travel, 0.0)
+    down = np.asarray(fell, dtype=bool) | ~np.asarray(upright, dtype=bool)
     return (np.minimum(travel / JUMP_TRAVEL_M, TRAVEL_CAP)
             - np.abs(off_axis) / JUMP_OFF_AXIS_M
-            - (np.asarray(airborne_s) < MIN_AIRBORNE_S) - 2.0 * np.asarray(fell, dtype=float))
+            - (np.asarray(airborne_s) < MIN_AIRBORNE_S) - 2.0 * down)
 
 
 class FlightCounter:

@@ -5,8 +5,10 @@ and a sideways lean of all four hips, reached by smooth interpolation over the k
 duration; a pose past what the soft PD can reach is how a keyframe asks for full
 torque. A jump cycles: stand, crouch, push (the legs extend towards the push pose, leaning
 for a directed jump), tuck in the air, then ease back into the default pose until the next
-crouch. The roll is state feedback instead: joint targets blended from a pose per quarter
-turn by the measured roll (``roll_targets``); stand-up rolls on until level, then rises.
+crouch. The crouch and push poses are corrected by the measured tilt (``tilt_feedback``), so
+that a push is aimed along the ground on a slope. The roll is state feedback throughout:
+joint targets blended from a pose per quarter turn by the measured roll (``roll_targets``);
+stand-up rolls on until level, then rises.
 Parameters in [0, 1] map onto ``JUMP_RANGES``, ``ROLL_RANGES`` and ``STANDUP_RANGES``.
 """
 
@@ -25,24 +27,32 @@ JUMP_RANGES: dict[str, tuple[float, float]] = {
     "crouch_thigh": (0.9, 1.6),
     "crouch_calf": (-2.6, -1.8),
     "push_s": (0.04, 0.2),
-    "push_front_thigh": (-0.4, 1.2),  # rad: the lean of the push (thrust direction)
-    "push_rear_thigh": (-0.4, 1.2),
+    # rad: the lean of the push (thrust direction); up to 1.2, Jump Forward on Marble Slope
+    # Uphill was tuned to the bound
+    "push_front_thigh": (-0.4, 1.6),
+    "push_rear_thigh": (-0.4, 1.6),
     "push_calf": (-1.4, -0.9),
     "push_hip": (-0.8, 0.8),  # rad, every hip (+: feet to the left) in crouch and push
     "tuck_s": (0.05, 0.3),
     "tuck_thigh": (0.6, 1.6),
     "tuck_calf": (-2.6, -1.4),
     "land_s": (0.6, 1.6),  # back from the tuck to the default pose, until the next crouch
+    # Tilt feedback (``tilt_feedback``): per rad of measured pitch, added to the push thighs;
+    # per rad of measured roll, added to the lean
+    "pitch_gain": (-3.0, 3.0),
+    "roll_gain": (-3.0, 3.0),
 }
 STAND_S = 0.4  # in the default pose before the first crouch
-JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3)
+JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.4, 0.4, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3, 0.5, 0.5)
 # Starts of the sideways jumps' anchors (the feet leant 0.6 rad against the jump): 16 CMA-ES
 # generations of 10 from the defaults on the travel (``flight.travel_score``, 4 Indoor Floor
 # instances), 0.24 and 0.23 m a jump within 0.02 m of the line in 20 and 18 of 20 report
 # episodes; from the defaults with the build's seeds the same budget reached 0.15 and 0.11.
 JUMP_STARTS: dict[str, tuple[float, ...]] = {
-    "Jump Left": (0.71, 0.32, 0.83, 0.24, 0.48, 0.98, 0.99, 0.125, 0.65, 0.23, 0.05, 0.2),
-    "Jump Right": (0.23, 0.67, 0.29, 0.47, 0.66, 0.81, 0.92, 0.875, 0.46, 0.04, 0.29, 0.22),
+    "Jump Left": (0.71, 0.32, 0.83, 0.24, 0.384, 0.784, 0.99, 0.125, 0.65, 0.23, 0.05, 0.2,
+                  0.5, 0.5),
+    "Jump Right": (0.23, 0.67, 0.29, 0.47, 0.528, 0.648, 0.92, 0.875, 0.46, 0.04, 0.29, 0.22,
+                   0.5, 0.5),
 }
 
 
@@ -59,6 +69,28 @@ def leg_pose(lean: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
     return torch.stack(rows, dim=1).reshape(-1, 12)
 
 
+def roll_angle(obs: torch.Tensor) -> torch.Tensor:
+    """Roll about the trunk's long axis (rad, (-pi, pi], 0 upright, + right side down) from the
+    projected gravity (the first three observations)."""
+    return torch.atan2(-obs[:, 1], -obs[:, 2])
+
+
+def tilt_feedback(obs: torch.Tensor, pitch_gain: torch.Tensor, roll_gain: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The corrections [N] (rad) of the push thighs and of the lean from the trunk's tilt:
+
+        d_thigh = k_pitch * asin(g_x),    d_lean = k_roll * atan2(-g_y, -g_z),
+
+    with g the projected gravity (the first three observations; pitch + nose down, roll +
+    right side down, ``sim.state.roll_pitch``). On a slope the trunk tilts with the ground,
+    and a push whose thrust is fixed to the trunk is tilted with it: uphill it drives the
+    robot back down; feedback on the measured tilt lets one skill push along the ground
+    over a class's range of slopes and catch a jump that lands leaning."""
+    obs = obs.to(torch.float64)
+    pitch = torch.asin(obs[:, 0].clamp(-1.0, 1.0))
+    return pitch_gain * pitch, roll_gain * roll_angle(obs)
+
+
 class JumpSkill(Skill):
     """Repeated jumps; the task (in place, forward, backward, left, right) is in the params."""
 
@@ -71,10 +103,12 @@ class JumpSkill(Skill):
         p = decode_params(JUMP_RANGES, self.params01.expand(n, -1))
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         zero = torch.zeros(n, dtype=torch.float64)
-        crouch = leg_pose(p["push_hip"], (p["crouch_thigh"], p["crouch_calf"]),
+        d_thigh, d_lean = tilt_feedback(obs, p["pitch_gain"], p["roll_gain"])
+        lean = p["push_hip"] + d_lean
+        crouch = leg_pose(lean, (p["crouch_thigh"], p["crouch_calf"]),
                           (p["crouch_thigh"], p["crouch_calf"]))
-        push = leg_pose(p["push_hip"], (p["push_front_thigh"], p["push_calf"]),
-                        (p["push_rear_thigh"], p["push_calf"]))
+        push = leg_pose(lean, (p["push_front_thigh"] + d_thigh, p["push_calf"]),
+                        (p["push_rear_thigh"] + d_thigh, p["push_calf"]))
         tuck = leg_pose(zero, (p["tuck_thigh"], p["tuck_calf"]),
                         (p["tuck_thigh"], p["tuck_calf"]))
         # Keyframes: (pose reached at the end of the segment, segment duration).
@@ -106,12 +140,6 @@ ROLL_DEFAULT_PARAMS = (  # per quarter: lead hip, thigh, calf; trail hip, thigh,
     0.9665, 0.8909, 0.9965, 0.5303, 0.4603, 0.0381,
     0.4804, 0.9925, 0.6611, 0.4977, 0.8357, 0.1289,
 )
-
-
-def roll_angle(obs: torch.Tensor) -> torch.Tensor:
-    """Roll about the trunk's long axis (rad, (-pi, pi], 0 upright, + right side down) from the
-    projected gravity (the first three observations)."""
-    return torch.atan2(-obs[:, 1], -obs[:, 2])
 
 
 def roll_targets(params01: torch.Tensor, roll: torch.Tensor, direction: torch.Tensor

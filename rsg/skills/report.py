@@ -40,7 +40,13 @@ import numpy as np
 from rich.progress import track
 
 from rsg.skills.base import Policy
-from rsg.skills.flight import FlightCounter, along_and_left, per_jump, travelled
+from rsg.skills.flight import (
+    UPRIGHT_GRAVITY_Z,
+    FlightCounter,
+    along_and_left,
+    per_jump,
+    travelled,
+)
 from rsg.skills.library import SkillLibrary
 from rsg.skills.rollout import (
     SETTLE_STEPS,
@@ -133,7 +139,7 @@ def _episode(skill: Policy, params, seed: int, pushes: bool, task_name: str) -> 
             "distance_ratio": along / commanded if commanded > 0 else 0.0, "distance_m": along,
             "left_m": left, "jumps": int(flights.jumps[0]),
             "airborne_s": float(flights.longest_s[0]),
-            "upright": bool(st.projected_gravity[0, 2] < -0.8), "stood": stood,
+            "upright": bool(st.projected_gravity[0, 2] < UPRIGHT_GRAVITY_Z), "stood": stood,
             "roll_rad": roll - start_roll}
 
 

@@ -21,7 +21,7 @@ import torch
 from rich.progress import Progress
 
 from rsg.skills.base import Policy, Skill
-from rsg.skills.flight import FlightCounter, along_and_left, travel_score
+from rsg.skills.flight import UPRIGHT_GRAVITY_Z, FlightCounter, along_and_left, travel_score
 from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
@@ -113,6 +113,7 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
     roll_before = roll_pitch(state.projected_gravity)[:, 0]
     start = last = state.base_pos[:, :2].copy()
     flights = FlightCounter(n_cand, POLICY_DT_S)
+    upright = np.ones(n_cand, dtype=bool)  # at the last live step
     for step in range(venv.max_episode_length):
         if command is not None:
             venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
@@ -133,6 +134,7 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
         standing_s += standing(state) * live * POLICY_DT_S
         flights.update(state.foot_contact, live)
         last = np.where(live[:, None], state.base_pos[:, :2], last)
+        upright = np.where(live, state.projected_gravity[:, 2] < UPRIGHT_GRAVITY_Z, upright)
         if step >= SETTLE_STEPS:
             velocity[live] += np.c_[state.base_lin_vel[live, :2], state.base_ang_vel[live, 2]]
             judged += live
@@ -142,7 +144,8 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
     along, left = along_and_left(last - start, np.asarray(task.command[:2]))
     return EpisodeStats(returns, falls, velocity / np.maximum(judged, 1)[:, None],
                         np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP), standing_s,
-                        travel_score(along, left, flights.jumps, flights.longest_s, falls))
+                        travel_score(along, left, flights.jumps, flights.longest_s, falls,
+                                     upright))
 
 
 def episode_returns(skill: Policy, params01: np.ndarray, instances: list[EnvParams],
