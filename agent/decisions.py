@@ -17,11 +17,12 @@ Every candidate (every skill of the task, the top ``oracle_top`` of RSG and of S
 chosen policies) runs on the same instance with the same seed (common random numbers), one
 robot each, for ``EPISODE_S`` of the task's kind. The performance of an episode
 (``performance``) is the task's measure: the share of the commanded distance walked (or of
-the commanded yaw turned, spins), capped at 1; a jump's longest flight (s) when it lands
-upright; a roll's share of a full turn; 1 for a stand-up that ends standing; 0 for any
-episode that ends in a fall. The oracle of a pair is the library skill with the best mean
-performance over the pair's instances; ``regret = 1 - chosen / oracle`` (0 when the oracle
-scores 0).
+the commanded yaw turned, spins), capped at 1; a directional jump's travel per jump along its
+direction as a share of ``flight.JUMP_TRAVEL_M`` (capped at 1), Jump in Place's longest
+flight (s), each when the robot lands upright; a roll's share of a full turn; 1 for a stand-up
+that ends standing; 0 for any episode that ends in a fall. The oracle of a pair is the library
+skill with the best mean performance over the pair's instances; ``regret = 1 - chosen /
+oracle`` (0 when the oracle scores 0).
 """
 
 from __future__ import annotations
@@ -39,7 +40,12 @@ import torch
 from agent.decision_figures import pair_figures, summarise
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
-from rsg.skills.flight import FlightCounter
+from rsg.skills.flight import (
+    JUMP_TRAVEL_M,
+    UPRIGHT_GRAVITY_Z,
+    FlightCounter,
+    along_and_left,
+)
 from rsg.skills.gait import GaitSkill, stack_gaits
 from rsg.skills.rollout import roll_change, standing, task_sim
 from sim.constants import POLICY_DT_S
@@ -116,7 +122,12 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
         return np.minimum(np.abs(outcome["roll_rad"]) / (2 * np.pi), 1.0)
     if task.kind == "standup":
         return outcome["standing_at_end"].astype(float)
-    if task.kind == "jump":
+    if task.kind == "jump" and (vx or vy):
+        along, _ = along_and_left(outcome["displacement"], np.array([vx, vy]))
+        jumps = outcome["jumps"]
+        travel = np.where(jumps > 0, along / np.maximum(jumps, 1), 0.0)
+        value = np.clip(travel / JUMP_TRAVEL_M, 0.0, 1.0) * outcome["upright_at_end"]
+    elif task.kind == "jump":
         value = outcome["airborne_s"] * outcome["upright_at_end"]
     elif vx or vy:
         planar = np.array([vx, vy])
@@ -132,7 +143,8 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
                  episode_s: float) -> dict[str, np.ndarray]:
     """One episode per policy, one robot each, on one instance with one seed (common random
     numbers, pushes off); per robot [R]: fell, displacement [R, 2] (m, world x-y),
-    mean_yaw_rate (rad/s after the first second), airborne_s, roll_rad, upright_at_end,
+    mean_yaw_rate (rad/s after the first second), jumps and airborne_s (``FlightCounter``),
+    roll_rad, upright_at_end,
     standing_at_end, and the episode's duration_s."""
     n = len(policies)
     sim = task_sim(params, task, n, seed, config=SimConfig(episode_length_s=episode_s,
@@ -163,8 +175,9 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
             yaw_sum += st.base_ang_vel[:, 2] * alive
             judged += 1
     return {"fell": fell, "displacement": st.base_pos[:, :2] - start,
-            "mean_yaw_rate": yaw_sum / max(judged, 1), "airborne_s": flights.longest_s,
-            "roll_rad": roll, "upright_at_end": st.projected_gravity[:, 2] < -0.8,
+            "mean_yaw_rate": yaw_sum / max(judged, 1), "jumps": flights.jumps,
+            "airborne_s": flights.longest_s,
+            "roll_rad": roll, "upright_at_end": st.projected_gravity[:, 2] < UPRIGHT_GRAVITY_Z,
             "standing_at_end": standing(st) & alive,
             "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}
 

@@ -15,7 +15,8 @@ from sim.terrain import ENV_CLASSES
 def _outcome(**values):
     n = len(next(iter(values.values())))
     base = {"fell": np.zeros(n, bool), "displacement": np.zeros((n, 2)),
-            "mean_yaw_rate": np.zeros(n), "airborne_s": np.zeros(n), "roll_rad": np.zeros(n),
+            "mean_yaw_rate": np.zeros(n), "jumps": np.zeros(n, int), "airborne_s": np.zeros(n),
+            "roll_rad": np.zeros(n),
             "upright_at_end": np.ones(n, bool), "standing_at_end": np.zeros(n, bool),
             "duration_s": np.full(n, 4.0)}
     return {**base, **{k: np.asarray(v) for k, v in values.items()}}
@@ -34,9 +35,18 @@ def test_each_task_kind_is_measured_by_its_own_figure():
     # Spin Clockwise Slow (-0.8 rad/s): -0.4 is half, turning the other way is 0
     spin = _outcome(mean_yaw_rate=[-0.4, 0.5])
     np.testing.assert_allclose(performance(get_task("Spin Clockwise Slow"), spin), [0.5, 0.0])
-    # a jump: its flight when it lands upright
+    # Jump in Place: its flight when it lands upright
     jump = _outcome(airborne_s=[0.3, 0.3], upright_at_end=[True, False])
-    np.testing.assert_allclose(performance(get_task("Jump Forward"), jump), [0.3, 0.0])
+    np.testing.assert_allclose(performance(get_task("Jump in Place"), jump), [0.3, 0.0])
+    # Jump Forward: 0.3 m in 2 jumps is 0.15 m a jump, 3/4 of 0.20 m; 0.5 m in one is capped
+    # at 1; backwards, no jump, or landing tipped are 0
+    ahead = _outcome(displacement=[[0.3, 0.1], [0.5, 0.0], [-0.4, 0.0], [0.3, 0.0], [0.4, 0.0]],
+                     jumps=[2, 1, 2, 0, 2], upright_at_end=[True, True, True, True, False])
+    np.testing.assert_allclose(performance(get_task("Jump Forward"), ahead),
+                               [0.75, 1.0, 0.0, 0.0, 0.0])
+    # Jump Right (vy < 0): 0.3 m to the right in 2 jumps is 0.75
+    right = _outcome(displacement=[[0.0, -0.3]], jumps=[2])
+    np.testing.assert_allclose(performance(get_task("Jump Right"), right), [0.75])
     roll = _outcome(roll_rad=[np.pi, -3 * np.pi])
     np.testing.assert_allclose(performance(get_task("Roll"), roll), [0.5, 1.0])
     stand = _outcome(standing_at_end=[True, False])
