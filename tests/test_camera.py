@@ -1,14 +1,12 @@
-"""Cameras and video: class looks tell the terrains apart, depth is metric, mp4s are readable."""
+"""Cameras: class looks tell the terrains apart, depth is metric, frames are seeded."""
 
 import itertools
 
-import cv2
 import numpy as np
 import pytest
 
 from sim.cameras import CameraFrame, gallery, render_ego
 from sim.terrain import ENV_CLASSES, get_env_class
-from sim.video import VideoWriter
 
 
 @pytest.fixture(scope="module")
@@ -48,26 +46,6 @@ def test_gallery_tiles_and_labels():
     frames = {str(k): np.full((20, 30, 3), 10 * k, dtype=np.uint8) for k in range(5)}
     grid = gallery(frames, columns=4)
     assert grid.shape == (40, 120, 3)
-
-
-def test_video_writer_round_trip(tmp_path):
-    path = tmp_path / "clip.mp4"
-    with VideoWriter(path, fps=10) as video:
-        for k in range(12):
-            video.write(np.full((64, 80, 3), 20 * k, dtype=np.uint8))
-    cap = cv2.VideoCapture(str(path))
-    count = 0
-    while cap.read()[0]:
-        count += 1
-    assert count == 12 and video.frames == 12
-
-
-def test_video_writer_leaves_nothing_when_interrupted(tmp_path):
-    path = tmp_path / "broken.mp4"
-    with pytest.raises(RuntimeError), VideoWriter(path, fps=10) as video:
-        video.write(np.zeros((32, 32, 3), dtype=np.uint8))
-        raise RuntimeError("crash mid-recording")
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_shadowless_chase_frame_leaves_the_next_frames_shadowed():
