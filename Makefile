@@ -6,12 +6,16 @@ export MUJOCO_GL ?= egl
 
 .PHONY: parkour demo test test-slow bench
 
-$(STAMP): pyproject.toml
+# constraints.txt pins every package to the versions the shipped skill library was checked
+# with (frozen on Python 3.11). Refresh it after changing a dependency, from a .venv that
+# passes make test and make test-slow (torch's local tag +cpu dropped, as in the pin below):
+#   .venv/bin/pip freeze --exclude-editable | sed 's/+cpu$//' > constraints.txt
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install -q --upgrade pip
 	# torch first and pinned: the CPU build on local disk; an unpinned request pulls CUDA.
 	$(VENV)/bin/pip install -q torch==2.13.0
-	$(VENV)/bin/pip install -q -e '.[dev]'
+	$(VENV)/bin/pip install -q -c constraints.txt -e '.[dev]'
 	touch $@
 
 parkour: $(STAMP)
