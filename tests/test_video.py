@@ -82,7 +82,6 @@ def _browser_report(chromium: str, folder: Path) -> dict:
     served over http like any page."""
     (folder / "index.html").write_text(PAGE)
     handler = partial(SimpleHTTPRequestHandler, directory=str(folder))
-    handler.log_message = lambda *args: None  # type: ignore[attr-defined]
     with ThreadingHTTPServer(("127.0.0.1", 0), handler) as server:
         threading.Thread(target=server.serve_forever, daemon=True).start()
         try:
