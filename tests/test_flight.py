@@ -71,3 +71,39 @@ def test_a_jump_lean_turns_every_hip_the_same_way(lean, sign):
     np.testing.assert_allclose(pose[:, 0], [sign * 0.3] * 4)  # FR, FL, RR, RL all alike
     np.testing.assert_allclose(pose[:, 1], [0.9, 0.9, 1.1, 1.1])
     np.testing.assert_allclose(pose[:, 2], [-1.8, -1.8, -2.0, -2.0])
+
+
+def test_a_twist_leans_the_front_hips_one_way_and_the_rear_the_other():
+    import torch
+
+    from rsg.skills.motion import leg_pose
+
+    pose = leg_pose(torch.tensor([0.2], dtype=torch.float64),
+                    (torch.tensor([0.9]), torch.tensor([-1.8])),
+                    (torch.tensor([1.1]), torch.tensor([-2.0])),
+                    twist=torch.tensor([0.05], dtype=torch.float64)).reshape(4, 3)
+    np.testing.assert_allclose(pose[:, 0], [0.25, 0.25, 0.15, 0.15])  # FR, FL, RR, RL
+
+
+def test_a_jump_turns_its_twist_with_the_heading_it_has_turned():
+    import torch
+
+    from rsg.skills.collect import make_skill
+    from rsg.skills.motion import JUMP_DEFAULT_PARAMS, JUMP_RANGES, YAW_RATE_OBS
+
+    names = list(JUMP_RANGES)
+    params = list(JUMP_DEFAULT_PARAMS)
+    params[names.index("yaw_gain")] = 1.0  # +1 rad of twist per rad turned
+    params[names.index("push_hip")] = 0.5  # no lean
+    jump = make_skill("Jump Left", "Indoor Floor", params)
+    jump.reset(1)
+    obs = torch.zeros(1, 44)
+    obs[0, 2] = -1.0  # level
+    obs[0, YAW_RATE_OBS] = 1.0  # turning left at 1 rad/s
+    for _ in range(25):  # 0.5 s: 0.5 rad turned
+        jump.structured(obs)
+    np.testing.assert_allclose(jump.yaw_rad.numpy(), [0.5])
+    for _ in range(10):  # 0.2 s more, crouching: the hips move towards +-0.7 rad
+        action = jump.structured(obs)
+    hips = action.reshape(4, 3)[:, 0].numpy()
+    assert hips[0] > 0.05 and hips[1] > 0.05 and hips[2] < -0.05 and hips[3] < -0.05

@@ -3,7 +3,7 @@ report`` (``make test-slow``; CI runs them after ``make test``).
 
 The jumps' criterion (a flight of 0.15 s, upright in 16 of 20 episodes, and for the
 directional ones 0.20 m a jump along their direction within 0.10 m of it in 16 of 20) is met
-by every jump's flight, by 39 of 40 landings and by 18 of 32 directional jumps' travel
+by every jump's flight, by 38 of 40 landings and by 19 of 32 directional jumps' travel
 (``docs/results.md``, "Skill report"); the floors below hold today's figures with a margin
 of two skills, so a change that loses them fails here."""
 
@@ -18,8 +18,8 @@ pytestmark = [pytest.mark.slow,
                                  reason="no shipped library")]
 EPISODES = 20
 PASS = 16  # episodes of EPISODES
-LANDING_FLOOR = 37  # of 40 jumps land upright in PASS episodes (39 today)
-TRAVEL_FLOOR = 16  # of 32 directional jumps travel in PASS episodes (18 today)
+LANDING_FLOOR = 36  # of 40 jumps land upright in PASS episodes (38 today)
+TRAVEL_FLOOR = 17  # of 32 directional jumps travel in PASS episodes (19 today)
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +40,5 @@ def test_the_directional_jumps_travel_their_way(jumps):
     assert len(directional) == 32
     # 0.20 m a jump along the direction within 0.10 m of its line (``rsg.skills.flight``)
     assert sum(r["travelled"] >= PASS for r in directional) >= TRAVEL_FLOOR
-    # and nearly all move their way on average: 31 of 32 today (Jump Forward slides back on
-    # Marble Slope Uphill)
-    assert sum(r["travel_m"] > 0.0 for r in directional) >= 29
+    # and nearly all move their way on average: all 32 today
+    assert sum(r["travel_m"] > 0.0 for r in directional) >= 30

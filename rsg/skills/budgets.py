@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from rsg.skills.gait import CLIMB_PARAMS
+from rsg.skills.motion import JUMP_IN_PLACE_UPHILL_PARAMS
 from rsg.skills.tune import Fitness, TuneConfig
 from sim.tasks import Task, get_task
 
@@ -45,7 +46,8 @@ class Budget(NamedTuple):
 # With the hard budget and 4 held-out instances, Forward Walking on Grass and Pebble kept its
 # start, which fell in 6 of 20 report episodes; tuned on three instances for 20 generations of
 # 12 and chosen on 16 held-out ones it falls in 1 and travels 0.77 of its command (0.70).
-# Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, then 20.
+# Jump Backward on Marble Slope Uphill (downhill) landed upright in 14 of 20, then 20; Jump
+# Forward on Marble Slope Downhill, on the jump budget, fell in 5 of 20, then 3.
 # Given to Forward Walking on all six hard classes, it made DownStairs fall in 6 (none) and
 # UpStairs stop climbing (0.26 of its command, 0.68): what 16 held-out episodes with pushes
 # choose does not carry over there.
@@ -60,10 +62,12 @@ KEEP = Budget(TuneConfig(generations=0), 1, 4)
 # Walking; from CLIMB_PARAMS Forward Noise falls in 1 and climbs in 17, Forward Mass in 0
 # and 16.
 CLIMB_TASKS = ("Forward Walking", "Forward Noise", "Forward Mass")
-PAIR_STARTS = {(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS}
+PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
+               ("Jump in Place", "Marble Slope Uphill"): JUMP_IN_PLACE_UPHILL_PARAMS}
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS,
-                **{(task, "UpStairs"): KEEP for task in CLIMB_TASKS}}
+                ("Jump Forward", "Marble Slope Downhill"): FOCUS,
+                **{pair: KEEP for pair in PAIR_STARTS}}
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,10 @@ duration; a pose past what the soft PD can reach is how a keyframe asks for full
 torque. A jump cycles: stand, crouch, push (the legs extend towards the push pose, leaning
 for a directed jump), tuck in the air, then ease back into the default pose until the next
 crouch. The crouch and push poses are corrected by the measured tilt (``tilt_feedback``), so
-that a push is aimed along the ground on a slope. The roll is state feedback throughout:
-joint targets blended from a pose per quarter turn by the measured roll (``roll_targets``);
-stand-up rolls on until level, then rises.
+that a push is aimed along the ground on a slope, and twisted (front and rear hips leant
+apart) against the heading turned, so that a sideways jump keeps its line. The roll is state
+feedback throughout: joint targets blended from a pose per quarter turn by the measured roll
+(``roll_targets``); stand-up rolls on until level, then rises.
 Parameters in [0, 1] map onto ``JUMP_RANGES``, ``ROLL_RANGES`` and ``STANDUP_RANGES``.
 """
 
@@ -41,31 +42,49 @@ JUMP_RANGES: dict[str, tuple[float, float]] = {
     # per rad of measured roll, added to the lean
     "pitch_gain": (-3.0, 3.0),
     "roll_gain": (-3.0, 3.0),
+    # Heading (``twist``): rad added to the front hips' lean and taken from the rear's, a
+    # constant plus a gain per rad of heading turned since the skill started
+    "twist": (-0.3, 0.3),
+    "yaw_gain": (-1.0, 1.0),
 }
 STAND_S = 0.4  # in the default pose before the first crouch
-JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.4, 0.4, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3, 0.5, 0.5)
+YAW_RATE_OBS = 41  # the body-frame yaw rate (rad/s) in the actor observation
+JUMP_DEFAULT_PARAMS = (0.5, 0.5, 0.5, 0.3, 0.4, 0.4, 0.5, 0.5, 0.5, 0.5, 0.5, 0.3, 0.5, 0.5,
+                       0.5, 0.5)
 # Starts of the sideways jumps' anchors (the feet leant 0.6 rad against the jump): 16 CMA-ES
 # generations of 10 from the defaults on the travel (``flight.travel_score``, 4 Indoor Floor
 # instances), 0.24 and 0.23 m a jump within 0.02 m of the line in 20 and 18 of 20 report
 # episodes; from the defaults with the build's seeds the same budget reached 0.15 and 0.11.
 JUMP_STARTS: dict[str, tuple[float, ...]] = {
     "Jump Left": (0.71, 0.32, 0.83, 0.24, 0.384, 0.784, 0.99, 0.125, 0.65, 0.23, 0.05, 0.2,
-                  0.5, 0.5),
+                  0.5, 0.5, 0.5, 0.5),
     "Jump Right": (0.23, 0.67, 0.29, 0.47, 0.528, 0.648, 0.92, 0.875, 0.46, 0.04, 0.29, 0.22,
-                   0.5, 0.5),
+                   0.5, 0.5, 0.5, 0.5),
 }
+# Jump in Place on Marble Slope Uphill, kept as it is (``budgets.PAIR_STARTS``): the transfer
+# of its anchor before the feedback (which the start leaves at zero) landed upright in 20 of
+# 20 report episodes; from the anchor with tilt gains, which flat floor leaves free, it fell
+# in 9 of 20 (transfer budget) or tipped in 7 (20 generations of 12).
+JUMP_IN_PLACE_UPHILL_PARAMS = (0.074617, 0.712785, 0.257364, 0.161508, 0.003009, 0.278473,
+                               0.825684, 0.377145, 0.154304, 0.909636, 0.017342, 0.010001,
+                               0.5, 0.5, 0.5, 0.5)
 
 
 def leg_pose(lean: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
-             rear: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+             rear: tuple[torch.Tensor, torch.Tensor], twist: torch.Tensor | None = None
+             ) -> torch.Tensor:
     """[N, 12] joints from a lean [N] (rad, the same hip angle on every leg: the hips turn
     about the trunk's forward axis, so a + lean puts every foot to the left of its hip and
-    a push from it drives the trunk to the right) and the (thigh, calf) of the front and
-    rear legs."""
+    a push from it drives the trunk to the right), the (thigh, calf) of the front and rear
+    legs and a ``twist`` [N] (rad, added to the front hips and taken from the rear: a push
+    from feet leant apart turns the trunk about its vertical axis)."""
+    twist = torch.zeros_like(lean) if twist is None else twist
     rows = []
     for leg in range(4):
-        thigh, calf = front if c.LEG_FRONT[leg] > 0 else rear
-        rows.append(torch.stack([lean, thigh, calf], dim=-1))
+        front_leg = c.LEG_FRONT[leg] > 0
+        thigh, calf = front if front_leg else rear
+        hip = lean + twist if front_leg else lean - twist
+        rows.append(torch.stack([hip, thigh, calf], dim=-1))
     return torch.stack(rows, dim=1).reshape(-1, 12)
 
 
@@ -95,8 +114,12 @@ class JumpSkill(Skill):
     """Repeated jumps; the task (in place, forward, backward, left, right) is in the params."""
 
     param_ranges = JUMP_RANGES
-    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {"time_s": ((), 0.0)}
-    time_s: torch.Tensor  # [N], allocated by ``reset``
+    episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
+        "time_s": ((), 0.0), "yaw_rad": ((), 0.0)}
+    # [N] each, allocated by ``reset``: the time since the start and the heading turned (the
+    # measured yaw rate integrated)
+    time_s: torch.Tensor
+    yaw_rad: torch.Tensor
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
         n = obs.shape[0]
@@ -104,11 +127,12 @@ class JumpSkill(Skill):
         default = torch.as_tensor(c.DEFAULT_JOINT_POS).expand(n, -1)
         zero = torch.zeros(n, dtype=torch.float64)
         d_thigh, d_lean = tilt_feedback(obs, p["pitch_gain"], p["roll_gain"])
-        lean = p["push_hip"] + d_lean
+        self.yaw_rad = self.yaw_rad + obs[:, YAW_RATE_OBS].to(torch.float64) * c.POLICY_DT_S
+        lean, twist = p["push_hip"] + d_lean, p["twist"] + p["yaw_gain"] * self.yaw_rad
         crouch = leg_pose(lean, (p["crouch_thigh"], p["crouch_calf"]),
-                          (p["crouch_thigh"], p["crouch_calf"]))
+                          (p["crouch_thigh"], p["crouch_calf"]), twist)
         push = leg_pose(lean, (p["push_front_thigh"] + d_thigh, p["push_calf"]),
-                        (p["push_rear_thigh"] + d_thigh, p["push_calf"]))
+                        (p["push_rear_thigh"] + d_thigh, p["push_calf"]), twist)
         tuck = leg_pose(zero, (p["tuck_thigh"], p["tuck_calf"]),
                         (p["tuck_thigh"], p["tuck_calf"]))
         # Keyframes: (pose reached at the end of the segment, segment duration).
