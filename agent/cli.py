@@ -9,20 +9,20 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from rsg.cli_types import LIBRARY_HELP, seed
+from rsg.cli_types import LIBRARY_HELP, add_llm_arguments, seed
 
 
 def _agent(args: argparse.Namespace):
     from agent.loop import Agent, AgentConfig
-    from perception.llm import GeminiConfig
+    from perception.cli import llm_config
     from perception.models import make_terrain_model
     from perception.offline import OfflineTerrainModel
     from rsg.graph.cli import load_graph
     from rsg.skills.library import SkillLibrary
 
-    terrain = make_terrain_model("offline" if args.llm == "offline" else "fused",
-                                 GeminiConfig())
-    # offline answers come in milliseconds: scheduled, a seed gives one run; Gemini's take
+    terrain = (make_terrain_model("offline") if args.llm == "offline"
+               else make_terrain_model("fused", llm_config(args, args.llm)))
+    # offline answers come in milliseconds: scheduled, a seed gives one run; an LLM's take
     # seconds, so they are used when they arrive
     config = AgentConfig(video=not args.no_video, pushes=not args.no_pushes,
                          allow_finetune=args.allow_finetune,
@@ -38,16 +38,18 @@ def _report(summary: dict, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Parse the command and run it; with Gemini the graph loads while the model reads the
+    """Parse the command and run it; with an LLM the graph loads while the model reads the
     command. ``startup_wall_s``: from here to the agent's start (``first_action_wall_s``
     counts from there)."""
     from agent.llm_intents import parse_intents
+    from perception.cli import llm_config
     from sim.course import course_by_name
 
     started = time.perf_counter()
     course = course_by_name(args.course or "flat", args.seed)
     with ThreadPoolExecutor(1) as pool:
-        parsing = pool.submit(parse_intents, args.text, args.llm)
+        config = None if args.llm == "offline" else llm_config(args, args.llm)
+        parsing = pool.submit(parse_intents, args.text, args.llm, config)
         agent = None if args.llm == "offline" or args.plan_only else _agent(args)
         parsed = parsing.result()  # IntentError -> exit 2, nothing run
     if args.plan_only:
@@ -85,7 +87,10 @@ def parkour(args: argparse.Namespace) -> int:
 def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
 
     parser.add_argument("--course", help="flat, default, or a course JSON file")
-    parser.add_argument("--llm", choices=["offline", "gemini"], default="offline")
+    parser.add_argument("--llm", choices=["offline", "gemini", "openai"], default="offline",
+                        help="the provider that reads the command and the terrain (with "
+                             "the measured slope and roughness), offline on any failure")
+    add_llm_arguments(parser)
     parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--out", default=default_out)
     parser.add_argument("--path", type=Path, help=LIBRARY_HELP)

@@ -6,6 +6,10 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from perception.llm import LLMConfig, Provider
 
 
 def frames_of(args: argparse.Namespace) -> list:
@@ -32,12 +36,19 @@ def frames_of(args: argparse.Namespace) -> list:
     return [render_ego(EnvParams.model_validate_json(text), seed=args.seed)]
 
 
+def llm_config(args: argparse.Namespace, provider: Provider) -> LLMConfig:
+    """The LLM configuration of ``--llm-model`` and ``--llm-base-url`` for ``provider``."""
+    from perception.llm import LLMConfig
+
+    return LLMConfig(provider=provider, model=args.llm_model, base_url=args.llm_base_url)
+
+
 def perceive(args: argparse.Namespace) -> int:
-    from perception.llm import GeminiConfig
     from perception.models import make_terrain_model
 
     frames = frames_of(args)
-    query = make_terrain_model(args.model, GeminiConfig(model=args.gemini_model)).perceive(frames)
+    provider = args.model if args.model in ("gemini", "openai") else args.llm
+    query = make_terrain_model(args.model, llm_config(args, provider)).perceive(frames)
     print(query.model_dump_json() if args.json else json.dumps(query.model_dump(), indent=2))
     return 0
 

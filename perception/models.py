@@ -5,17 +5,19 @@ class well and a slope badly)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Literal, Protocol
 
 from perception.errors import PerceptionError
 from perception.ground import measure_ground
-from perception.llm import GeminiConfig, api_key_from_env
+from perception.llm import LLMConfig
 from perception.offline import OfflineTerrainModel, query_from_ground
+from perception.providers import is_configured, make_client
 from rsg.contexts import EnvQuery
 from sim.cameras import CameraFrame
 from sim.terrain import ENV_CLASSES
 
-ModelKind = Literal["auto", "offline", "gemini", "fused"]
+ModelKind = Literal["auto", "offline", "gemini", "openai", "fused"]
 
 
 class TerrainModel(Protocol):
@@ -57,22 +59,24 @@ class FusedTerrainModel:
                                  friction=answer.friction, corrections=answer.corrections)
 
 
-def make_terrain_model(kind: ModelKind = "auto", config: GeminiConfig = GeminiConfig()
+def make_terrain_model(kind: ModelKind = "auto", config: LLMConfig = LLMConfig()
                        ) -> TerrainModel:
-    """``offline``; ``gemini`` (falling back to offline on any failure); ``fused`` (Gemini's
-    class, measured slope and roughness, offline fallback); ``auto``: ``fused`` when an API
-    key is set, else ``offline``. Asking for Gemini without a key raises
-    ``ModelUnavailable``."""
+    """``offline``; ``gemini`` or ``openai``: that provider's answer (falling back to offline
+    on any failure); ``fused``: ``config.provider``'s class with the measured slope and
+    roughness (offline fallback); ``auto``: ``fused`` when the provider is configured (a key,
+    or an OpenAI-compatible base URL), else ``offline``. A provider that cannot be asked (no
+    key, its package missing) raises ``ModelUnavailable``."""
     offline = OfflineTerrainModel()
     if kind == "auto":
-        kind = "fused" if (config.api_key or api_key_from_env()) else "offline"
+        kind = "fused" if is_configured(config) else "offline"
     if kind == "offline":
         return offline
-    from perception.gemini import GeminiTerrainModel
+    if kind in ("gemini", "openai"):
+        config = replace(config, provider=kind)
+    elif kind != "fused":
+        raise ValueError(f"unknown terrain model {kind!r}; use auto, offline, gemini, openai "
+                         "or fused")
+    from perception.llm_terrain import LLMTerrainModel
 
-    llm: TerrainModel = GeminiTerrainModel(config)
-    if kind == "fused":
-        llm = FusedTerrainModel(llm)
-    elif kind != "gemini":
-        raise ValueError(f"unknown terrain model {kind!r}; use auto, offline, gemini or fused")
-    return FallbackTerrainModel(llm, offline)
+    llm: TerrainModel = LLMTerrainModel(make_client(config))
+    return FallbackTerrainModel(FusedTerrainModel(llm) if kind == "fused" else llm, offline)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rsg.cli_types import LIBRARY_HELP, episodes, seed, steps, workers
+from rsg.cli_types import LIBRARY_HELP, add_llm_arguments, episodes, seed, steps, workers
 
 if TYPE_CHECKING:
     from rsg.skills.library import SkillLibrary
@@ -199,9 +200,14 @@ def build_parser() -> argparse.ArgumentParser:
                           help="an image file, or an instance as JSON (inline or a file)")
     perceive.add_argument("--render", metavar="CLASS", help="render a frame of this class")
     perceive.add_argument("--seed", type=seed, default=0)
-    perceive.add_argument("--model", choices=["auto", "offline", "gemini", "fused"],
-                          default="auto", help="auto: fused Gemini with a key, else offline")
-    perceive.add_argument("--gemini-model", default="gemini-2.5-flash")
+    perceive.add_argument("--model", choices=["auto", "offline", "gemini", "openai", "fused"],
+                          default="auto", help="gemini, openai: that LLM's answer; fused: the "
+                          "--llm provider's class with the measured slope and roughness; auto: "
+                          "fused when the provider is configured (a key or a base URL), else "
+                          "offline")
+    perceive.add_argument("--llm", choices=["gemini", "openai"], default="gemini",
+                          help="the provider of fused and auto")
+    add_llm_arguments(perceive)
     perceive.add_argument("--json", action="store_true", help="one line of JSON")
     perceive.set_defaults(func=_run("perception.cli", "perceive"))
     graph = sub.add_parser("graph", help="the skill graph's structure: counts, export")
@@ -286,11 +292,27 @@ def _default_library(args: argparse.Namespace) -> None:
     args.path = library_to_write() if changes else library_to_read()
 
 
+class _WarningLine(logging.Handler):
+    """The project's warnings (a model that failed, the fallback that answers) as one line,
+    ``rsg COMMAND: message``, on the stderr of the moment."""
+
+    def __init__(self, command: str) -> None:
+        super().__init__(logging.WARNING)
+        self.command = command
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"rsg {self.command}: {' '.join(record.getMessage().split())}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command. The one error boundary: an error the user can fix (bad input, a
     missing or damaged file, a model that cannot answer) is one line on stderr and exit 2;
     anything else is one line naming where its traceback was written, and exit 70."""
     args = build_parser().parse_args(argv)
+    warnings = _WarningLine(args.command)
+    loggers = [logging.getLogger(name) for name in ("perception", "agent")]
+    for logger in loggers:
+        logger.addHandler(warnings)
     try:
         _default_library(args)
         return args.func(args)
@@ -303,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
         message, status = report(err)
         print(f"rsg {args.command}: {message}", file=sys.stderr)
         return status
+    finally:
+        for logger in loggers:
+            logger.removeHandler(warnings)
 
 
 if __name__ == "__main__":

@@ -35,11 +35,14 @@ class Reply:
 
 @dataclass
 class FakeGemini:
-    """Serves ``replies`` in order (the last repeats); ``requests`` records (path, headers,
-    JSON body) of every request."""
+    """Serves ``replies`` in order (the last repeats) to a POST on any path, or only on
+    ``path`` when it is set (else 404); ``requests`` records (path, headers, names lower-case,
+    JSON body) of every
+    request."""
 
     replies: list[Reply]
     requests: list[tuple[str, dict, dict]] = field(default_factory=list)
+    path: str = ""
 
     def __enter__(self) -> FakeGemini:
         fake = self
@@ -48,8 +51,11 @@ class FakeGemini:
             def do_POST(self) -> None:
                 length = int(self.headers.get("Content-Length", 0))
                 body = json.loads(self.rfile.read(length) or b"{}")
-                fake.requests.append((self.path, dict(self.headers), body))
+                headers = {k.lower(): v for k, v in self.headers.items()}
+                fake.requests.append((self.path, headers, body))
                 reply = fake.replies[min(len(fake.requests), len(fake.replies)) - 1]
+                if fake.path and self.path != fake.path:
+                    reply = Reply(404, b'{"error": {"message": "no such path"}}')
                 time.sleep(reply.delay_s)
                 try:
                     self.send_response(reply.status)

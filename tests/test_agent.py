@@ -304,17 +304,18 @@ def test_fake_llms_drive_the_loop_over_two_segments_with_a_mode_switch_and_a_rec
         small, tmp_path):
     from fake_gemini import FakeGemini, Reply
 
-    from agent.llm_intents import GeminiIntentModel
+    from agent.llm_intents import LLMIntentModel
     from agent.profiles import intent_profile
-    from perception.llm import GeminiClient, GeminiConfig
+    from perception.gemini import GeminiClient
+    from perception.llm import LLMConfig
     from perception.parsing import parse_terrain_answer
     from rsg.graph.inference import env_scores
 
     graph, library, _ = small
     answer = '{"intents": [{"task": "Forward Walking", "text": "walk to the end"}]}'
     with FakeGemini([Reply.text(answer)]) as fake:
-        client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
-        parsed = GeminiIntentModel(client).parse("walk to the end of the course")
+        client = GeminiClient(LLMConfig(api_key="k", base_url=fake.url, attempts=1))
+        parsed = LLMIntentModel(client).parse("walk to the end of the course")
     assert parsed.source == "llm"
     def top_score(text: str) -> float:  # as the agent asks: the profile meant on that ground
         query = parse_terrain_answer(text)
@@ -500,7 +501,7 @@ def test_a_hung_model_endpoint_costs_one_deadline_then_the_offline_path_runs(tmp
                                                 "within the 1.5 s deadline")
     assert 0.9 <= summary["distance_m"] <= 1.3 and summary["falls"] == 0
     # one deadline for the command, none for perception: the endpoint is not asked again
-    assert "missed its 1.5 s deadline" in first["query"]["corrections"][0]
+    assert "no answer within the 1.5 s deadline" in first["query"]["corrections"][0]
     assert first["query"]["source"] == "offline"
     assert summary["startup_wall_s"] < deadline_s + 6.0  # the graph loads meanwhile
     assert summary["first_action_wall_s"] < 3.0

@@ -9,8 +9,9 @@ import pytest
 from fake_gemini import FakeGemini, Reply
 
 from perception.errors import ModelUnavailable
-from perception.gemini import GeminiTerrainModel
-from perception.llm import GeminiClient, GeminiConfig
+from perception.gemini import GeminiClient
+from perception.llm import LLMConfig
+from perception.llm_terrain import LLMTerrainModel
 from perception.models import FallbackTerrainModel
 from sim.cameras import CameraFrame
 
@@ -18,11 +19,11 @@ FRAME = CameraFrame(rgb=np.full((48, 64, 3), (70, 140, 50), np.uint8), depth_m=N
                     fovy_deg=70.0, world_from_camera=np.eye(3))
 
 
-def model(fake: FakeGemini, **kw) -> GeminiTerrainModel:
-    config = GeminiConfig(model="gemini-test", api_key="test-key", base_url=fake.url,
-                          timeout_s=kw.pop("timeout_s", 2.0), attempts=kw.pop("attempts", 3),
-                          initial_backoff_s=0.05)
-    return GeminiTerrainModel(config, **kw)
+def model(fake: FakeGemini, **kw) -> LLMTerrainModel:
+    config = LLMConfig(model="gemini-test", api_key="test-key", base_url=fake.url,
+                       timeout_s=kw.pop("timeout_s", 2.0), attempts=kw.pop("attempts", 3),
+                       initial_backoff_s=0.05)
+    return LLMTerrainModel(GeminiClient(config), **kw)
 
 
 def test_a_structured_request_carries_prompt_image_and_schema():
@@ -94,19 +95,19 @@ def test_no_key_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("GEMINI_API_KEY", raising=False)
     monkeypatch.delenv("GOOGLE_API_KEY", raising=False)
     with pytest.raises(ModelUnavailable, match="GEMINI_API_KEY or GOOGLE_API_KEY"):
-        GeminiClient(GeminiConfig())
+        GeminiClient(LLMConfig())
 
 
 def test_intents_from_gemini_and_the_offline_fallback():
     from agent.intents import IntentError
-    from agent.llm_intents import GeminiIntentModel
+    from agent.llm_intents import LLMIntentModel
 
     answer = ('{"intents": [{"task": "Forward Walking Slow", "text": "walk slowly"}, '
               '{"vx_mps": 0.2, "vy_mps": 0.2, "yaw_rate_radps": 0, "jump": false, '
               '"duration_s": 2, "text": "diagonal"}]}')
     with FakeGemini([Reply.text(answer)]) as fake:
-        client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
-        parsed = GeminiIntentModel(client).parse("walk slowly then diagonally for 2 s")
+        client = GeminiClient(LLMConfig(api_key="k", base_url=fake.url, attempts=1))
+        parsed = LLMIntentModel(client).parse("walk slowly then diagonally for 2 s")
     assert parsed.source == "llm"
     assert [i.task for i in parsed.intents] == ["Forward Walking Slow", None]
     system = fake.requests[0][2]["systemInstruction"]["parts"][0]["text"]
@@ -114,13 +115,13 @@ def test_intents_from_gemini_and_the_offline_fallback():
     bad = [Reply.text('{"intents": [{"task": "Moonwalk"}]}'), Reply.error(500)]
     for reply in bad:  # an invalid task name, a server error: the offline parser answers
         with FakeGemini([reply]) as fake:
-            client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
-            parsed = GeminiIntentModel(client).parse("jump forward")
+            client = GeminiClient(LLMConfig(api_key="k", base_url=fake.url, attempts=1))
+            parsed = LLMIntentModel(client).parse("jump forward")
         assert parsed.source.startswith("offline") and parsed.intents[0].task == "Jump Forward"
     with FakeGemini([Reply.text('{"intents": []}')]) as fake:
-        client = GeminiClient(GeminiConfig(api_key="k", base_url=fake.url, attempts=1))
+        client = GeminiClient(LLMConfig(api_key="k", base_url=fake.url, attempts=1))
         with pytest.raises(IntentError):
-            GeminiIntentModel(client).parse("sing a song")
+            LLMIntentModel(client).parse("sing a song")
 
 
 def test_a_hung_endpoint_costs_one_deadline_then_is_not_asked_again(monkeypatch):
@@ -130,13 +131,14 @@ def test_a_hung_endpoint_costs_one_deadline_then_is_not_asked_again(monkeypatch)
 
     with FakeGemini([Reply.text("[Ice Surface, 0.05, 0, 0]")]) as fake:
         fake.replies[0].delay_s = 30.0
-        config = GeminiConfig(model="gemini-test", api_key="k", base_url=fake.url,
-                              timeout_s=30.0, deadline_s=0.8, attempts=3)
+        config = LLMConfig(model="gemini-test", api_key="k", base_url=fake.url,
+                           timeout_s=30.0, deadline_s=0.8, attempts=3)
         start = time.monotonic()
         with pytest.raises(ModelUnavailable, match=r"no answer within the 0\.8 s deadline"):
-            GeminiTerrainModel(config).perceive([FRAME])
+            LLMTerrainModel(GeminiClient(config)).perceive([FRAME])
         assert time.monotonic() - start < 2.0
-        fallback = FallbackTerrainModel(GeminiTerrainModel(config), OfflineTerrainModel())
+        fallback = FallbackTerrainModel(LLMTerrainModel(GeminiClient(config)),
+                                        OfflineTerrainModel())
         start = time.monotonic()
         query = fallback.perceive([FRAME])
         assert time.monotonic() - start < 0.5 and query.source == "offline"
