@@ -21,6 +21,7 @@ adapt`` runs.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,11 +63,18 @@ class PolicyRealizer:
         self.library, self.config = library, config
         self._skills: dict[str, Policy] = {}
         self._composed: dict[str, CompositePolicy] = {}
+        self.compose_wall_s = 0.0  # wall time spent composing so far
 
     @property
     def n_composed(self) -> int:
         """Composites built so far (each one BO run)."""
         return len(self._composed)
+
+    @property
+    def composed(self) -> list[tuple[str | None, str, tuple[str, ...]]]:
+        """What each composite built so far was for, in order: (class, purpose, parts)."""
+        return [(c, purpose, tuple(parts)) for c, purpose, parts in map(json.loads,
+                                                                        self._composed)]
 
     def skill(self, skill_id: str) -> Policy:
         """The library's skill, loaded once."""
@@ -93,7 +101,9 @@ class PolicyRealizer:
         parts = tuple(r.skill for r in top_k)
         key = json.dumps([env.env_class, purpose, parts])
         if key not in self._composed:
+            started = time.perf_counter()
             self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile)
+            self.compose_wall_s += time.perf_counter() - started
         name = "+".join(sid.split("--")[0] for sid in parts)
         return Realized(self._composed[key], f"composite({name})", mode, top.score, parts)
 

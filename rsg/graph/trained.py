@@ -21,6 +21,7 @@ import json
 import math
 import re
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -38,7 +39,7 @@ from rsg.graph.inference import (
     infer,
     named_task_query,
 )
-from rsg.graph.model import EmbeddingConfig, GraphEmbedding
+from rsg.graph.model import ENV_TO_SKILL, TASK_TO_SKILL, EmbeddingConfig, GraphEmbedding
 from rsg.graph.scoring import project
 from rsg.graph.store import SkillGraph
 from rsg.graph.training import Tensors, TrainConfig, optimise, train_embedding
@@ -47,6 +48,7 @@ from sim.files import atomic_path
 GRAPH_DIR = "graph"
 VERSION = 1
 Method = Literal["transh", "transe"]
+ANCHOR_STEPS = 200  # Adam steps fitting a learned skill's vector on the queries it answers
 
 
 class GraphManifest(BaseModel):
@@ -109,7 +111,8 @@ class TrainedGraph:
         return named_task_query(self.ranker(), self.contexts, task, env)
 
     def grow(self, info: SkillInfo, env: np.ndarray, task: np.ndarray, steps: int = 300,
-             fine_tune_steps: int = 0) -> None:
+             fine_tune_steps: int = 0,
+             answers: Sequence[tuple[EnvQuery, TaskQuery]] = ()) -> None:
         """Add a skill with its contexts ([M, 3], [M, 11, 7]) without retraining from scratch.
 
         Its vector starts where its contexts land, ``mean(h_perp) + d`` of both relations
@@ -117,7 +120,9 @@ class TrainedGraph:
         made of its own facts) while every other parameter stays fixed; that suffices when
         the encoders already tell its contexts apart (a new task on a known class).
         ``fine_tune_steps`` then trains everything briefly at a third of the learning rate,
-        for contexts unlike any seen (a new class).
+        for contexts unlike any seen (a new class). ``answers``: queries the skill is known to
+        answer (a learned skill's: the agent's queries it was tuned for); its vector alone is
+        then fitted on ``(1 - S)^2`` of them (``_anchor_vector``).
         """
         if any(s.id == info.id for s in self.contexts.skills):
             raise ValueError(f"skill {info.id!r} is already in the graph")
@@ -130,6 +135,8 @@ class TrainedGraph:
             self.model.skills = torch.nn.Parameter(
                 torch.cat([self.model.skills, self._start_vector(env, task)[None]]))
         self._fit_vector(self.model.n_skills - 1, steps)
+        if answers:
+            self._anchor_vector(self.model.n_skills - 1, answers)
         if fine_tune_steps:
             optimise(self.model, Tensors.of(self.contexts, self.scale),
                      replace(self.config, lr=self.config.lr / 3), np.asarray(self.scale.env_max),
@@ -152,6 +159,18 @@ class TrainedGraph:
         with torch.no_grad():
             self.model.skills[index] = self._start_vector(env, task)
         self._fit_vector(index, steps)
+
+    def remove(self, skill_id: str) -> None:
+        """Drop a skill: its contexts, its nodes and its vector. Nothing else is touched, so
+        every other skill scores exactly as before."""
+        keep = [k for k, s in enumerate(self.contexts.skills) if s.id != skill_id]
+        if len(keep) == len(self.contexts.skills):
+            raise ValueError(f"skill {skill_id!r} is not in the graph")
+        self.contexts = GraphContexts(tuple(self.contexts.skills[k] for k in keep),
+                                      self.contexts.env[keep], self.contexts.task[keep])
+        self.structure.remove_skill(skill_id)
+        with torch.no_grad():
+            self.model.skills = torch.nn.Parameter(self.model.skills[keep].clone())
 
     def _checked(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.contexts.env.shape[1]
@@ -179,6 +198,30 @@ class TrainedGraph:
                      progress=False, parameters=[self.model.skills], steps=steps, focus=index)
         finally:
             handle.remove()
+
+    def _anchor_vector(self, index: int, answers: Sequence[tuple[EnvQuery, TaskQuery]],
+                       steps: int = ANCHOR_STEPS) -> None:
+        """Fit skill ``index``'s vector alone on the mean ``(1 - S)^2``, S = S_env S_task of
+        section 3.4, over the queries it answers (Adam at the graph's learning rate)."""
+        env = np.array([[e.friction, e.flatness, e.slope_rad] for e, _ in answers])
+        task = np.stack([t.array() for _, t in answers])
+        with torch.no_grad():
+            heads = (self.model.encode_env(torch.as_tensor(self.scale.env(env),
+                                                           dtype=torch.float32)),
+                     self.model.encode_task(torch.as_tensor(self.scale.task(task),
+                                                            dtype=torch.float32)))
+        vector = self.model.skills[index].detach().clone().requires_grad_(True)
+        opt = torch.optim.Adam([vector], lr=self.config.lr)
+        for _ in range(steps):
+            tails = vector.expand(len(answers), -1)
+            score = (self.model.score(heads[0], ENV_TO_SKILL, tails)
+                     * self.model.score(heads[1], TASK_TO_SKILL, tails))
+            loss = ((1.0 - score) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            self.model.skills[index] = vector.detach()
 
     # ------------------------------------------------------------------ persistence
     def save(self, library_root: Path) -> Path:
