@@ -9,7 +9,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from rsg.cli_types import LIBRARY_HELP, seed
+from rsg.cli_types import LEARN_HELP, LIBRARY_HELP, seed
 
 
 def _agent(args: argparse.Namespace):
@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     agent = agent or _agent(args)
     startup_wall_s = time.perf_counter() - started
     summary = agent.run(parsed.intents, course, args.seed, Path(args.out))
+    _learn(agent, summary, args)
     summary["startup_wall_s"] = round(startup_wall_s, 2)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     summary["ignored_words"] = parsed.ignored_words
@@ -77,9 +78,21 @@ def parkour(args: argparse.Namespace) -> int:
     from sim.course import course_by_name
 
     course = course_by_name(args.course or "default", args.seed)
-    summary = _agent(args).run(parkour_intents(), course, args.seed, Path(args.out),
-                               knock_at_s=args.knock_at, until_end=True)
+    agent = _agent(args)
+    summary = agent.run(parkour_intents(), course, args.seed, Path(args.out),
+                        knock_at_s=args.knock_at, until_end=True)
+    _learn(agent, summary, args)
     return _report(summary, args)
+
+
+def _learn(agent, summary: dict, args: argparse.Namespace) -> None:
+    """``--learn``: the run's learned composites saved as skills of the library it read
+    (the user's, never the shipped one: ``rsg.cli``) and grown into its graph."""
+    if args.learn:
+        from rsg.adapt.learned import save_learned
+
+        summary["learned"] = [item.describe() for item in agent.learned]
+        summary["grown"] = save_learned(Path(args.path), agent.learned)
 
 
 def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
@@ -92,6 +105,7 @@ def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument("--no-video", action="store_true")
     parser.add_argument("--no-pushes", action="store_true", help="random pushes off")
     parser.add_argument("--allow-finetune", action="store_true", help="PPO when S < 0.7")
+    parser.add_argument("--learn", action="store_true", help=LEARN_HELP)
     parser.add_argument("--json", action="store_true")
 
 
@@ -132,7 +146,8 @@ def bench_parkour(args: argparse.Namespace) -> int:
         raise ValueError("--seeds and --workers must be at least 1")
     config = ParkourBenchConfig(seeds=seeds, first_seed=args.first_seed,
                                 course=args.course or "default", knock_at_s=args.knock_at,
-                                pushes=not args.no_pushes, workers=args.workers)
+                                pushes=not args.no_pushes, workers=args.workers,
+                                learn=args.learn)
     course_by_name(config.course, config.first_seed)  # a bad course: exit 2 now
     result = run_parkour_bench(Path(args.path), config, progress=not args.json)
     out = Path(args.out or "out/bench_parkour")

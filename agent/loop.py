@@ -16,19 +16,18 @@ composite's parts together) are skipped for the next in the ranking until the te
 changes past the place; a second stall at the same place backs off before the next skills
 re-approach (``RunState.stalled``). A fall (``agent.falls``: trunk contact, flipped, tilted
 past ``FALL_TILT_RAD``, or the trunk below ``FALL_HEIGHT_M``) is counted once and starts a
-recovery: the perceived
-class's stand-up; when that has not stood the robot up (level for ``STOOD_HOLD_S``) in
-``standup_s``, the stand-up of the class nearest the perceived terrain (``classes_near``),
-then a roll onto another side, then a third class's stand-up (``RECOVERY_PLAN``); once all
-have failed the recovery gives up (``recovery_failed``) and the run ends. While the intent
-is a roll or a stand-up, lying is not a fall; "roll over" ends after one full turn. A hold
-("stand still", or a stand-up asked of a standing robot) holds the default pose
-(``agent.hold``) without asking the graph. Walking
-skills hold the course heading (while the intent goes straight, their yaw command is the
-heading controller's, towards the centre line, and their sideways speed the intent's:
-``agent.steering``).
-Decisions go to ``decisions.jsonl``; the chase camera, with the active skill, mode and score
-drawn on it, to ``run.mp4``.
+recovery: the perceived class's stand-up; when that has not stood the robot up (level for
+``STOOD_HOLD_S``) in ``standup_s``, the stand-up of the class nearest the perceived terrain
+(``classes_near``), then a roll onto another side, then a third class's stand-up
+(``RECOVERY_PLAN``); once all have failed the recovery gives up (``recovery_failed``) and
+the run ends. While the intent is a roll or a stand-up, lying is not a fall; "roll over"
+ends after one full turn. A hold ("stand still", or a stand-up asked of a standing robot)
+holds the default pose (``agent.hold``) without asking the graph. Walking skills hold the
+course heading (while the intent goes straight, their yaw command is the heading
+controller's, towards the centre line, and their sideways speed the intent's:
+``agent.steering``). The composites a run tuned and that moved the robot without failing
+are its ``learned`` (``agent.learning``), for the caller to save. Decisions go to
+``decisions.jsonl``; the chase camera, with the active skill, mode and score, to ``run.mp4``.
 """
 
 from __future__ import annotations
@@ -50,6 +49,7 @@ from agent.profiles import intent_profile
 from agent.run_state import ActiveSkill, RunState
 from agent.steering import heading_error_rad, steered_command, yaw_rad
 from perception.models import TerrainModel
+from rsg.adapt.learned import Learned
 from rsg.adapt.realize import PolicyRealizer, RealizeConfig
 from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.inference import Inference, Thresholds, env_scores
@@ -107,6 +107,7 @@ class Agent:
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
         self._hold = HoldPose()
         self.recovery = Recovery(self._recovery_skill, config.standup_s)
+        self.learned: list[Learned] = []  # the last run's composites worth keeping
 
     def classes_near(self, env: EnvQuery) -> list[str]:
         """Every class, the perceived one first (when ``env`` names one), then by how well the
@@ -154,6 +155,7 @@ class Agent:
             raise ValueError("nothing to run: no intents")
         cfg = self.config
         start_wall = time.perf_counter()
+        composed_before, compose_s = self.realizer.n_composed, self.realizer.compose_wall_s
         width, height = cfg.video_size
         env = QuadrupedEnv(config=SimConfig(pushes=cfg.pushes, episode_length_s=cfg.max_sim_s
                                             + 10.0), width=width, height=height)
@@ -190,7 +192,10 @@ class Agent:
                    "perception_answers": worker.answers,
                    "perception_failures": len(worker.failures),
                    "end_height_m": round(end_height_m, 3),
-                   "roll_turned_rad": round(run.roll_turned_rad, 2)}
+                   "roll_turned_rad": round(run.roll_turned_rad, 2),
+                   "composed": [list(c) for c in self.realizer.composed[composed_before:]],
+                   "compose_wall_s": round(self.realizer.compose_wall_s - compose_s, 1)}
+        self.learned = run.tally.learned()
         if out is not None:
             with atomic_path(out / "decisions.jsonl") as tmp:
                 tmp.write_text("".join(json.dumps(r) + "\n" for r in run.log))
@@ -227,6 +232,7 @@ class Agent:
             if x >= course.length_m - GOAL_MARGIN_M or run.advance(t, x):
                 break
             if abs(y) > course.width_m / 2:  # off the side: it falls, with no ground
+                run.tally.failed(getattr(run.active, "policy", None))
                 run.log.append({"t_s": round(t, 2), "event": "off_course", "x_m": round(x, 2),
                                 "y_m": round(y, 2)})
                 break
@@ -235,6 +241,7 @@ class Agent:
                 break
             assert run.active is not None  # ``_control`` has chosen one
             obs, *_ = env.step(run.active.act(obs, cfg.blend_steps))
+            run.tally.moved(run.active.policy, float(env.data.qpos[0]) - x)
             if knock_at_s is not None and abs(t - knock_at_s) < POLICY_DT_S / 2:
                 knock_over(env)
                 run.log.append({"t_s": round(t, 2), "event": "knock", "x_m": round(x, 2)})
@@ -250,7 +257,10 @@ class Agent:
         """One step's decisions before acting: falls and recovery, the roll made, a new
         query when the terrain or the intent changed, stalls, steering. False when a
         recovery has failed and the run ends."""
+        acting, falls = run.active, run.falls
         self.recovery.watch(run, env, t, x, here)
+        if run.falls > falls and acting is not None:
+            run.tally.failed(acting.policy)
         run.track_roll(float(roll_pitch(env.sim.state.projected_gravity)[0, 0])
                        if run.intent.task == "Roll" else None)
         if run.recovery_failed:
@@ -281,6 +291,7 @@ class Agent:
         inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
                                      thresholds=cfg.thresholds)
         chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)
+        run.tally.answered(chosen.policy, chosen.mode, run.intent.task, run.env_query, profile)
         run.asked_for = run.key()
         self._switch(run, chosen, t, x)
         run.log.append({"t_s": round(t, 2), "event": "query", "x_m": round(x, 2),
@@ -317,6 +328,7 @@ class Agent:
         again = run.stalled(t, x, cfg.stall_s, cfg.stall_progress_m,
                             judged=moving and run.active.mode != "recover")
         if again is not None:
+            run.tally.failed(run.active.policy)
             run.asked_for = None
             back = self._class_skill("Backward Walking", run.env_query)
             if again and back is not None and run.intent.command[0] > 0:

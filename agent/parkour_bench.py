@@ -4,11 +4,20 @@ Each run is ``rsg parkour --seed N --no-video`` (offline perception, pushes on u
 off): the shipped default course, a generated one (``random``: the course seed is the run
 seed) or a course file. The figures are the completion count, falls (mean and per class of
 the segment fallen on), recoveries that gave up, and the agent's speed:
-``realtime_factor = sum(sim_s) / sum(wall_s)``, each run in its own process (one per core).
+``realtime_factor = sum(sim_s) / sum(wall_s)``, each run in its own process (one per core),
+and ``composes``, the composites tuned (BO runs) over all runs.
+
+With ``learn`` the bench is one pass of learning: every run reads the library as it was when
+the pass began, and returns what it learned (``agent.learning``); once all runs are over,
+the driver alone saves those skills into the library in one atomic edit
+(``rsg.adapt.learned.save_learned``). The next pass (the next ``rsg bench parkour``) reads
+the grown library. Runs of one pass never see each other's skills, so a run still does not
+depend on which worker ran what before it, and no two processes write the same files.
 """
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
@@ -26,6 +35,7 @@ class ParkourBenchConfig:
     pushes: bool = True
     max_sim_s: float = 180.0  # the agent's limit per run
     workers: int = 2
+    learn: bool = False  # save what the runs learned once they are over (module docstring)
 
 
 _WORKER: dict = {}  # what a worker process loads once: the graph, the library, perception
@@ -58,11 +68,13 @@ def _run_seed(seed: int) -> dict:
     summary = agent.run(parkour_intents(), course, seed, knock_at_s=config.knock_at_s,
                         until_end=True)
     goal_m = course.length_m - GOAL_MARGIN_M - course.spawn_x_m
-    return {"seed": seed, "course": course.name,
+    return {"seed": seed, "course": course.name, "composed": summary["composed"],
+            "learned": agent.learned if config.learn else [],
             "share": round(min(max(summary["distance_m"] / goal_m, 0.0), 1.0), 3),
             **{k: summary[k] for k in (
                 "completed", "distance_m", "course_length_m", "falls", "falls_per_class",
-                "recoveries", "recovery_failed", "stalls", "sim_s", "wall_s")}}
+                "recoveries", "recovery_failed", "stalls", "sim_s", "wall_s",
+                "compose_wall_s")}}
 
 
 def summarise(per_run: list[dict]) -> dict:
@@ -78,6 +90,8 @@ def summarise(per_run: list[dict]) -> dict:
             "falls_std": round(float(falls.std()), 2) if len(falls) else 0.0,
             "falls_per_class": dict(sorted(per_class.items())),
             "recovery_failed": sum(r["recovery_failed"] for r in per_run),
+            "composes": sum(len(r["composed"]) for r in per_run),
+            "compose_wall_s": round(sum(r["compose_wall_s"] for r in per_run), 1),
             "sim_s_mean": round(sim_s / max(len(per_run), 1), 1),
             "wall_s_mean": round(wall_s / max(len(per_run), 1), 1),
             "realtime_factor": round(sim_s / wall_s, 2) if wall_s > 0 else 0.0}
@@ -89,6 +103,8 @@ def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBe
     ``per_run`` (sorted by seed) and the config."""
     from rich.progress import track
 
+    from rsg.adapt.learned import save_learned
+
     seeds = range(config.first_seed, config.first_seed + config.seeds)
     # spawned, not forked: a fork of a process that has rendered hangs in its next GL context
     with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
@@ -96,7 +112,15 @@ def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBe
                              initargs=(str(library_root), config)) as pool:
         per_run = list(track(pool.map(_run_seed, seeds), total=len(seeds),
                              description=f"parkour ({config.course})", disable=not progress))
-    return {**summarise(per_run), "config": asdict(config), "per_run": per_run}
+    learned = [item for run in per_run for item in run["learned"]]
+    for run in per_run:
+        run["learned"] = [item.describe() for item in run["learned"]]
+    result = {**summarise(per_run), "config": asdict(config), "per_run": per_run}
+    if config.learn:
+        started = time.perf_counter()
+        result["grown"] = save_learned(library_root, learned)
+        result["grow_wall_s"] = round(time.perf_counter() - started, 1)
+    return result
 
 
 def plot_parkour(result: dict, path: Path) -> None:

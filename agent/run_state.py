@@ -13,6 +13,7 @@ import torch
 
 from agent.hold import HoldPose
 from agent.intents import TaskIntent
+from agent.learning import CompositeTally
 from rsg.adapt.composite import CompositePolicy
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
@@ -88,6 +89,7 @@ class RunState:
     skills_used: list[str] = field(default_factory=list)
     modes_used: list[str] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)
+    tally: CompositeTally = field(default_factory=CompositeTally)  # what the run may learn
 
     candidate: EnvQuery | None = None  # a new class seen once, waiting for a second look
     handover: tuple[EnvQuery, float] | None = None  # a believed class and the x it takes over

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rsg.cli_types import LIBRARY_HELP, episodes, seed, steps, workers
+from rsg.cli_types import LEARN_HELP, LIBRARY_HELP, episodes, seed, steps, workers
 
 if TYPE_CHECKING:
     from rsg.skills.library import SkillLibrary
@@ -59,11 +59,13 @@ def _by_what(handlers: dict[str, tuple[str, str]]):
 
 
 def _library(args: argparse.Namespace) -> int:
-    """``rsg library build|info|verify|report|contexts``."""
+    """``rsg library build|info|verify|report|contexts|forget``."""
     from rsg.skills.library import MANIFEST, SkillLibrary
 
     if args.action == "build":
         return _library_build(args)
+    if args.action == "forget":
+        return _library_forget(args)
     if not (Path(args.path) / MANIFEST).is_file():
         raise FileNotFoundError(f"no skill library in {args.path} (build one with "
                                 f"`rsg library build`)")
@@ -109,6 +111,17 @@ def _library_build(args: argparse.Namespace) -> int:
                       if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
     library = build_library(str(args.path), config, only=only)
     print(f"{len(library)} skills in {args.path}")
+    return 0
+
+
+def _library_forget(args: argparse.Namespace) -> int:
+    """``rsg library forget ID``: one grown skill out of the library and its graph."""
+    from rsg.graph.edit import forget
+
+    if not args.skill_id:
+        raise ValueError("name the skill to forget: rsg library forget ID")
+    forget(Path(args.path), args.skill_id)
+    print(f"forgot {args.skill_id} (library and graph) in {args.path}")
     return 0
 
 
@@ -169,6 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
     bench.add_argument("--workers", type=workers, default=2, help="parkour: worker processes")
+    bench.add_argument("--learn", action="store_true", help=f"parkour: {LEARN_HELP}, once "
+                       "every run is over")
     bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")
     bench.add_argument("--scratch-steps", type=steps, default=2_000_000, help="adapt sketch")
     bench.add_argument("--finetune-steps", type=steps, default=200_000, help="adapt sketch")
@@ -178,8 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
     library = sub.add_parser("library", help="build, describe, verify (every checksum) or "
-                             "evaluate the skill library")
-    library.add_argument("action", choices=["build", "info", "verify", "report", "contexts"])
+                             "evaluate the skill library; forget a grown skill")
+    library.add_argument("action", choices=["build", "info", "verify", "report", "contexts",
+                                            "forget"])
+    library.add_argument("skill_id", nargs="?", metavar="ID", help="forget: the grown skill")
     library.add_argument("--path", type=Path, help=LIBRARY_HELP)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=workers, default=2,
@@ -282,7 +299,13 @@ def _default_library(args: argparse.Namespace) -> None:
     from rsg.paths import library_to_read, library_to_write
 
     changes = ((args.command == "library" and args.action in ("build", "contexts"))
-               or (args.command == "train" and args.what == "graph"))
+               or (args.command == "train" and args.what == "graph")
+               or getattr(args, "learn", False))
+    if args.command == "library" and args.action == "forget":  # grown skills are the user's
+        from rsg.paths import user_library
+
+        args.path = user_library()
+        return
     args.path = library_to_write() if changes else library_to_read()
 
 

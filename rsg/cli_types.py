@@ -43,3 +43,5 @@ def seed(text: str) -> int:
 
 LIBRARY_HELP = ("the library (default: the user's, $RSG_HOME/library, when there is one, "
                 "else the shipped one; commands that change it copy the shipped one there)")
+LEARN_HELP = ("save the composites that moved the robot without a fall as skills of the "
+              "user's library, grown into its graph (the next such query executes them)")
