@@ -53,6 +53,7 @@ class Recovery:
             if cause is not None and not lying_allowed(run.intent):
                 run.falls += 1
                 run.falls_per_class[here] = run.falls_per_class.get(here, 0) + 1
+                run.tally.failed(getattr(run.active, "policy", None))  # the skill that fell
                 self.start(run, 0, t, {"event": "fall", "cause": cause, "x_m": round(x, 2),
                                        "segment": here,
                                        "y_m": round(float(env.data.qpos[1]), 2)})

@@ -257,10 +257,7 @@ class Agent:
         """One step's decisions before acting: falls and recovery, the roll made, a new
         query when the terrain or the intent changed, stalls, steering. False when a
         recovery has failed and the run ends."""
-        acting, falls = run.active, run.falls
         self.recovery.watch(run, env, t, x, here)
-        if run.falls > falls and acting is not None:
-            run.tally.failed(acting.policy)
         run.track_roll(float(roll_pitch(env.sim.state.projected_gravity)[0, 0])
                        if run.intent.task == "Roll" else None)
         if run.recovery_failed:
