@@ -55,3 +55,7 @@ def add_llm_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the provider's server (default $GOOGLE_GEMINI_BASE_URL or "
                              "$OPENAI_BASE_URL, else the provider's own; e.g. "
                              "http://localhost:8000/v1 for a local OpenAI-compatible one)")
+
+
+LEARN_HELP = ("save the composites that moved the robot without a fall as skills of the "
+              "user's library, grown into its graph (the next such query executes them)")
