@@ -21,6 +21,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from rsg.adapt.composite import CompositePolicy
@@ -84,7 +85,7 @@ def _add(library: SkillLibrary, graph: TrainedGraph, learned: list[Learned], add
         if item.id in library.ids or item.id in added:
             continue
         policy = CompositePolicy([library.load(p) for p in item.parts])
-        policy.set_params(list(item.x))
+        policy.set_params(np.asarray(item.x, dtype=float))
         add_new_skill(graph, library, policy, item.id, LEARNED_PREFIX + item.task,
                       item.answers[0][0], seed=seed, steps=grow_steps, fine_tune_steps=0,
                       answers=item.answers)
