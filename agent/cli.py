@@ -9,20 +9,20 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from rsg.cli_types import LIBRARY_HELP, seed
+from rsg.cli_types import LEARN_HELP, LIBRARY_HELP, add_llm_arguments, seed
 
 
 def _agent(args: argparse.Namespace):
     from agent.loop import Agent, AgentConfig
-    from perception.llm import GeminiConfig
+    from perception.cli import llm_config
     from perception.models import make_terrain_model
     from perception.offline import OfflineTerrainModel
     from rsg.graph.cli import load_graph
     from rsg.skills.library import SkillLibrary
 
-    terrain = make_terrain_model("offline" if args.llm == "offline" else "fused",
-                                 GeminiConfig())
-    # offline answers come in milliseconds: scheduled, a seed gives one run; Gemini's take
+    terrain = (make_terrain_model("offline") if args.llm == "offline"
+               else make_terrain_model("fused", llm_config(args, args.llm)))
+    # offline answers come in milliseconds: scheduled, a seed gives one run; an LLM's take
     # seconds, so they are used when they arrive
     config = AgentConfig(video=not args.no_video, pushes=not args.no_pushes,
                          allow_finetune=args.allow_finetune,
@@ -38,16 +38,18 @@ def _report(summary: dict, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Parse the command and run it; with Gemini the graph loads while the model reads the
+    """Parse the command and run it; with an LLM the graph loads while the model reads the
     command. ``startup_wall_s``: from here to the agent's start (``first_action_wall_s``
     counts from there)."""
     from agent.llm_intents import parse_intents
+    from perception.cli import llm_config
     from sim.course import course_by_name
 
     started = time.perf_counter()
     course = course_by_name(args.course or "flat", args.seed)
     with ThreadPoolExecutor(1) as pool:
-        parsing = pool.submit(parse_intents, args.text, args.llm)
+        config = None if args.llm == "offline" else llm_config(args, args.llm)
+        parsing = pool.submit(parse_intents, args.text, args.llm, config)
         agent = None if args.llm == "offline" or args.plan_only else _agent(args)
         parsed = parsing.result()  # IntentError -> exit 2, nothing run
     if args.plan_only:
@@ -55,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     agent = agent or _agent(args)
     startup_wall_s = time.perf_counter() - started
     summary = agent.run(parsed.intents, course, args.seed, Path(args.out))
+    _learn(agent, summary, args)
     summary["startup_wall_s"] = round(startup_wall_s, 2)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     summary["ignored_words"] = parsed.ignored_words
@@ -77,21 +80,37 @@ def parkour(args: argparse.Namespace) -> int:
     from sim.course import course_by_name
 
     course = course_by_name(args.course or "default", args.seed)
-    summary = _agent(args).run(parkour_intents(), course, args.seed, Path(args.out),
-                               knock_at_s=args.knock_at, until_end=True)
+    agent = _agent(args)
+    summary = agent.run(parkour_intents(), course, args.seed, Path(args.out),
+                        knock_at_s=args.knock_at, until_end=True)
+    _learn(agent, summary, args)
     return _report(summary, args)
+
+
+def _learn(agent, summary: dict, args: argparse.Namespace) -> None:
+    """``--learn``: the run's learned composites saved as skills of the library it read
+    (the user's, never the shipped one: ``rsg.cli``) and grown into its graph."""
+    if args.learn:
+        from rsg.adapt.learned import save_learned
+
+        summary["learned"] = [item.describe() for item in agent.learned]
+        summary["grown"] = save_learned(Path(args.path), agent.learned)
 
 
 def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
 
     parser.add_argument("--course", help="flat, default, or a course JSON file")
-    parser.add_argument("--llm", choices=["offline", "gemini"], default="offline")
+    parser.add_argument("--llm", choices=["offline", "gemini", "openai"], default="offline",
+                        help="the provider that reads the command and the terrain (with "
+                             "the measured slope and roughness), offline on any failure")
+    add_llm_arguments(parser)
     parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--out", default=default_out)
     parser.add_argument("--path", type=Path, help=LIBRARY_HELP)
     parser.add_argument("--no-video", action="store_true")
     parser.add_argument("--no-pushes", action="store_true", help="random pushes off")
     parser.add_argument("--allow-finetune", action="store_true", help="PPO when S < 0.7")
+    parser.add_argument("--learn", action="store_true", help=LEARN_HELP)
     parser.add_argument("--json", action="store_true")
 
 
@@ -132,7 +151,8 @@ def bench_parkour(args: argparse.Namespace) -> int:
         raise ValueError("--seeds and --workers must be at least 1")
     config = ParkourBenchConfig(seeds=seeds, first_seed=args.first_seed,
                                 course=args.course or "default", knock_at_s=args.knock_at,
-                                pushes=not args.no_pushes, workers=args.workers)
+                                pushes=not args.no_pushes, workers=args.workers,
+                                learn=args.learn)
     course_by_name(config.course, config.first_seed)  # a bad course: exit 2 now
     result = run_parkour_bench(Path(args.path), config, progress=not args.json)
     out = Path(args.out or "out/bench_parkour")

@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
-from rsg.cli_types import LIBRARY_HELP, episodes, seed, steps, workers
-
-if TYPE_CHECKING:
-    from rsg.skills.library import SkillLibrary
+from rsg.cli_types import (
+    LEARN_HELP,
+    LIBRARY_HELP,
+    add_llm_arguments,
+    episodes,
+    seed,
+    steps,
+    workers,
+)
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering on machines without a screen
 
@@ -58,93 +63,6 @@ def _by_what(handlers: dict[str, tuple[str, str]]):
 
 
 
-def _library(args: argparse.Namespace) -> int:
-    """``rsg library build|info|verify|report|contexts``."""
-    from rsg.skills.library import MANIFEST, SkillLibrary
-
-    if args.action == "build":
-        return _library_build(args)
-    if not (Path(args.path) / MANIFEST).is_file():
-        raise FileNotFoundError(f"no skill library in {args.path} (build one with "
-                                f"`rsg library build`)")
-    library = SkillLibrary(args.path)
-    if args.action == "contexts":
-        from rsg.skills.collect import record_task_contexts
-
-        record_task_contexts(library, args.skill or None, args.workers)
-        print(f"task contexts recorded anew for {len(args.skill or library.ids)} skills in "
-              f"{args.path}; retrain the graph with `rsg train graph`")
-        return 0
-    if args.action == "verify":
-        problems = library.verify()
-        for line in problems:
-            print(line)
-        print(f"{len(library) - len(problems)} of {len(library)} skill files good in {args.path}")
-        return 2 if problems else 0
-    if args.action == "info":
-        return _library_info(library, args)
-    return _library_report(library, args)
-
-
-def _library_build(args: argparse.Namespace) -> int:
-    """Build (or resume) a library, the ``--rebuild`` skills dropped first."""
-    from rsg.skills.budgets import BuildConfig
-    from rsg.skills.collect import build_library
-    from rsg.skills.library import SkillLibrary
-    from sim.tasks import TASKS, get_task
-    from sim.terrain import get_env_class
-
-    config = BuildConfig.quick() if args.quick else BuildConfig(workers=args.workers)
-    only = None
-    if args.quick:
-        only = [("Forward Walking", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
-                ("Forward Walking", "Grassland")]
-    if args.rebuild:
-        stale = SkillLibrary(args.path)
-        tasks = {t.lower() for t in TASKS}
-        ids = {n for n in args.rebuild if n in stale.ids}
-        names = {get_task(n).name if n.strip().lower() in tasks else get_env_class(n).name
-                 for n in args.rebuild if n not in ids}
-        stale.remove([r.meta.id for r in stale.manifest.skills
-                      if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
-    library = build_library(str(args.path), config, only=only)
-    print(f"{len(library)} skills in {args.path}")
-    return 0
-
-
-def _library_info(library: SkillLibrary, args: argparse.Namespace) -> int:
-    records = library.manifest.skills
-    info: dict[str, Any] = {
-        "n_skills": len(records), "tasks": sorted({r.meta.task for r in records}),
-        "envs": sorted({r.meta.env_class for r in records}), "path": str(args.path),
-        "skills": [{"id": r.meta.id, "task": r.meta.task, "env": r.meta.env_class,
-                    "family": r.meta.family} for r in records]}
-    if args.json:
-        print(json.dumps(info))
-    else:
-        print(f"{info['n_skills']} skills, {len(info['tasks'])} tasks, "
-              f"{len(info['envs'])} environment classes in {args.path}")
-        for r in records:
-            print(f"  {r.meta.id:55s} {r.meta.family:11s} return {r.meta.train_return}")
-    return 0
-
-
-def _library_report(library: SkillLibrary, args: argparse.Namespace) -> int:
-    from rsg.skills.report import heatmap, report
-
-    rows = report(library, args.skill or None, args.episodes, args.pushes, args.workers,
-                  progress=not args.json)
-    if args.json:
-        print(json.dumps(rows))
-    else:
-        for row in rows:
-            print("  ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
-                            for k, v in row.items()))
-    if args.plot:
-        heatmap(rows, Path(args.plot))
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rsg", description="Robot Skill Graph for the A1.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -169,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
     bench.add_argument("--workers", type=workers, default=2, help="parkour: worker processes")
+    bench.add_argument("--learn", action="store_true", help=f"parkour: {LEARN_HELP}, once "
+                       "every run is over")
     bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")
     bench.add_argument("--scratch-steps", type=steps, default=2_000_000, help="adapt sketch")
     bench.add_argument("--finetune-steps", type=steps, default=200_000, help="adapt sketch")
@@ -178,8 +98,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true")
     bench.set_defaults(func=_bench)
     library = sub.add_parser("library", help="build, describe, verify (every checksum) or "
-                             "evaluate the skill library")
-    library.add_argument("action", choices=["build", "info", "verify", "report", "contexts"])
+                             "evaluate the skill library; forget a grown skill")
+    library.add_argument("action", choices=["build", "info", "verify", "report", "contexts",
+                                            "forget"])
+    library.add_argument("skill_id", nargs="?", metavar="ID", help="forget: the grown skill")
     library.add_argument("--path", type=Path, help=LIBRARY_HELP)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=workers, default=2,
@@ -193,15 +115,20 @@ def build_parser() -> argparse.ArgumentParser:
                          help="report, contexts: only these skill ids")
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
     library.add_argument("--plot", help="report: write the return heat map to this file")
-    library.set_defaults(func=_library)
+    library.set_defaults(func=_run("rsg.skills.cli", "library"))
     perceive = sub.add_parser("perceive", help="a camera frame -> environment query (JSON)")
     perceive.add_argument("source", nargs="?",
                           help="an image file, or an instance as JSON (inline or a file)")
     perceive.add_argument("--render", metavar="CLASS", help="render a frame of this class")
     perceive.add_argument("--seed", type=seed, default=0)
-    perceive.add_argument("--model", choices=["auto", "offline", "gemini", "fused"],
-                          default="auto", help="auto: fused Gemini with a key, else offline")
-    perceive.add_argument("--gemini-model", default="gemini-2.5-flash")
+    perceive.add_argument("--model", choices=["auto", "offline", "gemini", "openai", "fused"],
+                          default="auto", help="gemini, openai: that LLM's answer; fused: the "
+                          "--llm provider's class with the measured slope and roughness; auto: "
+                          "fused when the provider is configured (a key or a base URL), else "
+                          "offline")
+    perceive.add_argument("--llm", choices=["gemini", "openai"], default="gemini",
+                          help="the provider of fused and auto")
+    add_llm_arguments(perceive)
     perceive.add_argument("--json", action="store_true", help="one line of JSON")
     perceive.set_defaults(func=_run("perception.cli", "perceive"))
     graph = sub.add_parser("graph", help="the skill graph's structure: counts, export")
@@ -282,8 +209,26 @@ def _default_library(args: argparse.Namespace) -> None:
     from rsg.paths import library_to_read, library_to_write
 
     changes = ((args.command == "library" and args.action in ("build", "contexts"))
-               or (args.command == "train" and args.what == "graph"))
+               or (args.command == "train" and args.what == "graph")
+               or getattr(args, "learn", False))
+    if args.command == "library" and args.action == "forget":  # grown skills are the user's
+        from rsg.paths import user_library
+
+        args.path = user_library()
+        return
     args.path = library_to_write() if changes else library_to_read()
+
+
+class _WarningLine(logging.Handler):
+    """The project's warnings (a model that failed, the fallback that answers) as one line,
+    ``rsg COMMAND: message``, on the stderr of the moment."""
+
+    def __init__(self, command: str) -> None:
+        super().__init__(logging.WARNING)
+        self.command = command
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"rsg {self.command}: {' '.join(record.getMessage().split())}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -291,6 +236,10 @@ def main(argv: list[str] | None = None) -> int:
     missing or damaged file, a model that cannot answer) is one line on stderr and exit 2;
     anything else is one line naming where its traceback was written, and exit 70."""
     args = build_parser().parse_args(argv)
+    warnings = _WarningLine(args.command)
+    loggers = [logging.getLogger(name) for name in ("perception", "agent")]
+    for logger in loggers:
+        logger.addHandler(warnings)
     try:
         _default_library(args)
         return args.func(args)
@@ -303,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
         message, status = report(err)
         print(f"rsg {args.command}: {message}", file=sys.stderr)
         return status
+    finally:
+        for logger in loggers:
+            logger.removeHandler(warnings)
 
 
 if __name__ == "__main__":
