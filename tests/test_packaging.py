@@ -38,13 +38,17 @@ def _third_party_imports() -> set[str]:
 
 
 def test_every_third_party_import_is_a_declared_dependency():
-    declared = {_distribution(r) for r in PYPROJECT["project"]["dependencies"]}
+    # a dependency or an extra other than dev (openai: the OpenAI-compatible provider, imported
+    # only when it is asked for)
+    extras = PYPROJECT["project"]["optional-dependencies"]
+    declared = {_distribution(r) for r in PYPROJECT["project"]["dependencies"]} | {
+        _distribution(r) for name, reqs in extras.items() if name != "dev" for r in reqs}
     providers = packages_distributions()
     imports = _third_party_imports()
     assert {"torch", "tensordict", "av"} <= imports  # the scan sees the imports
     undeclared = {module: providers.get(module) for module in imports
                   if not {_distribution(d) for d in providers.get(module, [])} & declared}
-    assert not undeclared, f"imported but not in project.dependencies: {undeclared}"
+    assert not undeclared, f"imported but not declared: {undeclared}"
 
 
 def test_every_data_file_in_the_packages_is_package_data():

@@ -8,19 +8,23 @@ from test_adapt import tiny_graph
 from agent.parkour_bench import ParkourBenchConfig, plot_parkour, run_parkour_bench, summarise
 
 
-def _run(seed, completed, falls, per_class, failed, sim_s, wall_s):
+def _run(seed, completed, falls, per_class, failed, sim_s, wall_s, composed=(),
+         compose_wall_s=0.0):
     return {"seed": seed, "completed": completed, "falls": falls, "falls_per_class": per_class,
-            "recovery_failed": failed, "sim_s": sim_s, "wall_s": wall_s}
+            "recovery_failed": failed, "sim_s": sim_s, "wall_s": wall_s,
+            "composed": list(composed), "compose_wall_s": compose_wall_s}
 
 
 def test_summary_by_hand():
     runs = [_run(0, True, 1, {"UpStairs": 1}, 0, 50.0, 40.0),
-            _run(1, False, 3, {"UpStairs": 2, "Grassland": 1}, 1, 30.0, 40.0)]
+            _run(1, False, 3, {"UpStairs": 2, "Grassland": 1}, 1, 30.0, 40.0,
+                 composed=["q1", "q2"], compose_wall_s=12.25)]
     figures = summarise(runs)
     assert figures["runs"] == 2 and figures["completed"] == 1
     assert figures["falls_mean"] == 2.0 and figures["falls_std"] == 1.0  # (1 + 3) / 2, |1 - 2|
     assert figures["falls_per_class"] == {"Grassland": 1, "UpStairs": 3}
     assert figures["recovery_failed"] == 1
+    assert figures["composes"] == 2 and figures["compose_wall_s"] == 12.2  # rounded
     assert figures["sim_s_mean"] == 40.0 and figures["wall_s_mean"] == 40.0
     assert figures["realtime_factor"] == 1.0  # (50 + 30) / (40 + 40)
 
