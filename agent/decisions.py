@@ -45,6 +45,7 @@ from rsg.skills.flight import (
     UPRIGHT_GRAVITY_Z,
     FlightCounter,
     along_and_left,
+    per_jump,
 )
 from rsg.skills.gait import GaitSkill, stack_gaits
 from rsg.skills.rollout import roll_change, standing, task_sim
@@ -123,9 +124,9 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
     if task.kind == "standup":
         return outcome["standing_at_end"].astype(float)
     if task.kind == "jump" and (vx or vy):
-        along, _ = along_and_left(outcome["displacement"], np.array([vx, vy]))
-        jumps = outcome["jumps"]
-        travel = np.where(jumps > 0, along / np.maximum(jumps, 1), 0.0)
+        along, left = along_and_left(outcome["displacement"], np.array([vx, vy]))
+        travel, _ = per_jump(along, left, outcome["jumps"])
+        travel = np.where(outcome["jumps"] > 0, travel, 0.0)
         value = np.clip(travel / JUMP_TRAVEL_M, 0.0, 1.0) * outcome["upright_at_end"]
     elif task.kind == "jump":
         value = outcome["airborne_s"] * outcome["upright_at_end"]

@@ -57,8 +57,7 @@ class GeminiClient(LLMClient):
                                        initial_delay=config.initial_backoff_s,
                                        max_delay=8 * config.initial_backoff_s, jitter=0.0,
                                        http_status_codes=list(RETRY_STATUS_CODES))
-        attempt_s = min(config.timeout_s, config.deadline_s or config.timeout_s)
-        http = types.HttpOptions(base_url=config.base_url, timeout=round(attempt_s * 1e3),
+        http = types.HttpOptions(base_url=config.base_url, timeout=round(config.attempt_s * 1e3),
                                  retry_options=retry)
         self._types = types
         self._client = genai.Client(api_key=key, http_options=http)

@@ -88,6 +88,11 @@ class LLMConfig:
     def model_name(self) -> str:
         return self.model or DEFAULT_MODELS[self.provider]
 
+    @property
+    def attempt_s(self) -> float:
+        """What one attempt may take: the timeout, within the deadline when one is set."""
+        return min(self.timeout_s, self.deadline_s or self.timeout_s)
+
 
 class LLMClient:
     """The call policy around one provider's request (``_generate``, in a subclass):

@@ -64,9 +64,9 @@ class OpenAIClient(LLMClient):
                                    f"that needs none (--llm-base-url, ${BASE_URL_VARIABLE})")
         self._base_url = named_url or OPENAI_URL
         self.name = f"the OpenAI-compatible server at {self._base_url}"
-        attempt_s = min(config.timeout_s, config.deadline_s or config.timeout_s)
         self._openai = openai
-        self._client = openai.OpenAI(api_key=key, base_url=self._base_url, timeout=attempt_s,
+        self._client = openai.OpenAI(api_key=key, base_url=self._base_url,
+                                     timeout=config.attempt_s,
                                      max_retries=config.attempts - 1)
 
     @property

@@ -61,9 +61,10 @@ def travel_score(along_m: np.ndarray, left_m: np.ndarray, jumps: np.ndarray,
 
     with ``d`` and ``o`` the travel and off-axis displacement per jump (``per_jump``), ``d``
     counted 0 in an episode without a jump. The cap makes a mean over instances pay for
-    every instance reaching the travel rather than one flying far; ``upright`` (the trunk
-    ``UPRIGHT_GRAVITY_Z``, as the report's landing) pays for landing: without it, Jump
-    Forward's anchor was tuned to one 0.59 m jump that left it sitting tipped back."""
+    every instance reaching the travel rather than one flying far; ``upright`` (projected
+    gravity's z below ``UPRIGHT_GRAVITY_Z`` at the end, as the report judges a landing) pays
+    for landing: without it, Jump Forward's anchor was tuned to one 0.59 m jump that left it
+    sitting tipped back."""
     travel, off_axis = per_jump(along_m, left_m, jumps)
     travel = np.where(np.asarray(jumps) > 0, travel, 0.0)
     down = np.asarray(fell, dtype=bool) | ~np.asarray(upright, dtype=bool)
