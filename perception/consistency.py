@@ -38,7 +38,8 @@ def slope_window(cls: EnvClass) -> tuple[float, float]:
     return lo, hi
 
 
-def _fits(cls: EnvClass, slope: float) -> bool:
+def slope_fits(cls: EnvClass, slope: float) -> bool:
+    """True when ``slope`` lies in ``slope_window(cls)``."""
     lo, hi = slope_window(cls)
     return lo - _EPS <= slope <= hi + _EPS
 
@@ -107,12 +108,12 @@ def _class_for_slope(named: EnvClass, query: EnvQuery,
                      probabilities: Mapping[str, float] | None) -> tuple[EnvClass, list[str]]:
     """``consistent``'s class: ``named`` when the slope fits it, else the class chosen
     among those it fits; with the note of the change."""
-    if _fits(named, query.slope_rad):
+    if slope_fits(named, query.slope_rad):
         return named, []
     lo, hi = slope_window(named)
     why = (f"{named.name} contradicted by slope_rad {query.slope_rad:.4g} "
            f"(fits {lo:.4g} to {hi:.4g})")
-    fitting = [c for c in ENV_CLASSES.values() if _fits(c, query.slope_rad)]
+    fitting = [c for c in ENV_CLASSES.values() if slope_fits(c, query.slope_rad)]
     if fitting and probabilities is not None:
         chosen = max(fitting, key=lambda c: (probabilities.get(c.name, 0.0),
                                              tuple(-d for d in _rank(c, query))))

@@ -16,7 +16,7 @@ import numpy as np
 from rich.progress import track
 
 from perception.consistency import consistent
-from perception.ground import fit_ground, level_points
+from perception.ground import ground_ahead, level_points
 from perception.offline import OfflineTerrainModel, train_classifier
 from sim.cameras import SETTLE_STEPS, CameraFrame, camera_frame, render_ego
 from sim.core import SimConfig
@@ -64,9 +64,9 @@ def train(per_class: int = 30, path: Path | None = None, progress: bool = True) 
 
 def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_OUT_SEED,
              progress: bool = True) -> dict:
-    """Class accuracy, slope within 0.05 rad (the query, and the raw depth fit before it is
-    clamped into the class) and the confusion matrix (rows true, columns predicted) on
-    held-out frames."""
+    """Class accuracy, slope within 0.05 rad (the query, and the raw depth fit
+    ``perception.ground.ground_ahead`` before it is clamped into the class) and the confusion
+    matrix (rows true, columns predicted) on held-out frames."""
     classes = list(ENV_CLASSES)
     confusion = np.zeros((len(classes), len(classes)), dtype=int)
     slope_ok, raw_ok = [], []
@@ -76,7 +76,7 @@ def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_O
         assert params.env_class is not None and query.env_class is not None
         confusion[classes.index(params.env_class), classes.index(query.env_class)] += 1
         slope_ok.append(abs(query.slope_rad - params.slope_rad) <= SLOPE_TOLERANCE_RAD)
-        fit = fit_ground(level_points(frame))
+        fit = ground_ahead(level_points(frame))
         raw_ok.append(fit is not None
                       and abs(fit.slope_rad - params.slope_rad) <= SLOPE_TOLERANCE_RAD)
     return {"frames": int(confusion.sum()),

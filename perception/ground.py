@@ -5,6 +5,12 @@ The level frame has its origin at the camera, x along the camera's heading (its 
 projected on the horizontal), y to the left, z up. With the plane ``z = a + b x + c y`` fitted
 to the points ahead, the slope along the walking direction is ``atan(b)`` (uphill positive, as
 ``sim.terrain`` defines it) and the roughness is the spread of the residuals.
+
+The query describes the ground the feet are about to reach (``ground_ahead``): the near band
+``NEAR_X_M`` decides. One plane through the whole window ``AHEAD_X_M`` (0.5-2.2 m ahead of the
+trunk) mixes in the next segment's slope before every change of slope: 0.75 m before level
+ground meets 0.3 rad stairs it reads 0.13-0.19 rad, i.e. stairs, under feet that are still
+on level ground.
 """
 
 from __future__ import annotations
@@ -14,9 +20,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perception.consistency import slope_fits
 from sim.cameras import CameraFrame
+from sim.terrain import EnvClass
 
-AHEAD_X_M = (0.25, 2.0)  # the ground "in near front" (appendix G) the fit uses
+AHEAD_X_M = (0.25, 2.0)  # the whole window: the ground "in near front" (appendix G)
+# The near band: the camera (0.24 m ahead of the trunk, 0.28 m up, 0.6 rad down, 70 deg) sees
+# the ground from about 0.1 m on, so 0.35-1 m ahead of the trunk, the next stride or two.
+NEAR_X_M = (0.0, 0.75)
 HALF_WIDTH_M = 0.6
 ROUGHNESS_PERCENTILES = (1.0, 99.0)  # robust peak-to-peak of the residuals
 MIN_POINTS = 50
@@ -68,10 +79,32 @@ def fit_ground(points: np.ndarray, ahead_x_m: tuple[float, float] = AHEAD_X_M,
                      n_points=int(keep.sum()))
 
 
-def measure_ground(frames: list[CameraFrame]) -> GroundFit | None:
-    """The median fit over the frames that have depth (None when none can be fitted)."""
+def ground_ahead(points: np.ndarray, cls: EnvClass | None = None) -> GroundFit | None:
+    """The ground the feet are about to reach ([P, 3] points, level frame): the plane of the
+    near band ``NEAR_X_M``, the whole window's only
+
+    * when the near band holds fewer than ``MIN_POINTS`` points (its ground hidden), or
+    * when the near band's slope contradicts ``cls`` (the classifier's class) and the whole
+      window's fits it (``perception.consistency.slope_fits``): stairs whose treads are
+      longer than the near band (a 13 cm riser at 0.1 rad is a 1.3 m tread) show it one
+      level tread.
+
+    None when neither can be fitted."""
+    near, whole = fit_ground(points, NEAR_X_M), fit_ground(points)
+    if near is None or whole is None:
+        return whole if near is None else near
+    if (cls is not None and not slope_fits(cls, near.slope_rad)
+            and slope_fits(cls, whole.slope_rad)):
+        return whole
+    return near
+
+
+def measure_ground(frames: list[CameraFrame], cls: EnvClass | None = None
+                   ) -> GroundFit | None:
+    """The median of the frames' ``ground_ahead`` (given the class ``cls``) over those that
+    have depth (None when none can be fitted)."""
     fits = [fit for f in frames if f.depth_m is not None
-            for fit in [fit_ground(level_points(f))] if fit is not None]
+            for fit in [ground_ahead(level_points(f), cls)] if fit is not None]
     if not fits:
         return None
     return GroundFit(slope_rad=float(np.median([f.slope_rad for f in fits])),

@@ -3,8 +3,9 @@
 * class: a multinomial logistic regression (scikit-learn) on colour and texture features of
   the RGB frame, trained on rendered frames of the 12 classes (``train_classifier``) and
   shipped as plain arrays (``perception/data/terrain_classifier.npz``, no pickle);
-* slope and roughness: the plane fit of the depth frame (``perception.ground``), the
-  roughness read as flatness with the class's rule (``sim.terrain.FLATNESS_M_PER_UNIT``);
+* slope and roughness: the plane fit of the depth frame's ground the feet are about to reach
+  (``perception.ground.ground_ahead``, the near band), the roughness read as flatness with
+  the class's rule (``sim.terrain.FLATNESS_M_PER_UNIT``);
 * friction: a camera cannot see it, so the middle of the class's range.
 
 The measured values meet the class in ``perception.consistency.consistent`` before anything
@@ -128,8 +129,8 @@ class OfflineTerrainModel:
         if not frames:
             raise ValueError("no frames to perceive")
         name, probs = self.classify(frames)
-        return query_from_ground(ENV_CLASSES[name], measure_ground(list(frames)), "offline",
-                                 self.clamp,
+        cls = ENV_CLASSES[name]
+        return query_from_ground(cls, measure_ground(list(frames), cls), "offline", self.clamp,
                                  probabilities=dict(zip(self.classes, probs.tolist(),
                                                         strict=True)))
 

@@ -16,7 +16,13 @@ from perception.evaluate import (
     render_frames,
 )
 from perception.fake import ScriptedTerrainModel
-from perception.ground import fit_ground, level_points, measure_ground
+from perception.ground import (
+    NEAR_X_M,
+    fit_ground,
+    ground_ahead,
+    level_points,
+    measure_ground,
+)
 from perception.models import FusedTerrainModel
 from perception.offline import (
     OfflineTerrainModel,
@@ -28,6 +34,7 @@ from perception.offline import (
 from rsg.cli import main
 from sim.cameras import CameraFrame, save_png
 from sim.course import Course, Segment, load_course
+from sim.terrain import ENV_CLASSES
 
 
 def camera_rotation(pitch_rad: float, yaw_rad: float) -> np.ndarray:
@@ -77,6 +84,51 @@ def test_steps_read_as_their_mean_slope_and_their_height():
     assert fit.slope_rad == pytest.approx(math.atan(0.2), abs=0.01)
     assert fit.roughness_m == pytest.approx(0.05, rel=0.1)
     assert fit_ground(np.zeros((10, 3))) is None  # too few points ahead
+
+
+def kinked_ground(kink_x_m: float, near_slope_rad: float, far_slope_rad: float) -> np.ndarray:
+    """Points 0.28 m below the camera at x = 0, 0-2 m ahead and 1.2 m wide, inclined at
+    ``near_slope`` up to x = kink and at ``far_slope`` after it (one continuous surface)."""
+    x, y = np.meshgrid(np.linspace(0.0, 2.0, 801), np.linspace(-0.6, 0.6, 13))
+    z = (-0.28 + math.tan(near_slope_rad) * np.minimum(x, kink_x_m)
+         + math.tan(far_slope_rad) * np.maximum(x - kink_x_m, 0.0))
+    return np.stack([x.ravel(), y.ravel(), z.ravel()], 1)
+
+
+def test_the_near_band_decides_the_ground_the_feet_reach():
+    # level up to the near band's end (0.75 m), 0.3 rad after: the near band reads level
+    points = kinked_ground(NEAR_X_M[1], 0.0, 0.3)
+    near = ground_ahead(points)
+    assert near.slope_rad == pytest.approx(0.0, abs=1e-9)
+    assert near.roughness_m == pytest.approx(0.0, abs=1e-9)
+    # one plane through the whole window 0.25-2 m (length L 1.75, mean m 1.125, T = 1.25 m of
+    # it past the kink k): b = tan(0.3) (T^3 / 3 - (m - k) T^2 / 2) / (L^3 / 12) = 0.248,
+    # atan 0.243 rad: stairs, under feet still on level ground
+    assert fit_ground(points).slope_rad == pytest.approx(0.243, abs=0.002)
+    # the reverse: a slope ending in level ground reads as the slope while the feet are on it
+    assert ground_ahead(kinked_ground(NEAR_X_M[1], -0.2, 0.0)).slope_rad == pytest.approx(-0.2)
+    # ground hidden in the near band (less than MIN_POINTS points there): the whole window
+    far = kinked_ground(0.0, 0.0, 0.1)
+    far = far[far[:, 0] > NEAR_X_M[1]]
+    assert ground_ahead(far) == fit_ground(far)
+    assert ground_ahead(far).slope_rad == pytest.approx(0.1)
+
+
+def test_a_long_tread_of_the_classified_stairs_keeps_the_whole_window():
+    # 10 cm risers every 1 m (0.1 rad stairs), the first at x = 1 m: the near band is one
+    # level tread; the whole window 0.25-2 m climbs: b = 0.1 (T^2 / 2 - (m - k) T) / (L^3 / 12)
+    # = 0.084 with L 1.75, m 1.125, the riser at k = 1 and T = 1 m past it
+    x, y = np.meshgrid(np.linspace(0.0, 2.0, 801), np.linspace(-0.6, 0.6, 13))
+    z = -0.28 + 0.1 * np.floor(x)
+    points = np.stack([x.ravel(), y.ravel(), z.ravel()], 1)
+    upstairs, floor = ENV_CLASSES["UpStairs"], ENV_CLASSES["Indoor Floor"]
+    assert ground_ahead(points).slope_rad == pytest.approx(0.0, abs=1e-9)
+    assert ground_ahead(points, floor).slope_rad == pytest.approx(0.0, abs=1e-9)
+    # the classifier's UpStairs contradicts the level tread and fits the window: kept
+    assert ground_ahead(points, upstairs) == fit_ground(points)
+    assert fit_ground(points).slope_rad == pytest.approx(0.084, abs=0.002)
+    # a class that fits neither band's slope: the near band decides
+    assert ground_ahead(points, ENV_CLASSES["DownStairs"]).slope_rad == pytest.approx(0.0)
 
 
 def test_class_probabilities_are_a_softmax_of_the_standardised_features():
