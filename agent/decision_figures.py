@@ -12,7 +12,8 @@ WITHIN = 0.10  # a pair's regret counted as small
 
 
 def pair_figures(rows: list[dict]) -> list[dict]:
-    """Per (group, task) pair and ranker: regret against the oracle and the falls."""
+    """Per (group, task) pair: every candidate's mean performance, the oracle, and per ranker
+    the regret against the oracle and the falls."""
     pairs: dict[tuple[str, str], list[dict]] = {}
     for row in rows:
         pairs.setdefault((row["group"], row["task"]), []).append(row)
@@ -23,7 +24,8 @@ def pair_figures(rows: list[dict]) -> list[dict]:
         oracle = max(ids, key=lambda sid: mean[sid])
         oracle_falls = sum(r["candidates"][oracle][1] for r in runs)
         figures = {"group": group, "task": task, "episodes": len(runs), "oracle": oracle,
-                   "oracle_performance": float(mean[oracle])}
+                   "oracle_performance": float(mean[oracle]),
+                   "candidates": {sid: round(float(mean[sid]), 4) for sid in ids}}
         for ranker in RANKERS:
             chosen = float(np.mean([r["chosen"][ranker]["performance"] for r in runs]))
             falls = sum(r["chosen"][ranker]["fell"] for r in runs)

@@ -253,7 +253,8 @@ class _Worker:
             candidates = {s.id for s in self.graph.contexts.skills if s.task == task}
             for name, ranker in self.rankers.items():
                 profile = named_task_query(ranker, self.graph.contexts, task, query)
-                inference = infer(ranker, query, profile, k=self.config.oracle_top)
+                inference = infer(ranker, query, profile, k=self.config.oracle_top,
+                                  kind=get_task(task).kind)
                 candidates |= {r.skill for r in inference.ranked}
                 realized = self.realizer.realize(inference, query, profile, task)
                 chosen[name] = (realized.name, realized.mode, realized.policy)

@@ -34,7 +34,7 @@ import re
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from sim.tasks import TASKS, get_task
+from sim.tasks import TASKS, TaskKind, get_task
 from sim.terrain import ENV_CLASSES
 
 DEFAULT_TURN_RAD = math.pi / 2  # "turn left": a quarter turn
@@ -116,6 +116,13 @@ class TaskIntent(BaseModel):
             vx, vy, _, _, _, wz = TASKS[self.task].command
             return vx, vy, wz
         return self.vx_mps, self.vy_mps, self.yaw_rate_radps
+
+    @property
+    def kind(self) -> TaskKind:
+        """The kind of motion asked for: the task's, else a jump or locomotion."""
+        if self.task is not None:
+            return TASKS[self.task].kind
+        return "jump" if self.jump else "locomotion"
 
     def seconds(self) -> float:
         """How long it runs (a distance at its speed, or the default duration)."""

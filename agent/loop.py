@@ -286,7 +286,7 @@ class Agent:
         profile = intent_profile(run.intent, self.graph.contexts,
                                  env_scores(self.graph.ranker(), run.env_query))
         inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
-                                     thresholds=cfg.thresholds)
+                                     thresholds=cfg.thresholds, kind=run.intent.kind)
         chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)
         run.tally.answered(chosen.policy, chosen.mode, run.intent.task, run.env_query, profile)
         run.asked_for = run.key()

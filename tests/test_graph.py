@@ -12,7 +12,7 @@ from rsg.cli import main
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, kappa_env, kappa_task
 from rsg.graph.data import GraphContexts, SkillInfo
 from rsg.graph.evaluation import metrics, score_matrix
-from rsg.graph.inference import SimilarityRanker, Thresholds
+from rsg.graph.inference import SimilarityRanker, Thresholds, infer
 from rsg.graph.model import EmbeddingConfig, GraphEmbedding, orthonormal
 from rsg.graph.scoring import (
     all_pairs_score,
@@ -157,8 +157,44 @@ def test_modes_follow_the_thresholds():
     assert [t.mode(s) for s in (1.0, 0.9, 0.899, 0.7, 0.699, 0.0)] == [
         "execute", "execute", "compose", "compose", "finetune", "finetune"]
     assert Thresholds(0.8, 0.5).mode(0.6) == "compose"
+    assert [t.mode(0.1, kind) for kind in ("standup", "roll", "jump", "locomotion")] == [
+        "execute", "execute", "finetune", "finetune"]
     with pytest.raises(ValueError):
         Thresholds(0.5, 0.8)
+
+
+class FixedRanker:
+    """Scores set by hand: S_env 1 everywhere, S_task per skill."""
+
+    def __init__(self, skills: list[SkillInfo], s_task: list[float]) -> None:
+        self.skills, self.s_task = tuple(skills), np.array([s_task])
+
+    def scores(self, env, task):
+        return np.ones_like(self.s_task), self.s_task
+
+
+def test_an_intents_kind_restricts_the_ranking_and_poses_are_executed():
+    skills = [SkillInfo("forward_right--x", "Forward Right", "X"),
+              SkillInfo("jump_forward--x", "Jump Forward", "X"),
+              SkillInfo("pace--x", "Pace", "X"),
+              SkillInfo("standup--x", "Standup", "X"),
+              SkillInfo("own--x", "learned Jump Forward", "X"),
+              SkillInfo("path--x", "my sketch", "X")]
+    ranker = FixedRanker(skills, [0.95, 0.8, 0.9, 0.75, 0.6, 0.85])
+    env = EnvQuery(friction=0.5, flatness=0.0, slope_rad=0.0)
+    task = TaskQuery.from_array(constant_profile(1, 0, 0))
+    assert [s.kind for s in skills] == ["locomotion", "jump", "locomotion", "standup", "jump",
+                                        "locomotion"]
+    every = infer(ranker, env, task, k=3)
+    assert ([r.skill for r in every.ranked], every.mode, every.kind) == (
+        ["forward_right--x", "pace--x", "path--x"], "execute", None)
+    jump = infer(ranker, env, task, k=3, kind="jump")
+    # 0.8 < 0.9: composed, and only of jumps (the learned one counts as its task's kind)
+    assert ([r.skill for r in jump.ranked], jump.mode) == (
+        ["jump_forward--x", "own--x"], "compose")
+    stand = infer(ranker, env, task, k=3, kind="standup")
+    assert ([r.skill for r in stand.ranked], stand.mode) == (["standup--x"], "execute")
+    assert infer(ranker, env, task, k=1, kind="roll").ranked[0].skill == "forward_right--x"
 
 
 def test_infer_ranks_with_both_factors(trained):

@@ -27,12 +27,12 @@ import torch
 from rsg.adapt.composite import CompositePolicy
 from rsg.adapt.new_skill import add_new_skill
 from rsg.contexts import EnvQuery, TaskQuery
+from rsg.graph.data import LEARNED_PREFIX
 from rsg.graph.edit import edit_library
 from rsg.graph.trained import TrainedGraph
 from rsg.skills.collect import skill_id
 from rsg.skills.library import SkillLibrary
 
-LEARNED_PREFIX = "learned "  # of a learned skill's task label
 GROW_STEPS = 300  # the vector's fit on its contexts (tests/test_graph: enough for a known class)
 
 

@@ -1,7 +1,8 @@
 """The mode -> policy step of skill inference (appendix algorithm 2): an inference result
 becomes the policy that acts.
 
-* execute (top score >= alpha_high): the top skill;
+* execute (top score >= alpha_high, or an intent of ``inference.EXECUTED_KINDS``): the top
+  skill;
 * compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
   from the scores' weights and from each skill alone;
@@ -33,6 +34,7 @@ from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.inference import Inference, Mode, Thresholds
 from rsg.skills.base import Policy
 from rsg.skills.library import SkillLibrary
+from sim.tasks import TaskKind
 
 
 @dataclass(frozen=True)
@@ -82,9 +84,10 @@ class PolicyRealizer:
             self._skills[skill_id] = self.library.load(skill_id)
         return self._skills[skill_id]
 
-    def mode(self, score: float) -> Mode:
-        """The mode a top score selects, fine-tuning replaced by composition unless allowed."""
-        mode = self.config.thresholds.mode(score)
+    def mode(self, score: float, kind: TaskKind | None = None) -> Mode:
+        """The mode a top score selects for an intent of ``kind``, fine-tuning replaced by
+        composition unless allowed."""
+        mode = self.config.thresholds.mode(score, kind)
         return "compose" if mode == "finetune" and not self.config.allow_finetune else mode
 
     def realize(self, inference: Inference, env: EnvQuery, profile: TaskQuery,
@@ -93,7 +96,7 @@ class PolicyRealizer:
         intent in the composite cache), skipping the skills in ``skip`` while any is left."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         top = ranked[0]
-        mode = self.mode(top.score)
+        mode = self.mode(top.score, inference.kind)
         if mode == "execute" or len(ranked) == 1:
             return Realized(self.skill(top.skill), top.skill, "execute", top.score,
                             (top.skill,))

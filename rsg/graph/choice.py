@@ -42,7 +42,8 @@ def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
     for env_class in classes:
         env = EnvQuery(**get_env_class(env_class).midpoint().model_dump())
         profile = named_task_query(ranker, contexts, task, env)
-        ranked = [r.skill for r in infer(ranker, env, profile, k).ranked]
+        ranked = [r.skill for r in infer(ranker, env, profile, k,
+                                         kind=get_task(task).kind).ranked]
         own = [s.id for s in ranker.skills
                if s.env_class == env_class and s.task in group_tasks]
         plan[env_class] = ranked[0], list(dict.fromkeys([*ranked, *own]))

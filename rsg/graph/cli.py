@@ -59,8 +59,9 @@ def query(args: argparse.Namespace) -> int:
         env = EnvQuery(friction=args.friction, flatness=args.flatness, slope_rad=args.slope)
     else:
         raise ValueError("give --env CLASS, or --friction, --flatness and --slope")
+    kind = None
     if args.task:
-        get_task(args.task)  # an unknown name is refused before the graph loads
+        kind = get_task(args.task).kind  # an unknown name is refused before the graph loads
     elif args.task_profile:
         task = TaskQuery.from_json(Path(args.task_profile).read_text())
     else:
@@ -68,7 +69,7 @@ def query(args: argparse.Namespace) -> int:
     graph = load_graph(args.path)
     if args.task:
         task = graph.named_task(args.task, env)
-    result = graph.infer(env, task, args.k, thresholds)
+    result = graph.infer(env, task, args.k, thresholds, kind)  # as the agent asks it
     if args.json:
         print(result.model_dump_json())
         return 0

@@ -10,7 +10,9 @@ import numpy as np
 from rsg.contexts import ContextScale
 from rsg.graph.triples import ContextArrays
 from rsg.skills.library import SkillLibrary
-from sim.tasks import TASKS, task_group
+from sim.tasks import TASKS, TaskKind, task_group
+
+LEARNED_PREFIX = "learned "  # of a learned skill's task label (``rsg.adapt.learned``)
 
 
 @dataclass(frozen=True)
@@ -24,6 +26,13 @@ class SkillInfo:
         """(task group, env class): what a task profile and an environment can tell apart
         (a new skill's own task, not in the table, is its own group)."""
         return (task_group(self.task) if self.task in TASKS else self.task), self.env_class
+
+    @property
+    def kind(self) -> TaskKind:
+        """The kind of motion of its task: the table task's (a learned skill's, the task it
+        learned), else locomotion (a new skill's own task, a CoM path)."""
+        name = self.task.removeprefix(LEARNED_PREFIX)
+        return TASKS[name].kind if name in TASKS else "locomotion"
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,14 @@ from pydantic import BaseModel
 from rsg.contexts import PROFILE_POINTS, TASK_FEATURES, ContextScale, EnvQuery, TaskQuery
 from rsg.graph.data import GraphContexts, SkillInfo, named_task_profile
 from rsg.graph.model import GraphEmbedding
+from sim.tasks import TaskKind
 
 Mode = Literal["execute", "compose", "finetune"]
 SBM_TEMPERATURE = 3.0  # tau of appendix F
+# Kinds of task whose skills are executed whatever the score: they start lying and are judged
+# by the pose they reach, while composition and fine-tuning optimise R_target, the tracking of
+# the profile's velocities from a standing start (``docs/design.md``, "Modes by kind of task").
+EXECUTED_KINDS: frozenset[TaskKind] = frozenset({"roll", "standup"})
 
 
 @dataclass(frozen=True)
@@ -35,8 +40,9 @@ class Thresholds:
         if not 0.0 <= self.compose <= self.execute <= 1.0:
             raise ValueError("thresholds need 0 <= compose <= execute <= 1")
 
-    def mode(self, score: float) -> Mode:
-        if score >= self.execute:
+    def mode(self, score: float, kind: TaskKind | None = None) -> Mode:
+        """The mode for a top ``score`` on an intent of ``kind`` (``EXECUTED_KINDS``: execute)."""
+        if score >= self.execute or kind in EXECUTED_KINDS:
             return "execute"
         return "compose" if score >= self.compose else "finetune"
 
@@ -106,10 +112,12 @@ class RankedSkill(BaseModel):
 
 
 class Inference(BaseModel):
-    """The ranked skills for one query and the mode the top score selects."""
+    """The ranked skills for one query, the kind of task they were restricted to (None: every
+    skill ranked) and the mode the top score selects."""
 
     ranked: list[RankedSkill]
     mode: Mode
+    kind: TaskKind | None = None
 
 
 def env_scores(ranker: Ranker, env: EnvQuery) -> np.ndarray:
@@ -130,13 +138,21 @@ def named_task_query(ranker: Ranker, contexts: GraphContexts, task: str, env: En
 
 
 def infer(ranker: Ranker, env: EnvQuery, task: TaskQuery, k: int = 5,
-          thresholds: Thresholds = Thresholds()) -> Inference:
-    """The top ``k`` skills for one query, with S = S_task * S_env and both factors."""
+          thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None) -> Inference:
+    """The top ``k`` skills for one query, with S = S_task * S_env and both factors.
+
+    ``kind``: the intent's kind of task (a named task's, a free jump's); only skills of that
+    kind are ranked, so a jump is never a walk that matches its CoM speed and a composite's
+    parts all do the motion asked for (``SkillInfo.kind``; a kind no skill has ranks all)."""
     env_x = np.array([[env.friction, env.flatness, env.slope_rad]])
     s_env, s_task = (s[0] for s in ranker.scores(env_x, task.array()[None]))
     total = s_env * s_task
-    top = np.argsort(-total, kind="stable")[:k]
+    of_kind = np.array([kind is None or s.kind == kind for s in ranker.skills])
+    if not of_kind.any():
+        kind, of_kind = None, np.ones_like(of_kind)
+    order = np.argsort(-total, kind="stable")
+    top = order[of_kind[order]][:k]
     ranked = [RankedSkill(skill=ranker.skills[i].id, task=ranker.skills[i].task,
                           env_class=ranker.skills[i].env_class, score=float(total[i]),
                           score_task=float(s_task[i]), score_env=float(s_env[i])) for i in top]
-    return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score))
+    return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score, kind), kind=kind)

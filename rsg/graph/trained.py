@@ -44,6 +44,7 @@ from rsg.graph.scoring import project
 from rsg.graph.store import SkillGraph
 from rsg.graph.training import Tensors, TrainConfig, optimise, train_embedding
 from sim.files import atomic_path
+from sim.tasks import TaskKind
 
 GRAPH_DIR = "graph"
 VERSION = 1
@@ -103,8 +104,9 @@ class TrainedGraph:
         return EmbeddingRanker(self.model, self.scale, self.contexts.skills)
 
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
-              thresholds: Thresholds = Thresholds()) -> Inference:
-        return infer(self.ranker(), env, task, k, thresholds)
+              thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None
+              ) -> Inference:
+        return infer(self.ranker(), env, task, k, thresholds, kind)
 
     def named_task(self, task: str, env: EnvQuery) -> TaskQuery:
         """A named task's query as meant on ``env`` (``inference.named_task_query``)."""
