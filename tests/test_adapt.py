@@ -193,6 +193,25 @@ def test_ppo_fine_tunes_the_composite_through_its_stored_skill_actions():
     assert not torch.equal(result.actor.mlp.x.detach().double(), start)  # w, b were trained
 
 
+def test_ppo_runs_through_rsl_rls_runner_into_tensorboard(tmp_path, capsys):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from rsg.adapt.ppo import PPOConfig, train_ppo
+    from sim.terrain import get_env_class
+
+    config = PPOConfig(num_envs=4, steps_per_env=8, iterations=2, episode_s=0.1,
+                       num_mini_batches=2, critic_hidden=(16,), scratch_hidden=(16,))
+    result = train_ppo(get_env_class("Indoor Floor").midpoint(), constant_profile(0.6, 0, 0),
+                       config, progress=False, log_dir=tmp_path)
+    assert result.steps == [32, 64] and capsys.readouterr().out == ""  # the report muted
+    assert sorted(p.name for p in tmp_path.glob("model_*.pt")) == ["model_0.pt", "model_1.pt"]
+    events = EventAccumulator(str(tmp_path))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {f"Episode_Reward/{k}" for k in target_task().reward_scales} <= tags
+    assert {"Episode_Termination/fell", "Train/mean_reward", "Loss/surrogate"} <= tags
+
+
 def test_ppo_from_scratch_has_the_tables_actor():
     from rsg.adapt.ppo import PPOConfig, train_ppo
     from sim.terrain import get_env_class
@@ -278,6 +297,7 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
     assert [len(c[0]) for c in sketch["curves"]["scratch"]] == [2, 2]  # 64 steps of 32
     assert json.loads((tmp_path / "sketch.json").read_text())["seeds"] == 2
     assert (tmp_path / "sketch.png").is_file()
+    assert len(list(tmp_path.glob("runs/sketch-*/*-seed*/events.out.tfevents.*"))) == 4
 
 
 def test_the_critic_starts_from_a_given_value_net():

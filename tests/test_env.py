@@ -117,6 +117,31 @@ def test_batched_env_shapes_and_auto_reset():
     assert (venv.sim.steps == 0).all()  # reset at once
 
 
+def test_rsl_adapter_keeps_rsl_rls_vec_env_contract():
+    from rsl_rl.env import VecEnv
+    from tensordict import TensorDict
+
+    from sim.rsl_env import RslVecEnv
+
+    env = RslVecEnv(BatchedQuadrupedEnv(4, seed=0, config=SimConfig(episode_length_s=0.1)),
+                    seeds=np.arange(4))
+    obs = env.get_observations()
+    assert isinstance(env, VecEnv) and isinstance(obs, TensorDict)
+    assert obs["policy"].shape == (4, ACTOR_OBS_DIM)
+    assert obs["privileged"].shape == (4, PRIVILEGED_OBS_DIM)
+    returns = torch.zeros(4)
+    for _ in range(5):
+        obs, reward, dones, extras = env.step(torch.zeros(4, 12))
+        returns += reward
+    assert dones.all() and torch.equal(extras["time_outs"], dones)
+    assert "episode" not in extras  # the runner's logger would read it before "log"
+    terms = [v for k, v in extras["log"].items() if k.startswith("Episode_Reward/")]
+    assert len(terms) == len(env.venv.task.reward_scales)
+    torch.testing.assert_close(sum(terms), returns)  # the terms of each episode's return
+    assert extras["log"]["Episode_Termination/fell"].tolist() == [0.0] * 4
+    assert env.episode_length_buf.tolist() == [0] * 4  # reset at once
+
+
 QUIET = SimConfig(pushes=False, domain_randomization=False, observation_noise=False)
 
 

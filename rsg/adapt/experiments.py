@@ -9,10 +9,14 @@ returns a JSON-able dict of figures and writes its plots.
    the spread of the projected gravity; the weight of the standing skill as the slope grows.
 3. ``sketch``: the shipped hand-drawn S (low inference score): PPO fine-tuning of the
    inferred skills against PPO from scratch, return against env steps.
+
+Each PPO run writes its TensorBoard events and checkpoints to
+``<out>/runs/<experiment>-<date>-<time>/<run>`` (``tensorboard --logdir <out>/runs``).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -57,6 +61,11 @@ def _ranked(result: Inference) -> list[dict]:
     return [r.model_dump() for r in result.ranked]
 
 
+def runs_folder(out: Path, experiment: str) -> Path:
+    """Where one invocation of ``experiment`` logs its PPO runs (a new folder each time)."""
+    return out / "runs" / f"{experiment}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
 def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int = 5,
                  evaluations: int = 50, episode_s: float = 4.0, ppo_iterations: int = 0
                  ) -> dict:
@@ -79,7 +88,8 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     ppo_config = PPOConfig(num_envs=16, steps_per_env=24, episode_s=episode_s,
                            iterations=ppo_iterations or max(1, evaluations * steps_per_eval
                                                             // (16 * 24)))
-    scratch = train_ppo(env.instance(), task.array(), ppo_config, progress=False)
+    scratch = train_ppo(env.instance(), task.array(), ppo_config, progress=False,
+                        log_dir=runs_folder(out, "jfc") / "scratch")
     figures = {"inferred": _ranked(result), "mode": result.mode, "evaluations": evaluations,
                "seeds": seeds, "bo_final_return": float(final),
                "uniform_start_return": float(mean["uniform_init"][-1]),
@@ -189,6 +199,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                           SKETCH_SPEED_MPS, name="hand-drawn S")
     result = graph.infer(env, task, k=COMPOSE_TOP_N)
     curves: dict[str, list] = {"finetune": [], "scratch": []}
+    runs = runs_folder(out, "sketch")
     for seed in range(seeds):
         policy, _ = inferred_composite(graph, library, env, task)
         for name, steps, composite in (("finetune", finetune_steps, policy),
@@ -196,7 +207,8 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
             run = replace(config, seed=seed,
                           iterations=max(1, steps // config.steps_per_iteration))
             curve = train_ppo(env.instance(), task.array(), run, composite,
-                              label=f"seed {seed + 1}/{seeds} {name}")
+                              label=f"seed {seed + 1}/{seeds} {name}",
+                              log_dir=runs / f"{name}-seed{seed}")
             curves[name].append((curve.steps, curve.mean_return))
         figures = {"inferred": _ranked(result), "mode": result.mode, "seeds": seed + 1,
                    **_sketch_figures(curves, scratch_steps)}

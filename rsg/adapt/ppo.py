@@ -1,5 +1,5 @@
 """PPO fine-tuning of a composite, and PPO from scratch, with rsl-rl-lib (5.x, the PPO of
-legged_gym), on the target reward of appendix C.
+legged_gym) through its ``OnPolicyRunner``, on the target reward of appendix C.
 
 The structured skills keep a clock, so their actions are not a function of the observation
 alone, while PPO re-evaluates its actor on stored observations. So the environment adapter
@@ -9,17 +9,23 @@ computes ``mean = sum_i w_i (base_i + residual_i(obs)) + b`` from it, a pure fun
 is stored, with ``w``, ``b`` and the zero-initialised residual MLPs trainable. The critic is
 an MLP on the actor and privileged observations (asymmetric); the learning rate is
 KL-adaptive. Hyperparameters follow the appendix table (Adam, 5 epochs, clipped value loss,
-gamma 0.99, lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch.
+gamma 0.99, lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch. The runner
+writes TensorBoard events and checkpoints into a run's log folder when it is given one.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import contextlib
+import os
+import sys
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
+from rich.console import Console
 from rich.progress import Progress
 from tensordict import TensorDict
 from torch import nn
@@ -29,6 +35,7 @@ from rsg.adapt.target import profile_command, target_task
 from rsg.skills.base import Residual, Skill
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
+from sim.rsl_env import RslVecEnv
 from sim.terrain import EnvParams
 from sim.vec_env import BatchedQuadrupedEnv
 
@@ -54,54 +61,49 @@ class PPOConfig:
     episode_s: float = 10.0
     pushes: bool = False
     seed: int = 0
+    save_interval: int = 500  # iterations between checkpoints (with a log folder)
 
     @property
     def steps_per_iteration(self) -> int:
         return self.num_envs * self.steps_per_env
 
 
-class SkillVecEnv:
-    """rsl-rl's ``VecEnv`` contract over ``BatchedQuadrupedEnv``: the target reward with the
-    profile's periodic command (each robot at its own episode time) and, for a composite,
-    the sub-skills' structured actions as the observation group ``base_actions``."""
+class SkillVecEnv(RslVecEnv):
+    """The PPO env: ``RslVecEnv`` on the target reward with the profile's periodic command
+    (each robot at its own episode time) and, for a composite, the sub-skills' structured
+    actions as the observation group ``base_actions``. It keeps the learning curve: after
+    every ``steps_per_env`` steps (one iteration's rollout) the mean return of the last
+    ``num_envs`` episodes completed, passed to ``on_iteration`` too when given."""
 
     def __init__(self, env: EnvParams, profile: np.ndarray, config: PPOConfig,
-                 skills: Sequence = ()) -> None:
+                 skills: Sequence = (),
+                 on_iteration: Callable[[float], None] | None = None) -> None:
         sim_config = SimConfig(episode_length_s=config.episode_s, pushes=config.pushes)
-        self.venv = BatchedQuadrupedEnv(config.num_envs, env=env, task=target_task(),
-                                        config=sim_config, seed=config.seed,
-                                        terrain_seed=config.seed)
+        super().__init__(BatchedQuadrupedEnv(config.num_envs, env=env, task=target_task(),
+                                             config=sim_config, seed=config.seed,
+                                             terrain_seed=config.seed),
+                         seeds=np.arange(config.num_envs) + config.seed)
         self.profile, self.skills = np.asarray(profile), list(skills)
-        self.num_envs, self.num_actions = config.num_envs, 12
-        self.max_episode_length = self.venv.max_episode_length
-        self.device = "cpu"
-        self.cfg: dict[str, Any] = {}
-        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
+        self.steps_per_env, self.on_iteration = config.steps_per_env, on_iteration
         self.returns: list[float] = []  # completed episodes' returns, in order
+        self.mean_return: list[float] = []  # the learning curve, one value per iteration
         self._episode_return = np.zeros(self.num_envs)
-        obs, privileged = self.venv.reset(seeds=np.arange(self.num_envs) + config.seed)
+        self._steps = 0
         for skill in self.skills:
             skill.reset(self.num_envs)
-        self._obs = self._group(obs, privileged)
+        self._add_base_actions()
 
-    def _base_actions(self, obs: torch.Tensor) -> torch.Tensor:
-        if not self.skills:
-            return torch.zeros(self.num_envs, 0)
-        with torch.no_grad():
-            return torch.cat([s.structured(obs).to(torch.float32) for s in self.skills], -1)
+    def _add_base_actions(self) -> None:
+        if self.skills:
+            with torch.no_grad():
+                self.obs["base_actions"] = torch.cat(
+                    [s.structured(self.obs["policy"]).to(torch.float32) for s in self.skills], -1)
 
-    def _group(self, obs: torch.Tensor, privileged: torch.Tensor) -> TensorDict:
-        return TensorDict({"policy": obs, "privileged": privileged,
-                           "base_actions": self._base_actions(obs)}, batch_size=[self.num_envs])
-
-    def get_observations(self) -> TensorDict:
-        return self._obs
-
-    def step(self, actions: torch.Tensor):
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         t_s = self.venv.sim.state.step_count * POLICY_DT_S
         self.venv.sim.set_command(np.arange(self.num_envs), profile_command(self.profile, t_s))
-        obs, reward, terminated, truncated, info = self.venv.step(actions.detach())
-        done = (terminated | truncated).numpy()
+        obs, reward, dones, extras = super().step(actions)
+        done = dones.numpy()
         self._episode_return += reward.numpy()
         self.returns += self._episode_return[done].tolist()
         self._episode_return[done] = 0.0
@@ -109,10 +111,14 @@ class SkillVecEnv:
         for skill in self.skills:  # the env reset these robots: restart their clocks
             if len(ids):
                 skill.reset(self.num_envs, ids)
-        self.episode_length_buf = torch.from_numpy(self.venv.sim.state.step_count.copy())
-        self._obs = self._group(obs, info["privileged_obs"])
-        extras = {"time_outs": truncated.clone()}
-        return self._obs, reward.to(torch.float32), torch.from_numpy(done), extras
+        self._add_base_actions()
+        self._steps += 1
+        if self._steps % self.steps_per_env == 0:
+            recent = self.returns[-self.num_envs:]  # the last num_envs episodes completed
+            self.mean_return.append(float(np.mean(recent)) if recent else float("nan"))
+            if self.on_iteration is not None:
+                self.on_iteration(self.mean_return[-1])
+        return obs, reward, dones, extras
 
 
 class CompositeMean(nn.Module):
@@ -158,52 +164,62 @@ class PPOResult:
     critic: nn.Module
 
 
-def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig(),
-              composite: CompositePolicy | None = None, progress: bool = True,
-              critic_state: dict | None = None, label: str = "PPO") -> PPOResult:
-    """PPO on the target reward: fine-tuning ``composite`` or, without one, from scratch
-    with an MLP actor (``scratch_hidden``); the critic starts from ``critic_state`` when
-    given (the top skill's value net, when it has one); returns the learning curve.
-    ``label`` names the run on the progress bar."""
-    from rsl_rl.algorithms import PPO
-    from rsl_rl.models import MLPModel
-    from rsl_rl.storage import RolloutStorage
-
-    torch.manual_seed(config.seed)
-    skills = list(composite.skills) if composite is not None else []
-    venv = SkillVecEnv(env, profile, config, skills)
-    obs = venv.get_observations()
+def runner_config(config: PPOConfig, composite: CompositePolicy | None) -> dict:
+    """The ``OnPolicyRunner``'s configuration: rsl-rl's PPO with ``config``'s settings, the
+    composite's actor (or an MLP from scratch, ``scratch_hidden``) and the critic."""
     critic_groups = {"critic": ["policy", "privileged"]}
     if composite is not None:
         groups = {"actor": ["policy", "base_actions"], **critic_groups}
-        actor = _actor_class()(obs, groups, "actor", 12, composite, config.finetune_std)
+        actor = {"class_name": _actor_class(), "composite": composite,
+                 "init_std": config.finetune_std}
     else:
         groups = {"actor": ["policy"], **critic_groups}
-        actor = MLPModel(obs, groups, "actor", 12, hidden_dims=list(config.scratch_hidden),
-                         distribution_cfg={"class_name": "GaussianDistribution",
-                                           "init_std": config.init_std})
-    critic = MLPModel(obs, groups, "critic", 1, hidden_dims=list(config.critic_hidden))
-    if critic_state is not None:
-        critic.load_state_dict(critic_state)
-    storage = RolloutStorage("rl", config.num_envs, config.steps_per_env, obs, [12], "cpu")
-    ppo = PPO(actor, critic, storage, device="cpu", learning_rate=config.learning_rate,
-              schedule="adaptive", desired_kl=config.desired_kl, clip_param=config.clip_param,
-              entropy_coef=config.entropy_coef, num_learning_epochs=config.num_learning_epochs,
-              num_mini_batches=config.num_mini_batches, gamma=config.gamma, lam=config.lam,
-              max_grad_norm=config.max_grad_norm, use_clipped_value_loss=True)
-    ppo.train_mode()
-    result = PPOResult([], [], actor, critic)
-    with Progress(disable=not progress) as bar:
+        actor = {"class_name": "MLPModel", "hidden_dims": list(config.scratch_hidden),
+                 "distribution_cfg": {"class_name": "GaussianDistribution",
+                                      "init_std": config.init_std}}
+    return {
+        "num_steps_per_env": config.steps_per_env, "save_interval": config.save_interval,
+        "obs_groups": groups, "actor": actor, "logger": "tensorboard",
+        "critic": {"class_name": "MLPModel", "hidden_dims": list(config.critic_hidden)},
+        "algorithm": {
+            "class_name": "PPO", "learning_rate": config.learning_rate, "schedule": "adaptive",
+            "desired_kl": config.desired_kl, "clip_param": config.clip_param,
+            "entropy_coef": config.entropy_coef,
+            "num_learning_epochs": config.num_learning_epochs,
+            "num_mini_batches": config.num_mini_batches, "gamma": config.gamma,
+            "lam": config.lam, "max_grad_norm": config.max_grad_norm,
+            "use_clipped_value_loss": True},
+    }
+
+
+def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig(),
+              composite: CompositePolicy | None = None, progress: bool = True,
+              critic_state: dict | None = None, label: str = "PPO",
+              log_dir: Path | None = None) -> PPOResult:
+    """PPO on the target reward through rsl-rl's ``OnPolicyRunner``: fine-tuning a copy of
+    ``composite`` or, without one, from scratch with an MLP actor (``scratch_hidden``); the
+    critic starts from ``critic_state`` when given (the top skill's value net, when it has
+    one); returns the learning curve and the trained models. With ``log_dir`` the runner
+    writes its TensorBoard events (losses, returns, the reward terms) and checkpoints
+    (``model_<iteration>.pt``, every ``save_interval`` iterations and the last) there; its
+    console report is not printed. ``label`` names the run on the progress bar."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    torch.manual_seed(config.seed)
+    console = Console(file=sys.stdout)  # the bar stays on stdout while the runner's is muted
+    with Progress(console=console, disable=not progress) as bar, \
+            open(os.devnull, "w") as muted, contextlib.redirect_stdout(muted):
         job = bar.add_task(label, total=config.iterations)
-        for it in range(config.iterations):
-            with torch.inference_mode():
-                for _ in range(config.steps_per_env):
-                    obs, reward, done, extras = venv.step(ppo.act(obs))
-                    ppo.process_env_step(obs, reward, done, extras)
-                ppo.compute_returns(obs)
-            ppo.update()
-            recent = venv.returns[-config.num_envs:]  # the last num_envs episodes completed
-            result.steps.append((it + 1) * config.steps_per_iteration)
-            result.mean_return.append(float(np.mean(recent)) if recent else float("nan"))
-            bar.update(job, advance=1, description=f"{label} (return {result.mean_return[-1]:.1f})")
-    return result
+
+        def advance(mean_return: float) -> None:
+            bar.update(job, advance=1, description=f"{label} (return {mean_return:.1f})")
+
+        skills = list(composite.skills) if composite is not None else []
+        venv = SkillVecEnv(env, profile, config, skills, on_iteration=advance)
+        runner = OnPolicyRunner(venv, runner_config(config, composite),
+                                log_dir=None if log_dir is None else str(log_dir))
+        if critic_state is not None:
+            runner.alg.critic.load_state_dict(critic_state)
+        runner.learn(config.iterations)
+    steps = [(it + 1) * config.steps_per_iteration for it in range(len(venv.mean_return))]
+    return PPOResult(steps, venv.mean_return, runner.alg.get_policy(), runner.alg.critic)
