@@ -4,6 +4,12 @@
     obs, info = env.reset(seed=0, options={"env": "Grassland", "task": "Forward Walking"})
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
+Importing ``sim`` registers it with gymnasium as ``RSG/A1-v0`` (``GYM_ID``), its keyword
+arguments those of :class:`QuadrupedEnv` (``env``: a class name, an ``EnvParams`` or a dict;
+``task``: a task name; ``config``, ``privileged``, ``render_mode``, ...), all with defaults:
+``gymnasium.make("RSG/A1-v0", env="Grassland", task="Trot")``. The env ends its episodes
+itself (``SimConfig.episode_length_s``), so the registration sets no step limit.
+
 ``reset`` options (all optional; the terrain and the task are kept from the previous reset
 when not given, the start pose and point are the defaults):
 
@@ -37,6 +43,7 @@ from sim.terrain import ANCHOR_ENV, EnvParams, get_env_class
 from sim.world import CHASE_CAMERA, World, build_world
 
 DEFAULT_TASK = "Forward Walking"
+GYM_ID = "RSG/A1-v0"  # gymnasium.make(GYM_ID, env=..., task=...), registered below
 
 
 def as_env_params(env: EnvParams | dict | str) -> EnvParams:
@@ -171,3 +178,6 @@ class QuadrupedEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+gym.register(GYM_ID, entry_point="sim.env:QuadrupedEnv")

@@ -216,3 +216,40 @@ def test_mass_randomisation_keeps_derived_masses_consistent():
     assert abs(model.body_mass[1] - 4.713) > 0.01  # a payload was drawn
     assert model.body_subtreemass[1] == pytest.approx(model.body_mass[1:].sum())
     np.testing.assert_allclose(data.subtree_com[1], data.qpos[:3], atol=0.05)
+
+
+# check_env's advice that holds for this env by design: actions are joint-target offsets
+# bounded by the joint limits (not [-1, 1]); observations are unbounded SI quantities.
+SPACE_ADVICE = ("symmetric and normalized space", "minimum value is -infinity",
+                "maximum value is infinity")
+
+
+def _check_env_warnings(env) -> list[str]:
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    return [str(w.message) for w in caught
+            if not any(advice in str(w.message) for advice in SPACE_ADVICE)]
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"env": "Grassland", "task": "Trot"}])
+def test_registered_with_gymnasium_and_passes_its_checker(kwargs):
+    import gymnasium
+
+    from sim import GYM_ID
+    from sim.env import DEFAULT_TASK
+    from sim.terrain import ANCHOR_ENV
+
+    env = gymnasium.make(GYM_ID, **kwargs)
+    assert env.spec is not None and env.spec.kwargs == kwargs
+    assert env.unwrapped.task.name == kwargs.get("task", DEFAULT_TASK)
+    env.reset(seed=0)
+    assert env.unwrapped.world.instances[0].env_class == kwargs.get("env", ANCHOR_ENV)
+    assert _check_env_warnings(env.unwrapped) == []
+    # the wrapped env: only check_env's notice that gymnasium.make's wrappers are on it
+    wrapped = _check_env_warnings(env)
+    assert len(wrapped) == 1 and "is different from the unwrapped version" in wrapped[0]
