@@ -198,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
                                          "graph": ("rsg.graph.cli", "evaluate"),
                                          "choice": ("rsg.graph.cli", "choice"),
                                          "decisions": ("agent.cli", "decisions")}))
+    from rsg.model_cli import add_commands
+
+    add_commands(sub)  # export-model, view
     return parser
 
 

@@ -174,10 +174,8 @@ class QuadrupedSim:
             self._apply_randomization(i, rand)
             d, mdl = self.datas[i], self.models[i]
             mujoco.mj_resetData(mdl, d)
-            d.qpos[:3], pitch = self.world.spawn_pose(spawn_x_m)
-            if pose == "stand":  # trunk parallel to the slope: a rotation of -pitch about y
-                d.qpos[3:7] = [np.cos(pitch / 2), 0.0, -np.sin(pitch / 2), 0.0]
-                d.qpos[7:] = c.DEFAULT_JOINT_POS
+            if pose == "stand":
+                d.qpos[:] = self.world.standing_qpos(spawn_x_m)
                 if self.config.domain_randomization:
                     d.qpos[7:] += robot_rng.uniform(-0.05, 0.05, size=c.NUM_JOINTS)
             else:
@@ -185,6 +183,7 @@ class QuadrupedSim:
                        else LIE_POSES[robot_rng.integers(len(LIE_POSES))])
                 roll = {"belly": 0.0, "side": np.pi / 2 * robot_rng.choice([-1, 1]),
                         "back": np.pi}[lie]
+                d.qpos[:3] = self.world.spawn_pose(spawn_x_m)[0]
                 d.qpos[2] -= 0.12
                 d.qpos[3:7] = [np.cos(roll / 2), np.sin(roll / 2), 0.0, 0.0]
                 d.qpos[7:] = c.LIE_JOINT_POS

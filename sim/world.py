@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim.constants import PHYSICS_DT_S, SPAWN_HEIGHT_M
+from sim.constants import DEFAULT_JOINT_POS, PHYSICS_DT_S, SPAWN_HEIGHT_M
 from sim.course import Course, TerrainMap, build_terrain_map
 from sim.robot import add_a1, look_quat
 from sim.terrain import EnvParams, texture_rgb
@@ -42,11 +42,26 @@ class World:
         slope = self.instances[int(self.terrain.segment_index(x))].slope_rad
         return spawn_position(self.terrain, x, slope), slope
 
+    def standing_qpos(self, x_m: float | None = None) -> np.ndarray:
+        """The robot's ``qpos`` standing at ``x_m`` (default: the spawn point) in the
+        default joint pose, trunk parallel to the slope: an episode's start without
+        randomisation."""
+        pos, pitch = self.spawn_pose(x_m)
+        quat = [np.cos(pitch / 2), 0.0, -np.sin(pitch / 2), 0.0]  # -pitch about y
+        return np.concatenate([pos, quat, DEFAULT_JOINT_POS])
+
 
 def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None = None) -> World:
     """Build and compile ``course``; instance values missing from it are drawn with ``seed``."""
     instances = course.instances(seed) if instances is None else instances
     terrain = build_terrain_map(course, instances, seed)
+    return World(world_spec(course, terrain, instances).compile(), course, instances, terrain,
+                 seed)
+
+
+def world_spec(course: Course, terrain: TerrainMap, instances: list[EnvParams]) -> mujoco.MjSpec:
+    """The model of ``course`` (its height map and segment instances) and the A1, before
+    compilation (``sim.export`` writes it as MJCF)."""
     spec = mujoco.MjSpec()
     spec.modelname = f"a1_{course.name}".replace(" ", "_")
     spec.compiler.degree = False  # joint ranges are given in rad
@@ -81,7 +96,7 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     for geom in spec.geoms:
         if geom.contype == 1:
             geom.group = ROBOT_GROUP
-    return World(spec.compile(), course, instances, terrain, seed)
+    return spec
 
 
 def footprint_relief(terrain: TerrainMap, x_m: float, slope_rad: float) -> np.ndarray:
