@@ -200,9 +200,10 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
     ``composite`` or, without one, from scratch with an MLP actor (``scratch_hidden``); the
     critic starts from ``critic_state`` when given (the top skill's value net, when it has
     one); returns the learning curve and the trained models. With ``log_dir`` the runner
-    writes its TensorBoard events (losses, returns, the reward terms) and checkpoints
-    (``model_<iteration>.pt``, every ``save_interval`` iterations and the last) there; its
-    console report is not printed. ``label`` names the run on the progress bar."""
+    writes its TensorBoard events (losses, returns, the reward terms), checkpoints
+    (``model_<iteration>.pt``, every ``save_interval`` iterations and the last) and the
+    checkout's git state there; its console report is not printed. ``label`` names the run
+    on the progress bar."""
     from rsl_rl.runners import OnPolicyRunner
 
     torch.manual_seed(config.seed)
@@ -218,6 +219,9 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
         venv = SkillVecEnv(env, profile, config, skills, on_iteration=advance)
         runner = OnPolicyRunner(venv, runner_config(config, composite),
                                 log_dir=None if log_dir is None else str(log_dir))
+        # the run's code state (git/ in the log folder): this project's checkout, not the
+        # repository that happens to hold the installed rsl_rl
+        runner.logger.git_status_repos = [__file__]
         if critic_state is not None:
             runner.alg.critic.load_state_dict(critic_state)
         runner.learn(config.iterations)
