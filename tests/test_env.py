@@ -117,6 +117,31 @@ def test_batched_env_shapes_and_auto_reset():
     assert (venv.sim.steps == 0).all()  # reset at once
 
 
+def test_rsl_adapter_keeps_rsl_rls_vec_env_contract():
+    from rsl_rl.env import VecEnv
+    from tensordict import TensorDict
+
+    from sim.rsl_env import RslVecEnv
+
+    env = RslVecEnv(BatchedQuadrupedEnv(4, seed=0, config=SimConfig(episode_length_s=0.1)),
+                    seeds=np.arange(4))
+    obs = env.get_observations()
+    assert isinstance(env, VecEnv) and isinstance(obs, TensorDict)
+    assert obs["policy"].shape == (4, ACTOR_OBS_DIM)
+    assert obs["privileged"].shape == (4, PRIVILEGED_OBS_DIM)
+    returns = torch.zeros(4)
+    for _ in range(5):
+        obs, reward, dones, extras = env.step(torch.zeros(4, 12))
+        returns += reward
+    assert dones.all() and torch.equal(extras["time_outs"], dones)
+    assert "episode" not in extras  # the runner's logger would read it before "log"
+    terms = [v for k, v in extras["log"].items() if k.startswith("Episode_Reward/")]
+    assert len(terms) == len(env.venv.task.reward_scales)
+    torch.testing.assert_close(sum(terms), returns)  # the terms of each episode's return
+    assert extras["log"]["Episode_Termination/fell"].tolist() == [0.0] * 4
+    assert env.episode_length_buf.tolist() == [0] * 4  # reset at once
+
+
 QUIET = SimConfig(pushes=False, domain_randomization=False, observation_noise=False)
 
 
@@ -191,3 +216,40 @@ def test_mass_randomisation_keeps_derived_masses_consistent():
     assert abs(model.body_mass[1] - 4.713) > 0.01  # a payload was drawn
     assert model.body_subtreemass[1] == pytest.approx(model.body_mass[1:].sum())
     np.testing.assert_allclose(data.subtree_com[1], data.qpos[:3], atol=0.05)
+
+
+# check_env's advice that holds for this env by design: actions are joint-target offsets
+# bounded by the joint limits (not [-1, 1]); observations are unbounded SI quantities.
+SPACE_ADVICE = ("symmetric and normalized space", "minimum value is -infinity",
+                "maximum value is infinity")
+
+
+def _check_env_warnings(env) -> list[str]:
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    return [str(w.message) for w in caught
+            if not any(advice in str(w.message) for advice in SPACE_ADVICE)]
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"env": "Grassland", "task": "Trot"}])
+def test_registered_with_gymnasium_and_passes_its_checker(kwargs):
+    import gymnasium
+
+    from sim import GYM_ID
+    from sim.env import DEFAULT_TASK
+    from sim.terrain import ANCHOR_ENV
+
+    env = gymnasium.make(GYM_ID, **kwargs)
+    assert env.spec is not None and env.spec.kwargs == kwargs
+    assert env.unwrapped.task.name == kwargs.get("task", DEFAULT_TASK)
+    env.reset(seed=0)
+    assert env.unwrapped.world.instances[0].env_class == kwargs.get("env", ANCHOR_ENV)
+    assert _check_env_warnings(env.unwrapped) == []
+    # the wrapped env: only check_env's notice that gymnasium.make's wrappers are on it
+    wrapped = _check_env_warnings(env)
+    assert len(wrapped) == 1 and "is different from the unwrapped version" in wrapped[0]
