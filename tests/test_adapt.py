@@ -223,7 +223,12 @@ def test_ppo_from_scratch_has_the_tables_actor():
     assert sizes == [512, 256, 128, 12]
 
 
-def tiny_graph(root):
+TINY_SKILLS = (("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
+               ("Forward Walking", "Indoor Floor"), ("Forward Walking", "Marble Slope Uphill"),
+               ("Spin Counter-clockwise", "Indoor Floor"))
+
+
+def tiny_graph(root, skills=TINY_SKILLS):
     """A library of five default skills with synthetic contexts and a graph trained until its
     ranking is clear (a spin among them, so that yaw rates are normalised by a real range).
     With 300 steps of 64 every task score was about 2e-5 and the order noise a different CPU
@@ -240,10 +245,7 @@ def tiny_graph(root):
     rng = np.random.default_rng(0)
     library = SkillLibrary(root)
     infos, env, task = [], [], []
-    for name, env_class in [("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
-                            ("Forward Walking", "Indoor Floor"),
-                            ("Forward Walking", "Marble Slope Uphill"),
-                            ("Spin Counter-clockwise", "Indoor Floor")]:
+    for name, env_class in skills:
         skill = make_skill(name, env_class)
         vx, vy, vz, _, _, wz = get_task(name).command
         e = [[p.friction, p.flatness, p.slope_rad] for p in

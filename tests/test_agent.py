@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from test_adapt import assert_clear_ranking, tiny_graph
+from test_adapt import TINY_SKILLS, assert_clear_ranking, tiny_graph
 
 from agent.intents import parse_command
 from agent.loop import Agent, AgentConfig
@@ -100,32 +100,36 @@ def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_pat
     graph, library, _ = small
     config = AgentConfig(max_sim_s=2.5, video=False, pushes=False, compose_evaluations=2,
                          compose_episode_s=0.3, stall_s=1.0, stall_progress_m=100.0,
-                         thresholds=Thresholds(execute=1.0, compose=0.0))
+                         thresholds=Thresholds(execute=1.0, compose=0.0), k=2)
     Agent(graph, library, OfflineTerrainModel(), config).run(
         parse_command("walk forward").intents, COURSE, seed=1, out=tmp_path)
     log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
     stall = next(k for k, r in enumerate(log) if r.get("event") == "stall")
     first = log[stall - 1]
     assert first["event"] == "query" and first["mode"] == "compose"
-    assert len(first["weights"]) == 3 and sum(first["weights"]) == pytest.approx(1.0, abs=2e-3)
+    assert len(first["weights"]) == 2 and sum(first["weights"]) == pytest.approx(1.0, abs=2e-3)
     assert log[stall]["skill"] == first["skill"] and log[stall]["parts"] == first["parts"]
-    assert len(first["parts"]) == 3  # stalled once the 1 s window (less 0.1 s) has passed
+    assert len(first["parts"]) == 2  # stalled once the 1 s window (less 0.1 s) has passed
     assert log[stall]["t_s"] == pytest.approx(0.9, abs=0.03)
-    after = log[stall + 1]  # five skills in the graph: the two not tried are composed
-    assert after["event"] == "query" and len(after["parts"]) == 2
-    assert not set(after["parts"]) & set(first["parts"])
+    # three locomotion skills in the graph (the two jumps are not ranked for a walk): the one
+    # not tried acts alone
+    after = log[stall + 1]
+    assert after["event"] == "query" and after["mode"] == "execute"
+    assert len(after["parts"]) == 1 and not set(after["parts"]) & set(first["parts"])
 
 
-def test_a_second_stall_at_the_same_place_backs_off_before_the_next_skills(small, tmp_path):
+def test_a_second_stall_at_the_same_place_backs_off_before_the_next_skills(tmp_path):
     from agent.loop import BACK_OFF_S
 
-    graph, library, _ = small
+    # three jumps for a jump intent: two stall (jumps stay about in place), the third is left
+    graph, library = tiny_graph(tmp_path / "lib", (*TINY_SKILLS, ("Jump Left", "Indoor Floor")))
+    library.add(make_skill("Backward Walking", "Indoor Floor"))
     # every 0.5 s window counts as a stall: the second comes within 0.5 m of the first
     config = AgentConfig(max_sim_s=3.0, video=False, pushes=False, stall_s=0.5,
                          stall_progress_m=100.0, thresholds=Thresholds(execute=0.0,
                                                                        compose=0.0))
     summary = Agent(graph, library, OfflineTerrainModel(), config).run(
-        parse_command("walk forward").intents, COURSE, seed=1, out=tmp_path)
+        parse_command("jump forward for 3 s").intents, COURSE, seed=1, out=tmp_path)
     log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
     stalls = [r for r in log if r["event"] == "stall"]
     assert [r["again"] for r in stalls[:2]] == [False, True]
