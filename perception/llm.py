@@ -27,7 +27,6 @@ from concurrent.futures import Future
 from dataclasses import dataclass, replace
 from typing import Literal
 
-import cv2
 import numpy as np
 from pydantic import BaseModel
 
@@ -58,6 +57,8 @@ def deadline_from_env() -> float:
 
 def encode_image(rgb: np.ndarray, fmt: str = "jpeg", quality: int = 90) -> tuple[bytes, str]:
     """An RGB frame [H, W, 3] uint8 -> (JPEG or PNG bytes, MIME type), encoded with opencv."""
+    import cv2
+
     if fmt not in ("jpeg", "png"):
         raise ValueError(f"image format must be jpeg or png, not {fmt!r}")
     params = [cv2.IMWRITE_JPEG_QUALITY, quality] if fmt == "jpeg" else []

@@ -1,11 +1,25 @@
 """The MuJoCo world of the Unitree A1: robot, 12 terrain classes, 31 tasks and their rewards,
-the gymnasium env and its batched form, cameras and parkour courses."""
+the gymnasium env and its batched form, cameras and parkour courses.
 
-from sim.core import SimConfig
-from sim.env import QuadrupedEnv
-from sim.tasks import TASKS, Task, get_task
-from sim.terrain import ENV_CLASSES, EnvParams, get_env_class
-from sim.vec_env import BatchedQuadrupedEnv
+The names below are imported on first use: ``import sim.terrain`` (the table of classes,
+what the command line needs first) loads neither MuJoCo nor torch."""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sim.core import SimConfig
+    from sim.env import QuadrupedEnv
+    from sim.tasks import TASKS, Task, get_task
+    from sim.terrain import ENV_CLASSES, EnvParams, get_env_class
+    from sim.vec_env import BatchedQuadrupedEnv
+
+_HOMES = {"SimConfig": "sim.core", "QuadrupedEnv": "sim.env", "TASKS": "sim.tasks",
+          "Task": "sim.tasks", "get_task": "sim.tasks", "ENV_CLASSES": "sim.terrain",
+          "EnvParams": "sim.terrain", "get_env_class": "sim.terrain",
+          "BatchedQuadrupedEnv": "sim.vec_env"}
 
 __all__ = [
            "ENV_CLASSES",
@@ -18,3 +32,12 @@ __all__ = [
            "get_env_class",
            "get_task",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """``sim.QuadrupedEnv`` and the other exports, imported from their module when asked."""
+    if name not in _HOMES:
+        raise AttributeError(f"module 'sim' has no attribute {name!r}")
+    value = getattr(import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value

@@ -23,10 +23,8 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Literal
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
-from scipy.ndimage import grey_dilation
 
 Surface = Literal["flat", "stairs", "noise", "pebbles", "blocks"]
 Range = tuple[float, float]
@@ -207,6 +205,9 @@ def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: E
       slope line, in [0, 1];
     * blocks: square blocks of side ``feature_size_m`` with heights in [-0.5, 0.5].
     """
+    import cv2
+    from scipy.ndimage import grey_dilation
+
     rng = np.random.default_rng(seed)
     cells = max(params.resolved_class.feature_size_m / res_m, 1.0)
     if surface == "blocks":
@@ -226,6 +227,8 @@ def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: E
 @cache
 def texture_rgb(class_name: str, size: int = 256) -> np.ndarray:
     """The class's procedural texture, [size, size, 3] uint8, deterministic per class."""
+    import cv2
+
     cls = get_env_class(class_name)
     rng = np.random.default_rng(sum(map(ord, cls.name)))
     base, accent = (np.array(c, dtype=np.float64) for c in cls.colors)
