@@ -39,9 +39,9 @@ class GraphContexts:
         records = library.manifest.skills
         if not records:
             raise ValueError(f"the library in {library.root} has no skills")
-        arrays = [library.arrays(r.meta.id) for r in records]
-        missing = [r.meta.id for r, a in zip(records, arrays, strict=True)
-                   if not {"env_contexts", "task_contexts"} <= set(a)]
+        names = {"env_contexts", "task_contexts"}
+        arrays = [library.arrays(r.meta.id, names) for r in records]
+        missing = [r.meta.id for r, a in zip(records, arrays, strict=True) if set(a) != names]
         if missing:
             raise ValueError(f"skills without recorded contexts cannot join the graph: "
                              f"{', '.join(missing[:5])}")

@@ -12,12 +12,11 @@ from dataclasses import dataclass
 from typing import Literal, Protocol
 
 import numpy as np
-import torch
 from pydantic import BaseModel
 
 from rsg.contexts import PROFILE_POINTS, TASK_FEATURES, ContextScale, EnvQuery, TaskQuery
+from rsg.graph.arrays import EmbeddingArrays
 from rsg.graph.data import GraphContexts, SkillInfo, named_task_profile
-from rsg.graph.model import GraphEmbedding
 
 Mode = Literal["execute", "compose", "finetune"]
 SBM_TEMPERATURE = 3.0  # tau of appendix F
@@ -50,19 +49,17 @@ class Ranker(Protocol):
 
 
 class EmbeddingRanker:
-    """A trained embedding (RSG with TransH, or TransE) with its context scale."""
+    """A trained embedding (RSG with TransH, or TransE) with its context scale, scored from
+    its arrays (``GraphEmbedding.arrays()``)."""
 
-    def __init__(self, model: GraphEmbedding, scale: ContextScale,
+    def __init__(self, arrays: EmbeddingArrays, scale: ContextScale,
                  skills: tuple[SkillInfo, ...]) -> None:
-        if model.n_skills != len(skills):
-            raise ValueError(f"{model.n_skills} skill vectors for {len(skills)} skills")
-        self.model, self.scale, self.skills = model.eval(), scale, tuple(skills)
+        if arrays.n_skills != len(skills):
+            raise ValueError(f"{arrays.n_skills} skill vectors for {len(skills)} skills")
+        self.arrays, self.scale, self.skills = arrays, scale, tuple(skills)
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        env_t = torch.as_tensor(self.scale.env(env), dtype=torch.float32)
-        task_t = torch.as_tensor(self.scale.task(task), dtype=torch.float32)
-        s_env, s_task = self.model.scores(env_t, task_t)
-        return s_env.numpy(), s_task.numpy()
+        return self.arrays.scores(self.scale.env(env), self.scale.task(task))
 
 
 class SimilarityRanker:

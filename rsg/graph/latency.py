@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import torch
 
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile
 from rsg.graph.data import SkillInfo
@@ -23,7 +22,7 @@ DEFAULT_SCALE = ContextScale(env_max=(1.5, 25.4, 0.4), speed_max=2.0, yaw_rate_m
 def synthetic_ranker(n_skills: int, scale: ContextScale = DEFAULT_SCALE) -> EmbeddingRanker:
     skills = tuple(SkillInfo(f"s{i}", "Forward Walking", "Indoor Floor")
                    for i in range(n_skills))
-    return EmbeddingRanker(GraphEmbedding(n_skills), scale, skills)
+    return EmbeddingRanker(GraphEmbedding(n_skills).arrays(), scale, skills)
 
 
 def time_queries(ranker: Ranker, queries: int = 200, batch: int = 256) -> tuple[float, float]:
@@ -50,7 +49,6 @@ def time_queries(ranker: Ranker, queries: int = 200, batch: int = 256) -> tuple[
 
 def run(shipped: Ranker | None = None, sizes: tuple[int, ...] = (10_000, 100_000)) -> dict:
     """Latency for the shipped graph (when given) and synthetic graphs of ``sizes``."""
-    torch.set_num_threads(min(2, torch.get_num_threads()))
     rankers = ([shipped] if shipped is not None else []) + [synthetic_ranker(n) for n in sizes]
     out: dict[str, list] = {"n_skills": [], "ms_per_query": [], "ms_per_query_batched": []}
     for ranker in rankers:

@@ -5,34 +5,14 @@ in TransH, and a translation d_r)."""
 from __future__ import annotations
 
 import itertools
-from dataclasses import asdict, dataclass
 
 import torch
 from torch import nn
 
 from rsg.contexts import ENV_FEATURES, PROFILE_POINTS, TASK_FEATURES
-from rsg.graph.scoring import LAMBDA, all_pairs_score, triple_score
-
-RELATIONS = ("env_to_skill", "task_to_skill")
-ENV_TO_SKILL, TASK_TO_SKILL = 0, 1
-
-
-@dataclass(frozen=True)
-class EmbeddingConfig:
-    """Sizes of the model; 48-d as the paper's table; ``transh=False`` is TransE, ``normals``
-    the directions each relation's projection removes (1: TransH; see ``rsg.graph.scoring``)."""
-
-    dim: int = 48
-    env_hidden: tuple[int, ...] = (128, 128, 128)
-    task_hidden: tuple[int, ...] = (256, 128)
-    transh: bool = True
-    # 16 normals: group top-1 0.901 on held-out pairs of the shipped library, against 0.642
-    # with one (TransH proper) and 0.869 for SBM; 24 normals did no better.
-    normals: int = 16
-    lam: float = LAMBDA
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+from rsg.graph.arrays import EmbeddingArrays
+from rsg.graph.config import ENV_TO_SKILL, TASK_TO_SKILL, EmbeddingConfig
+from rsg.graph.scoring import all_pairs_score, triple_score
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:
@@ -86,6 +66,11 @@ class GraphEmbedding(nn.Module):
         """Make each relation's normals orthonormal again (after each optimiser step)."""
         self.normals.copy_(orthonormal(self.normals))
 
+    def arrays(self) -> EmbeddingArrays:
+        """The tensors as numpy arrays, what inference scores with (``rsg.graph.arrays``)."""
+        return EmbeddingArrays.from_state(
+            {k: v.detach().numpy() for k, v in self.state_dict().items()}, self.config,
+            self.n_skills)
 
     def encode_env(self, env: torch.Tensor) -> torch.Tensor:
         return self.env_encoder(env)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-LAMBDA = 3.0
+from rsg.graph.config import LAMBDA
 
 
 def project(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:

@@ -11,8 +11,8 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
+from rsg.graph.config import RELATIONS
 from rsg.graph.data import GraphContexts, SkillInfo
-from rsg.graph.model import RELATIONS
 from sim.files import atomic_path
 
 
@@ -44,11 +44,6 @@ class SkillGraph:
             self.graph.add_node(f"task:{info.id}:{j}", kind="task", label=info.task,
                                 values=[float(v) for v in np.ravel(values)])
             self.graph.add_edge(f"task:{info.id}:{j}", node, relation=RELATIONS[1])
-
-    def remove_skill(self, skill_id: str) -> None:
-        """A skill node and its context nodes."""
-        node = f"skill:{skill_id}"
-        self.graph.remove_nodes_from([*self.graph.predecessors(node), node])
 
     @property
     def skills(self) -> list[SkillInfo]:

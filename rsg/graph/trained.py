@@ -24,13 +24,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import torch
 from pydantic import BaseModel, ConfigDict, field_validator
 
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery
+from rsg.graph.arrays import EmbeddingArrays
+from rsg.graph.config import EmbeddingConfig, TrainConfig
 from rsg.graph.data import GraphContexts, SkillInfo
 from rsg.graph.inference import (
     EmbeddingRanker,
@@ -39,16 +40,15 @@ from rsg.graph.inference import (
     infer,
     named_task_query,
 )
-from rsg.graph.model import ENV_TO_SKILL, TASK_TO_SKILL, EmbeddingConfig, GraphEmbedding
-from rsg.graph.scoring import project
-from rsg.graph.store import SkillGraph
-from rsg.graph.training import Tensors, TrainConfig, optimise, train_embedding
 from sim.files import atomic_path
+
+if TYPE_CHECKING:  # torch and networkx are imported where a graph is trained or drawn
+    from rsg.graph.model import GraphEmbedding
+    from rsg.graph.store import SkillGraph
 
 GRAPH_DIR = "graph"
 VERSION = 1
 Method = Literal["transh", "transe"]
-ANCHOR_STEPS = 200  # Adam steps fitting a learned skill's vector on the queries it answers
 
 
 class GraphManifest(BaseModel):
@@ -80,13 +80,52 @@ class GraphLoadError(ValueError):
 
 
 class TrainedGraph:
-    """Structure + embedding; ``infer`` ranks skills, ``grow`` adds one, ``refit`` renews one."""
+    """Contexts + embedding; ``infer`` ranks skills, ``grow`` adds one, ``refit`` renews one.
 
-    def __init__(self, contexts: GraphContexts, model: GraphEmbedding, scale: ContextScale,
-                 config: TrainConfig, train_seconds: float | None = None) -> None:
-        self.contexts, self.model, self.scale, self.config = contexts, model, scale, config
-        self.structure = SkillGraph.from_contexts(contexts)
+    ``weights``: the embedding as a torch module, or its state as numpy arrays (a loaded
+    graph's). Queries are scored from arrays (``EmbeddingArrays``), so a loaded graph answers
+    them without torch; the module (``model``: training, growth) and the networkx structure
+    (``structure``: counts, export) are built when first asked for."""
+
+    def __init__(self, contexts: GraphContexts, weights: GraphEmbedding | dict[str, np.ndarray],
+                 scale: ContextScale, config: TrainConfig,
+                 train_seconds: float | None = None) -> None:
+        self.contexts, self.scale, self.config = contexts, scale, config
         self.train_seconds = train_seconds
+        self._model: GraphEmbedding | None = None
+        self._state: dict[str, np.ndarray] | None = None
+        self._arrays: EmbeddingArrays | None = None
+        self._structure: SkillGraph | None = None
+        if isinstance(weights, dict):
+            self._state = weights
+            self._arrays = EmbeddingArrays.from_state(weights, config.embedding,
+                                                      len(contexts.skills))
+        else:
+            self._model = weights
+
+    @property
+    def model(self) -> GraphEmbedding:
+        """The embedding as a torch module (from the loaded arrays on first use); once built,
+        it is what the graph scores with."""
+        if self._model is None:
+            import torch
+
+            from rsg.graph.model import GraphEmbedding
+
+            assert self._state is not None  # a graph holds a module or its state
+            model = GraphEmbedding(self._state["skills"].shape[0], self.config.embedding)
+            model.load_state_dict({k: torch.from_numpy(v) for k, v in self._state.items()})
+            self._model, self._state, self._arrays = model, None, None
+        return self._model
+
+    @property
+    def structure(self) -> SkillGraph:
+        """The networkx graph of the skills and their contexts (built on first use)."""
+        if self._structure is None:
+            from rsg.graph.store import SkillGraph
+
+            self._structure = SkillGraph.from_contexts(self.contexts)
+        return self._structure
 
     @property
     def method(self) -> Method:
@@ -95,12 +134,16 @@ class TrainedGraph:
     @classmethod
     def train(cls, contexts: GraphContexts, config: TrainConfig = TrainConfig(),
               progress: bool = True) -> TrainedGraph:
+        from rsg.graph.training import train_embedding
+
         start = time.perf_counter()
         model, scale, _ = train_embedding(contexts, config, progress)
         return cls(contexts, model, scale, config, time.perf_counter() - start)
 
     def ranker(self) -> EmbeddingRanker:
-        return EmbeddingRanker(self.model, self.scale, self.contexts.skills)
+        arrays = self._arrays if self._model is None else self._model.arrays()
+        assert arrays is not None  # the loaded state's, or the module's
+        return EmbeddingRanker(arrays, self.scale, self.contexts.skills)
 
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
               thresholds: Thresholds = Thresholds()) -> Inference:
@@ -122,21 +165,27 @@ class TrainedGraph:
         ``fine_tune_steps`` then trains everything briefly at a third of the learning rate,
         for contexts unlike any seen (a new class). ``answers``: queries the skill is known to
         answer (a learned skill's: the agent's queries it was tuned for); its vector alone is
-        then fitted on ``(1 - S)^2`` of them (``_anchor_vector``).
+        then fitted on ``(1 - S)^2`` of them (``growth.anchor_vector``).
         """
+        import torch
+
+        from rsg.graph.growth import anchor_vector, fit_vector, start_vector
+        from rsg.graph.training import Tensors, optimise
+
         if any(s.id == info.id for s in self.contexts.skills):
             raise ValueError(f"skill {info.id!r} is already in the graph")
         env, task = self._checked(env, task)
         self.contexts = GraphContexts((*self.contexts.skills, info),
                                       np.concatenate([self.contexts.env, env[None]]),
                                       np.concatenate([self.contexts.task, task[None]]))
-        self.structure.add_skill(info, env, task)
+        self._structure = None
+        start = start_vector(self.model, self.scale, env, task)
         with torch.no_grad():
-            self.model.skills = torch.nn.Parameter(
-                torch.cat([self.model.skills, self._start_vector(env, task)[None]]))
-        self._fit_vector(self.model.n_skills - 1, steps)
+            self.model.skills = torch.nn.Parameter(torch.cat([self.model.skills, start[None]]))
+        fit_vector(self.model, self.contexts, self.scale, self.config, self.model.n_skills - 1,
+                   steps)
         if answers:
-            self._anchor_vector(self.model.n_skills - 1, answers)
+            anchor_vector(self.model, self.scale, self.config.lr, answers)
         if fine_tune_steps:
             optimise(self.model, Tensors.of(self.contexts, self.scale),
                      replace(self.config, lr=self.config.lr / 3), np.asarray(self.scale.env_max),
@@ -146,6 +195,10 @@ class TrainedGraph:
         """Replace a rebuilt skill's contexts ([M, 3], [M, 11, 7]) and refit its vector alone
         (``grow``'s fit): every other skill's scores stay exactly as they were, so a change
         to one skill cannot move another across a mode threshold."""
+        import torch
+
+        from rsg.graph.growth import fit_vector, start_vector
+
         index = next((k for k, s in enumerate(self.contexts.skills) if s.id == skill_id), None)
         if index is None:
             raise ValueError(f"skill {skill_id!r} is not in the graph")
@@ -153,22 +206,22 @@ class TrainedGraph:
         all_env, all_task = self.contexts.env.copy(), self.contexts.task.copy()
         all_env[index], all_task[index] = env, task
         self.contexts = GraphContexts(self.contexts.skills, all_env, all_task)
-        info = self.contexts.skills[index]
-        self.structure.remove_skill(skill_id)
-        self.structure.add_skill(info, env, task)
+        self._structure = None
         with torch.no_grad():
-            self.model.skills[index] = self._start_vector(env, task)
-        self._fit_vector(index, steps)
+            self.model.skills[index] = start_vector(self.model, self.scale, env, task)
+        fit_vector(self.model, self.contexts, self.scale, self.config, index, steps)
 
     def remove(self, skill_id: str) -> None:
         """Drop a skill: its contexts, its nodes and its vector. Nothing else is touched, so
         every other skill scores exactly as before."""
+        import torch
+
         keep = [k for k, s in enumerate(self.contexts.skills) if s.id != skill_id]
         if len(keep) == len(self.contexts.skills):
             raise ValueError(f"skill {skill_id!r} is not in the graph")
         self.contexts = GraphContexts(tuple(self.contexts.skills[k] for k in keep),
                                       self.contexts.env[keep], self.contexts.task[keep])
-        self.structure.remove_skill(skill_id)
+        self._structure = None
         with torch.no_grad():
             self.model.skills = torch.nn.Parameter(self.model.skills[keep].clone())
 
@@ -179,56 +232,15 @@ class TrainedGraph:
             raise ValueError(f"a skill needs {m} environment and {m} task contexts")
         return env, task
 
-    def _start_vector(self, env: np.ndarray, task: np.ndarray) -> torch.Tensor:
-        """Where a skill's contexts land, both relations' ``mean(h_perp) + d`` averaged [D]."""
-        with torch.no_grad():
-            e = self.model.encode_env(torch.as_tensor(self.scale.env(env), dtype=torch.float32))
-            t = self.model.encode_task(torch.as_tensor(self.scale.task(task),
-                                                       dtype=torch.float32))
-            return torch.stack([_landing(self.model, e, 0), _landing(self.model, t, 1)]).mean(0)
-
-    def _fit_vector(self, index: int, steps: int) -> None:
-        """Fit skill ``index``'s vector with the loss of eq. (7), all else fixed."""
-        data = Tensors.of(self.contexts, self.scale)
-        free = torch.zeros(self.model.n_skills, 1)
-        free[index] = 1.0
-        handle = self.model.skills.register_hook(lambda g: g * free)
-        try:
-            optimise(self.model, data, self.config, np.asarray(self.scale.env_max),
-                     progress=False, parameters=[self.model.skills], steps=steps, focus=index)
-        finally:
-            handle.remove()
-
-    def _anchor_vector(self, index: int, answers: Sequence[tuple[EnvQuery, TaskQuery]],
-                       steps: int = ANCHOR_STEPS) -> None:
-        """Fit skill ``index``'s vector alone on the mean ``(1 - S)^2``, S = S_env S_task of
-        section 3.4, over the queries it answers (Adam at the graph's learning rate)."""
-        env = np.array([[e.friction, e.flatness, e.slope_rad] for e, _ in answers])
-        task = np.stack([t.array() for _, t in answers])
-        with torch.no_grad():
-            heads = (self.model.encode_env(torch.as_tensor(self.scale.env(env),
-                                                           dtype=torch.float32)),
-                     self.model.encode_task(torch.as_tensor(self.scale.task(task),
-                                                            dtype=torch.float32)))
-        vector = self.model.skills[index].detach().clone().requires_grad_(True)
-        opt = torch.optim.Adam([vector], lr=self.config.lr)
-        for _ in range(steps):
-            tails = vector.expand(len(answers), -1)
-            score = (self.model.score(heads[0], ENV_TO_SKILL, tails)
-                     * self.model.score(heads[1], TASK_TO_SKILL, tails))
-            loss = ((1.0 - score) ** 2).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        with torch.no_grad():
-            self.model.skills[index] = vector.detach()
-
     # ------------------------------------------------------------------ persistence
     def save(self, library_root: Path) -> Path:
         """Write ``<library_root>/graph/`` (module docstring: safe to kill at any point)."""
         folder = Path(library_root) / GRAPH_DIR
+        state = self._state if self._model is None else {
+            k: v.detach().numpy() for k, v in self._model.state_dict().items()}
+        assert state is not None  # the loaded state, or the module's
         buffer = io.BytesIO()
-        np.savez(buffer, **{k: v.detach().numpy() for k, v in self.model.state_dict().items()})
+        np.savez(buffer, **state)
         digest = hashlib.sha256(buffer.getvalue()).hexdigest()
         weights = f"weights-{digest[:16]}.npz"
         with atomic_path(folder / weights) as tmp:
@@ -272,28 +284,27 @@ class TrainedGraph:
         contexts = contexts.subset(ids)  # the vectors' order
         embedding = EmbeddingConfig(**_with_tuples(manifest.embedding))
         config = TrainConfig(embedding=embedding, **manifest.train)
-        model = GraphEmbedding(len(ids), embedding)
         try:
             with np.load(io.BytesIO(raw), allow_pickle=False) as data:
-                state = {k: torch.from_numpy(data[k]) for k in data.files}
-            model.load_state_dict(state)
+                state = {k: data[k] for k in data.files}
             scale = ContextScale(**_with_tuples(manifest.scale))
-        except (OSError, ValueError, TypeError, RuntimeError) as err:  # unreadable, misshapen
-            raise GraphLoadError(f"{weights}: weights that do not fit the graph "
-                                 f"({' '.join(str(err).split())[:300]})") from err
-        bad = [k for k, v in state.items() if not torch.isfinite(v).all()]
+        except (OSError, ValueError, TypeError) as err:  # unreadable
+            raise _unfit(weights, err) from err
+        bad = [k for k, v in state.items() if not np.isfinite(v).all()]
         values = [*scale.env_max, scale.speed_max, scale.yaw_rate_max]
         if bad or not all(math.isfinite(v) and v > 0 for v in values):
             raise GraphLoadError(f"{folder}: non-finite or non-positive values in "
                                  f"{', '.join(bad) or 'the context scale'}; retrain with "
                                  "`rsg train graph`")
-        return cls(contexts, model, scale, config, manifest.train_seconds)
+        try:
+            return cls(contexts, state, scale, config, manifest.train_seconds)
+        except ValueError as err:  # misshapen
+            raise _unfit(weights, err) from err
 
 
-def _landing(model: GraphEmbedding, heads: torch.Tensor, r: int) -> torch.Tensor:
-    """Where a relation carries its heads on average: ``mean(h_perp) + d_r`` [D]."""
-    w, d = model.relation(r)
-    return (heads if w is None else project(heads, w)).mean(0) + d
+def _unfit(weights: Path, err: Exception) -> GraphLoadError:
+    return GraphLoadError(f"{weights}: weights that do not fit the graph "
+                          f"({' '.join(str(err).split())[:300]})")
 
 
 def _with_tuples(fields: dict[str, Any]) -> dict[str, Any]:

@@ -8,7 +8,7 @@ Adam; the relation normals are renormalised after every step.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -16,39 +16,11 @@ import torch
 from rich.progress import Progress
 
 from rsg.contexts import ContextScale
+from rsg.graph.config import ENV_TO_SKILL, TASK_TO_SKILL, TrainConfig
 from rsg.graph.data import GraphContexts
-from rsg.graph.model import (
-    ENV_TO_SKILL,
-    TASK_TO_SKILL,
-    EmbeddingConfig,
-    GraphEmbedding,
-    orthonormal,
-)
+from rsg.graph.model import GraphEmbedding, orthonormal
 from rsg.graph.scoring import contrastive_loss, transh_constraints
 from rsg.graph.triples import ContextArrays, sample_triples
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Optimisation settings (the embedding's sizes are ``embedding``)."""
-
-    embedding: EmbeddingConfig = field(default_factory=EmbeddingConfig)
-    # Chosen on held-out pairs: lr 1e-2 over 3e-3 and delta_scale_env 15 over 3 (group top-1
-    # 0.54 -> 0.64 with one normal, 3000 steps); positive_weight trades the self score for
-    # accuracy (340 skills, 8000 steps, env encoder [128, 128]: 5 gave group top-1 0.900 and
-    # self median 0.878, 7 0.902 and 0.894, 10 0.887 and 0.905; with [128, 128, 128]: 7 gave
-    # 0.913 and 0.899, 9 0.901 and 0.909). Runs vary by a point or two.
-    steps: int = 8000
-    batch: int = 512  # facts per relation per step
-    lr: float = 1e-2
-    delta_scale_env: float = 15.0  # delta = min(1, scale * kappa / kappa_max)
-    delta_scale_task: float = 1.0
-    constraint_weight: float = 0.01
-    positive_weight: float = 9.0  # of eq. (7)'s positive term
-    seed: int = 0
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass

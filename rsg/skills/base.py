@@ -12,31 +12,15 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import ClassVar, Literal, Protocol
+from typing import ClassVar, Protocol
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from rsg.skills.meta import SkillMeta
 from sim.core import ACTOR_OBS_DIM
 
-Family = Literal["locomotion", "jump", "roll", "standup", "composite"]
 DEFAULT_ACTION_STD = 0.1
-
-
-class SkillMeta(BaseModel):
-    """What a skill is for and how it was made (stored in the library's manifest)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    id: str
-    task: str
-    env_class: str
-    family: Family
-    kind: str = Field(description="the structured policy: a gait name or a motion name")
-    params: list[float] = Field(description="the structured policy's parameters, in [0, 1]")
-    train_return: float | None = None
-    parts: list[str] = Field(default_factory=list, description="a composite's skill ids")
 
 
 class Policy(Protocol):

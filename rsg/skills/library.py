@@ -18,21 +18,21 @@ import hashlib
 import io
 import json
 import zipfile
+from collections.abc import Collection
 from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from rsg.paths import MANIFEST
-from rsg.skills.base import Skill, SkillMeta
-from rsg.skills.gait import GaitSkill
-from rsg.skills.motion import JumpSkill, RollSkill, StandupSkill
+from rsg.skills.meta import SkillMeta
 from sim.files import atomic_path
 
-if TYPE_CHECKING:  # rsg.adapt builds on the skills: imported at run time only where used
+if TYPE_CHECKING:  # torch and the skills' modules load where a skill is (torch: a library's
+    # manifest and arrays are read without it); rsg.adapt builds on the skills
     from rsg.adapt.composite import CompositePolicy
+    from rsg.skills.base import Skill
 
 VERSION = 1
 
@@ -139,7 +139,7 @@ class SkillLibrary:
         rel = f"skills/{skill.meta.id}-{digest[:12]}.npz"  # a new name for new content
         with atomic_path(self.root / rel) as tmp:
             tmp.write_bytes(buffer.getvalue())
-        command = tuple(float(v) for v in getattr(skill, "command", torch.zeros(3)).tolist())
+        command = tuple(float(v) for v in getattr(skill, "command", np.zeros(3)).tolist())
         record = SkillRecord(meta=skill.meta, command=command, file=rel, sha256=digest)
         old = [r for r in self.manifest.skills if r.meta.id == skill.meta.id]
         skills = sorted([r for r in self.manifest.skills if r.meta.id != skill.meta.id] + [record],
@@ -161,8 +161,10 @@ class SkillLibrary:
         for record in dropped:  # only now is the file no longer listed
             (self.root / record.file).unlink(missing_ok=True)
 
-    def arrays(self, skill_id: str) -> dict[str, np.ndarray]:
-        """A skill's arrays, after checking its file against the manifest's checksum."""
+    def arrays(self, skill_id: str, names: Collection[str] | None = None
+               ) -> dict[str, np.ndarray]:
+        """A skill's arrays (only those of ``names`` it has, when given: the others are not
+        read), after checking its file against the manifest's checksum."""
         record = self.record(skill_id)
         path = self.root / record.file
         if not path.is_file():
@@ -171,7 +173,7 @@ class SkillLibrary:
             raise LibraryError(f"{path}: checksum mismatch, the file is corrupt or was changed")
         try:
             with np.load(path, allow_pickle=False) as data:
-                return {k: data[k] for k in data.files}
+                return {k: data[k] for k in data.files if names is None or k in names}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise LibraryError(f"{path}: not a readable skill file ({err})") from err
 
@@ -188,6 +190,11 @@ class SkillLibrary:
 
     def load(self, skill_id: str) -> Skill | CompositePolicy:
         """Rebuild a skill (or a stored composite) from its record and tensors."""
+        import torch
+
+        from rsg.skills.gait import GaitSkill
+        from rsg.skills.motion import JumpSkill, RollSkill, StandupSkill
+
         record = self.record(skill_id)
         arrays = self.arrays(skill_id)
         state = {k.removeprefix("state/"): torch.from_numpy(v) for k, v in arrays.items()

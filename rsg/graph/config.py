@@ -1,0 +1,52 @@
+"""The graph's settings and names, apart from torch: the embedding's sizes, the training's
+settings, the two relations. Loading a trained graph and answering queries need only these
+and numpy (``rsg.graph.arrays``)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+LAMBDA = 3.0  # the score's lambda, ``S = exp(-lambda ||h_perp + d_r - t_perp||)``
+RELATIONS = ("env_to_skill", "task_to_skill")
+ENV_TO_SKILL, TASK_TO_SKILL = 0, 1
+
+
+@dataclass(frozen=True)
+class EmbeddingConfig:
+    """Sizes of the model; 48-d as the paper's table; ``transh=False`` is TransE, ``normals``
+    the directions each relation's projection removes (1: TransH; see ``rsg.graph.scoring``)."""
+
+    dim: int = 48
+    env_hidden: tuple[int, ...] = (128, 128, 128)
+    task_hidden: tuple[int, ...] = (256, 128)
+    transh: bool = True
+    # 16 normals: group top-1 0.901 on held-out pairs of the shipped library, against 0.642
+    # with one (TransH proper) and 0.869 for SBM; 24 normals did no better.
+    normals: int = 16
+    lam: float = LAMBDA
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings (the embedding's sizes are ``embedding``)."""
+
+    embedding: EmbeddingConfig = field(default_factory=EmbeddingConfig)
+    # Chosen on held-out pairs: lr 1e-2 over 3e-3 and delta_scale_env 15 over 3 (group top-1
+    # 0.54 -> 0.64 with one normal, 3000 steps); positive_weight trades the self score for
+    # accuracy (340 skills, 8000 steps, env encoder [128, 128]: 5 gave group top-1 0.900 and
+    # self median 0.878, 7 0.902 and 0.894, 10 0.887 and 0.905; with [128, 128, 128]: 7 gave
+    # 0.913 and 0.899, 9 0.901 and 0.909). Runs vary by a point or two.
+    steps: int = 8000
+    batch: int = 512  # facts per relation per step
+    lr: float = 1e-2
+    delta_scale_env: float = 15.0  # delta = min(1, scale * kappa / kappa_max)
+    delta_scale_task: float = 1.0
+    constraint_weight: float = 0.01
+    positive_weight: float = 9.0  # of eq. (7)'s positive term
+    seed: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
