@@ -33,30 +33,61 @@ def _agent(args: argparse.Namespace):
 
 
 def _report(summary: dict, args: argparse.Namespace) -> int:
-    print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
+    """The summary: one line of JSON with ``--json``, else readable lines."""
+    from agent.progress import summary_text
+
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    out = Path(args.out)
+    files = [str(out / name) for name in ("run.mp4", "decisions.jsonl", "summary.json")
+             if name != "run.mp4" or not args.no_video]
+    print(summary_text(summary, files))
     return 0
 
 
+def _run_with_status(agent, intents: list, course, args: argparse.Namespace,
+                     **options) -> dict:
+    """``agent.run`` with a status line on stderr while it runs (none with ``--json``)."""
+    from agent.progress import StatusLine
+
+    status = None if args.json else StatusLine()
+    try:
+        return agent.run(intents, course, args.seed, Path(args.out), progress=status,
+                         **options)
+    finally:
+        if status is not None:
+            status.close()
+
+
 def run(args: argparse.Namespace) -> int:
-    """Parse the command and run it; with an LLM the graph loads while the model reads the
-    command. ``startup_wall_s``: from here to the agent's start (``first_action_wall_s``
-    counts from there)."""
+    """Parse the command and run it. The offline parser refuses a command before anything
+    heavy loads; with an LLM the graph loads while the model reads the command.
+    ``startup_wall_s``: from here to the agent's start (``first_action_wall_s`` counts from
+    there)."""
     from agent.llm_intents import parse_intents
     from perception.cli import llm_config
-    from sim.course import course_by_name
 
     started = time.perf_counter()
-    course = course_by_name(args.course or "flat", args.seed)
+    agent = None
     with ThreadPoolExecutor(1) as pool:
         config = None if args.llm == "offline" else llm_config(args, args.llm)
         parsing = pool.submit(parse_intents, args.text, args.llm, config)
-        agent = None if args.llm == "offline" or args.plan_only else _agent(args)
+        if args.llm != "offline" and not args.plan_only:
+            agent = _agent(args)
         parsed = parsing.result()  # IntentError -> exit 2, nothing run
     if args.plan_only:
-        return _report(plan(parsed), args)
+        from agent.progress import plan_text
+
+        shown = plan(parsed)
+        print(json.dumps(shown) if args.json else plan_text(shown))
+        return 0
+    from sim.course import course_by_name
+
+    course = course_by_name(args.course, args.seed)
     agent = agent or _agent(args)
     startup_wall_s = time.perf_counter() - started
-    summary = agent.run(parsed.intents, course, args.seed, Path(args.out))
+    summary = _run_with_status(agent, parsed.intents, course, args)
     _learn(agent, summary, args)
     summary["startup_wall_s"] = round(startup_wall_s, 2)
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
@@ -79,10 +110,10 @@ def parkour(args: argparse.Namespace) -> int:
     from agent.intents import parkour_intents
     from sim.course import course_by_name
 
-    course = course_by_name(args.course or "default", args.seed)
+    course = course_by_name(args.course, args.seed)
     agent = _agent(args)
-    summary = agent.run(parkour_intents(), course, args.seed, Path(args.out),
-                        knock_at_s=args.knock_at, until_end=True)
+    summary = _run_with_status(agent, parkour_intents(), course, args,
+                               knock_at_s=args.knock_at, until_end=True)
     _learn(agent, summary, args)
     return _report(summary, args)
 
@@ -97,21 +128,28 @@ def _learn(agent, summary: dict, args: argparse.Namespace) -> None:
         summary["grown"] = save_learned(Path(args.path), agent.learned)
 
 
-def add_arguments(parser: argparse.ArgumentParser, default_out: str) -> None:
-
-    parser.add_argument("--course", help="flat, default, or a course JSON file")
+def add_arguments(parser: argparse.ArgumentParser, default_out: str,
+                  default_course: str) -> None:
+    """The options ``rsg run`` and ``rsg parkour`` share."""
+    parser.add_argument("--course", default=default_course,
+                        help="flat, default (the parkour course), random (generated from "
+                             "--seed) or a course JSON file")
     parser.add_argument("--llm", choices=["offline", "gemini", "openai"], default="offline",
                         help="the provider that reads the command and the terrain (with "
                              "the measured slope and roughness), offline on any failure")
     add_llm_arguments(parser)
-    parser.add_argument("--seed", type=seed, default=0)
-    parser.add_argument("--out", default=default_out)
+    parser.add_argument("--seed", type=seed, default=0,
+                        help="the run's seed (pushes, randomisation, a random course)")
+    parser.add_argument("--out", default=default_out,
+                        help="folder for run.mp4, decisions.jsonl and summary.json")
     parser.add_argument("--path", type=Path, help=LIBRARY_HELP)
-    parser.add_argument("--no-video", action="store_true")
+    parser.add_argument("--no-video", action="store_true", help="write no run.mp4 (faster)")
     parser.add_argument("--no-pushes", action="store_true", help="random pushes off")
-    parser.add_argument("--allow-finetune", action="store_true", help="PPO when S < 0.7")
+    parser.add_argument("--allow-finetune", action="store_true",
+                        help="fine-tune with PPO when S < 0.7 (minutes; else compose)")
     parser.add_argument("--learn", action="store_true", help=LEARN_HELP)
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true",
+                        help="print the summary as one line of JSON, and no status line")
 
 
 def bench(args: argparse.Namespace) -> int:

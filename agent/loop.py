@@ -46,6 +46,7 @@ from agent.hold import HoldPose
 from agent.intents import TaskIntent
 from agent.perception_worker import PerceptionWorker
 from agent.profiles import intent_profile
+from agent.progress import StatusSink
 from agent.run_state import ActiveSkill, RunState
 from agent.steering import heading_error_rad, steered_command, yaw_rad
 from perception.models import TerrainModel
@@ -108,6 +109,7 @@ class Agent:
         self._hold = HoldPose()
         self.recovery = Recovery(self._recovery_skill, config.standup_s)
         self.learned: list[Learned] = []  # the last run's composites worth keeping
+        self.frame_every = max(1, round(1.0 / (config.video_fps * POLICY_DT_S)))  # steps/frame
 
     def classes_near(self, env: EnvQuery) -> list[str]:
         """Every class, the perceived one first (when ``env`` names one), then by how well the
@@ -146,11 +148,12 @@ class Agent:
         return ActiveSkill(chosen.policy, chosen.name, chosen.mode, chosen.score, chosen.parts)
 
     def run(self, intents: list[TaskIntent], course: Course, seed: int = 0,
-            out: Path | None = None, knock_at_s: float | None = None,
-            until_end: bool = False) -> dict:
+            out: Path | None = None, knock_at_s: float | None = None, until_end: bool = False,
+            progress: StatusSink | None = None) -> dict:
         """Run ``intents`` in order on ``course`` (``until_end``: the last one repeats until
         the course's end is reached); returns the summary, writing the log and video to
-        ``out``. ``knock_at_s``: at that time the robot is knocked over, to see it recover."""
+        ``out``. ``knock_at_s``: at that time the robot is knocked over, to see it recover.
+        ``progress`` is told every control step's ``RunStatus`` (the command line's status)."""
         if not intents:
             raise ValueError("nothing to run: no intents")
         cfg = self.config
@@ -163,7 +166,7 @@ class Agent:
         latency = cfg.perception_latency_s
         worker = PerceptionWorker(self.terrain, self.fallback, None if latency is None
                                   else round(latency / POLICY_DT_S))
-        video = (VideoWriter(out / "run.mp4", 1.0 / (self._frame_every() * POLICY_DT_S))
+        video = (VideoWriter(out / "run.mp4", 1.0 / (self.frame_every * POLICY_DT_S))
                  if out and cfg.video else None)  # real time
         try:
             worker.submit([camera_frame(env)])
@@ -171,7 +174,8 @@ class Agent:
             if first is None:
                 raise RuntimeError("perception gave no first answer")
             first_action_wall_s = time.perf_counter() - start_wall
-            run = RunState(intents, until_end, first, intent_start_x=float(env.data.qpos[0]))
+            run = RunState(intents, until_end, first, intent_start_x=float(env.data.qpos[0]),
+                           on_status=progress)
             step = self._drive(run, env, course, worker, video, knock_at_s)
             end_height_m = float(env.sim.state.base_height[0])
         finally:
@@ -202,17 +206,12 @@ class Agent:
             write_json(out / "summary.json", summary)
         return summary
 
-    def _frame_every(self) -> int:
-        """Control steps per video frame."""
-        return max(1, round(1.0 / (self.config.video_fps * POLICY_DT_S)))
-
     def _drive(self, run: RunState, env: QuadrupedEnv, course: Course,
                worker: PerceptionWorker, video: VideoWriter | None,
                knock_at_s: float | None) -> int:
         """Control steps until the course's or the plan's end, the robot leaving the course
         or a recovery failing, or ``max_sim_s``; returns the last step."""
         cfg = self.config
-        frame_every = self._frame_every()
         perceive_every = (max(1, round(1.0 / (cfg.perception_hz * POLICY_DT_S)))
                           if cfg.perception_hz > 0 else None)  # None: the first frame only
         last_segment = -1
@@ -239,13 +238,14 @@ class Agent:
             here = course.segments[segment].env_class
             if not self._control(run, env, t, x, y, here):
                 break
+            run.report(t, x, segment, course)
             assert run.active is not None  # ``_control`` has chosen one
             obs, *_ = env.step(run.active.act(obs, cfg.blend_steps))
             run.tally.moved(run.active.policy, float(env.data.qpos[0]) - x)
             if knock_at_s is not None and abs(t - knock_at_s) < POLICY_DT_S / 2:
                 knock_over(env)
                 run.log.append({"t_s": round(t, 2), "event": "knock", "x_m": round(x, 2)})
-            if video is not None and step % frame_every == 0:
+            if video is not None and step % self.frame_every == 0:
                 video.write(overlay(env.render_camera(shadows=cfg.video_shadows), [
                     f"t {t:5.1f} s  x {x:5.1f}/{course.length_m:.1f} m  {here}",
                     f"{run.active.mode}: {run.active.name}  S {run.active.score:.2f}",

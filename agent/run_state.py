@@ -14,11 +14,13 @@ import torch
 from agent.hold import HoldPose
 from agent.intents import TaskIntent
 from agent.learning import CompositeTally
+from agent.progress import RunStatus, StatusSink
 from rsg.adapt.composite import CompositePolicy
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
 from rsg.skills.rollout import roll_change
 from sim.constants import HIP_OFFSET_X_M
+from sim.course import Course
 
 HANDOVER_M = 2 * HIP_OFFSET_X_M + 0.1  # hip spacing and a margin: until the hind feet are past
 STALL_PLACE_M = 0.5  # a stall this close to an earlier one is a stall at the same place
@@ -90,6 +92,7 @@ class RunState:
     modes_used: list[str] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)
     tally: CompositeTally = field(default_factory=CompositeTally)  # what the run may learn
+    on_status: StatusSink | None = None  # told every control step
 
     candidate: EnvQuery | None = None  # a new class seen once, waiting for a second look
     handover: tuple[EnvQuery, float] | None = None  # a believed class and the x it takes over
@@ -121,6 +124,13 @@ class RunState:
             self.env_query, self.candidate, self.handover = self.handover[0], None, None
             if x >= self.keep_skips_to_x:
                 self.skip = set()
+
+    def report(self, t: float, x: float, segment: int, course: Course) -> None:
+        """Tell ``on_status`` (when given) where the run is and which skill acts."""
+        if self.on_status is not None and self.active is not None:
+            self.on_status(RunStatus(t, x, course.length_m, segment, len(course.segments),
+                                     course.segments[segment].env_class, self.active.mode,
+                                     self.active.name, self.falls))
 
     def track_roll(self, roll_rad: float | None) -> None:
         """Sum the trunk's roll while a roll is the intent (``roll_rad``; None otherwise)."""

@@ -63,44 +63,86 @@ def _by_what(handlers: dict[str, tuple[str, str]]):
 
 
 
+ENVIRONMENT = """environment variables:
+  GEMINI_API_KEY, GOOGLE_API_KEY  the key of --llm gemini (the first one set)
+  GOOGLE_GEMINI_BASE_URL          Gemini's endpoint (default: Google's)
+  OPENAI_API_KEY                  the key of --llm openai (a server named by a base URL may
+                                  need none)
+  OPENAI_BASE_URL                 the OpenAI-compatible server (default: OpenAI's)
+  RSG_LLM_DEADLINE_S              seconds one LLM call may take, retries included (default: 10)
+  RSG_HOME                        the user's library, classifier and crash reports (default:
+                                  $XDG_DATA_HOME/rsg, else ~/.local/share/rsg)
+  MUJOCO_GL                       MuJoCo's rendering backend (default: egl, offscreen)"""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Each option's help with its default (none shown for a flag's False, an unset option's
+    None or an empty list); descriptions and the epilog keep their lines."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False or action.default == []:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _version() -> str:
+    """The installed package's version, from its metadata."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rsg-a1")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rsg", description="Robot Skill Graph for the A1.")
-    sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="film the A1 on the default course, print a summary")
-    demo.add_argument("--out", default="out/demo", help="folder for demo.mp4, summary.json")
-    demo.add_argument("--seconds", type=float, default=12.0)
-    demo.add_argument("--seed", type=seed, default=0)
+    parser = argparse.ArgumentParser(prog="rsg", description="Robot Skill Graph for the A1.",
+                                     epilog=ENVIRONMENT, formatter_class=HelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, summary: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=summary, description=summary,
+                              formatter_class=HelpFormatter)
+
+    demo = command("demo", "film the A1 on the default course, print a summary")
+    demo.add_argument("--out", default="out/demo",
+                      help="folder for demo.mp4, terrains.png and summary.json")
+    demo.add_argument("--seconds", type=float, default=12.0, help="simulated seconds")
+    demo.add_argument("--seed", type=seed, default=0, help="the simulation's seed")
     demo.add_argument("--no-gallery", action="store_true", help="skip terrains.png")
     demo.set_defaults(func=_demo)
-    bench = sub.add_parser("bench", help="benchmarks: env overhead (sim), query latency "
-                           "(graph), the adaptation experiments (adapt jfc|slope|sketch), the "
-                           "agent's speed (agent), parkour over seeds (parkour)")
+    bench = command("bench", "benchmarks: env overhead (sim), query latency (graph), the "
+                    "adaptation experiments (adapt jfc|slope|sketch), the agent's speed "
+                    "(agent), parkour over seeds (parkour)")
     bench.add_argument("what", nargs="?", choices=["sim", "graph", "adapt", "agent", "parkour"],
-                       default="sim")
+                       default="sim", help="the benchmark")
     bench.add_argument("experiment", nargs="?", choices=["jfc", "slope", "sketch"],
                        help="adapt: jfc (jump to form a circle), slope, sketch")
     bench.add_argument("--path", type=Path, help=LIBRARY_HELP)
     bench.add_argument("--seeds", type=episodes, help="adapt: seeds (5); parkour: runs (20)")
     bench.add_argument("--first-seed", type=seed, default=0, help="parkour: the first run seed")
     bench.add_argument("--course", help="parkour: default, random (course seed = run seed) "
-                       "or a course JSON file")
+                       "or a course JSON file (default: default)")
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
     bench.add_argument("--workers", type=workers, default=2, help="parkour: worker processes")
     bench.add_argument("--learn", action="store_true", help=f"parkour: {LEARN_HELP}, once "
                        "every run is over")
     bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")
-    bench.add_argument("--scratch-steps", type=steps, default=2_000_000, help="adapt sketch")
-    bench.add_argument("--finetune-steps", type=steps, default=200_000, help="adapt sketch")
+    bench.add_argument("--scratch-steps", type=steps, default=2_000_000,
+                       help="adapt sketch: PPO steps from scratch")
+    bench.add_argument("--finetune-steps", type=steps, default=200_000,
+                       help="adapt sketch: PPO steps fine-tuning")
     bench.add_argument("--out", help="adapt, parkour: folder for JSON and plots "
-                       "(out/adapt, out/bench_parkour)")
+                       "(default: out/adapt, out/bench_parkour)")
     bench.add_argument("--seconds", type=float, default=20.0, help="agent: simulated seconds")
-    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     bench.set_defaults(func=_bench)
-    library = sub.add_parser("library", help="build, describe, verify (every checksum) or "
-                             "evaluate the skill library; forget a grown skill")
+    library = command("library", "build, describe, verify (every checksum) or evaluate the "
+                      "skill library; forget a grown skill")
     library.add_argument("action", choices=["build", "info", "verify", "report", "contexts",
-                                            "forget"])
+                                            "forget"], help="what to do")
     library.add_argument("skill_id", nargs="?", metavar="ID", help="forget: the grown skill")
     library.add_argument("--path", type=Path, help=LIBRARY_HELP)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
@@ -109,18 +151,18 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
                          help="build: drop this skill (id), or the skills of this env class "
                               "or task, first (repeatable)")
-    library.add_argument("--json", action="store_true")
+    library.add_argument("--json", action="store_true", help="info, report: print JSON")
     library.add_argument("--episodes", type=episodes, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append",
-                         help="report, contexts: only these skill ids")
+                         help="report, contexts: only these skill ids (repeatable)")
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
     library.add_argument("--plot", help="report: write the return heat map to this file")
     library.set_defaults(func=_run("rsg.skills.cli", "library"))
-    perceive = sub.add_parser("perceive", help="a camera frame -> environment query (JSON)")
+    perceive = command("perceive", "a camera frame -> environment query (JSON)")
     perceive.add_argument("source", nargs="?",
                           help="an image file, or an instance as JSON (inline or a file)")
     perceive.add_argument("--render", metavar="CLASS", help="render a frame of this class")
-    perceive.add_argument("--seed", type=seed, default=0)
+    perceive.add_argument("--seed", type=seed, default=0, help="--render: the instance's seed")
     perceive.add_argument("--model", choices=["auto", "offline", "gemini", "openai", "fused"],
                           default="auto", help="gemini, openai: that LLM's answer; fused: the "
                           "--llm provider's class with the measured slope and roughness; auto: "
@@ -131,61 +173,64 @@ def build_parser() -> argparse.ArgumentParser:
     add_llm_arguments(perceive)
     perceive.add_argument("--json", action="store_true", help="one line of JSON")
     perceive.set_defaults(func=_run("perception.cli", "perceive"))
-    graph = sub.add_parser("graph", help="the skill graph's structure: counts, export")
-    graph.add_argument("action", choices=["info", "export"])
+    graph = command("graph", "the skill graph's structure: counts, export")
+    graph.add_argument("action", choices=["info", "export"],
+                       help="info: node counts per class; export: write the graph")
     graph.add_argument("--path", type=Path, help=LIBRARY_HELP)
     graph.add_argument("--out", help="export: FILE.graphml or FILE.json")
-    graph.add_argument("--json", action="store_true")
+    graph.add_argument("--json", action="store_true", help="info: print the counts as JSON")
     graph.set_defaults(func=_run("rsg.graph.cli", "graph_info"))
-    query = sub.add_parser("query", help="rank the skills for an environment and a task")
+    query = command("query", "rank the skills for an environment and a task")
     query.add_argument("--env", metavar="CLASS", help="an env class (its midpoint)")
-    query.add_argument("--friction", type=float)
-    query.add_argument("--flatness", type=float)
+    query.add_argument("--friction", type=float, help="with --flatness and --slope: an "
+                       "instance instead of a class")
+    query.add_argument("--flatness", type=float, help="roughness (stairs: step height in cm)")
     query.add_argument("--slope", type=float, help="rad, uphill positive")
     query.add_argument("--task", help="a task name (its profile from the library)")
     query.add_argument("--task-profile", help="JSON: an 11 x 7 list, or a TaskQuery object")
-    query.add_argument("--k", type=episodes, default=5)
+    query.add_argument("--k", type=episodes, default=5, help="how many skills to list")
     query.add_argument("--execute", type=float, default=0.9, help="execute threshold")
     query.add_argument("--compose", type=float, default=0.7, help="compose threshold")
     query.add_argument("--path", type=Path, help=LIBRARY_HELP)
-    query.add_argument("--json", action="store_true")
+    query.add_argument("--json", action="store_true", help="print the ranking as JSON")
     query.set_defaults(func=_run("rsg.graph.cli", "query"))
     from agent.cli import add_arguments
 
-    run = sub.add_parser("run", help="run a natural-language command on a course")
+    run = command("run", "run a natural-language command on a course")
     run.add_argument("text", metavar="COMMAND",
                      help='e.g. "walk forward slowly, then turn left and jump"')
-    add_arguments(run, "out/run")
+    add_arguments(run, "out/run", "flat")
     run.add_argument("--plan-only", action="store_true",
                      help="print the parsed plan (intents with task, command and how long) "
                           "and run nothing")
     run.set_defaults(func=_run("agent.cli", "run"))
-    parkour = sub.add_parser("parkour", help="cross the parkour course autonomously")
-    add_arguments(parkour, "out/parkour")
+    parkour = command("parkour", "cross the parkour course autonomously")
+    add_arguments(parkour, "out/parkour", "default")
     parkour.add_argument("--knock-at", type=float, help="knock the robot over at this time (s)")
     parkour.set_defaults(func=_run("agent.cli", "parkour"))
-    train = sub.add_parser("train", help="train a learned component")
-    train.add_argument("what", choices=["perception", "graph"])
+    train = command("train", "train a learned component")
+    train.add_argument("what", choices=["perception", "graph"], help="the component")
     train.add_argument("--per-class", type=episodes, default=30,
                        help="perception: frames per class")
     train.add_argument("--method", choices=["transh", "transe"], default="transh",
                        help="graph: the embedding")
-    train.add_argument("--steps", type=steps, help="graph: optimiser steps")
+    train.add_argument("--steps", type=steps, help="graph: optimiser steps (default: 8000)")
     train.add_argument("--path", type=Path, help=LIBRARY_HELP)
     train.add_argument("--refit", action="append", default=[], metavar="SKILL_ID",
                        help="graph: refit only this rebuilt skill's vector, all else kept "
                             "(repeatable)")
     train.set_defaults(func=_by_what({"perception": ("perception.cli", "train"),
                                       "graph": ("rsg.graph.cli", "train")}))
-    evaluate = sub.add_parser("eval", help="measure a component on held-out data")
-    evaluate.add_argument("what", choices=["perception", "graph", "choice", "decisions"])
+    evaluate = command("eval", "measure a component on held-out data")
+    evaluate.add_argument("what", choices=["perception", "graph", "choice", "decisions"],
+                          help="the component")
     evaluate.add_argument("--per-class", type=episodes, default=20,
                           help="perception: frames per class")
     evaluate.add_argument("--course", help="perception: along a course instead (default, "
                           "random, or a course JSON file)")
     evaluate.add_argument("--courses", type=episodes, default=10,
                           help="perception --course random: seeds 0 to N - 1")
-    evaluate.add_argument("--steps", type=steps, help="graph: optimiser steps")
+    evaluate.add_argument("--steps", type=steps, help="graph: optimiser steps (default: 8000)")
     evaluate.add_argument("--path", type=Path, help=LIBRARY_HELP)
     evaluate.add_argument("--out", default="out/eval", help="folder for the JSON and plots")
     evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
@@ -193,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--workers", type=workers, default=2, help="choice, decisions: processes")
     evaluate.add_argument("--quick", action="store_true",
                           help="decisions: 3 instances per class, 5 tasks, 4 out of range")
-    evaluate.add_argument("--json", action="store_true")
+    evaluate.add_argument("--json", action="store_true", help="print the figures as JSON")
     evaluate.set_defaults(func=_by_what({"perception": ("perception.cli", "evaluate"),
                                          "graph": ("rsg.graph.cli", "evaluate"),
                                          "choice": ("rsg.graph.cli", "choice"),

@@ -49,10 +49,10 @@ def add_llm_arguments(parser: argparse.ArgumentParser) -> None:
     """The model and server of the LLM provider (``perception.llm.LLMConfig``), the same on
     every command that asks one; keys only from the environment."""
     parser.add_argument("--llm-model", "--gemini-model", metavar="NAME",
-                        help="the provider's model (default gemini-2.5-flash, gpt-4o-mini); "
+                        help="the provider's model (default: gemini-2.5-flash, gpt-4o-mini); "
                              "--gemini-model is its old name")
     parser.add_argument("--llm-base-url", metavar="URL",
-                        help="the provider's server (default $GOOGLE_GEMINI_BASE_URL or "
+                        help="the provider's server (default: $GOOGLE_GEMINI_BASE_URL or "
                              "$OPENAI_BASE_URL, else the provider's own; e.g. "
                              "http://localhost:8000/v1 for a local OpenAI-compatible one)")
 
