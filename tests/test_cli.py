@@ -1,10 +1,18 @@
-"""The command line: the demo writes its video and summary; the benchmark reports its figures."""
+"""The command line: the demo writes its video and summary; the benchmark reports its
+figures; errors are one line; a cold start loads only what the command needs; every option
+is documented."""
 
+import argparse
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import cv2
+import pytest
 
-from rsg.cli import main
+from rsg.cli import build_parser, main
 from sim import bench
 
 
@@ -69,3 +77,74 @@ def test_a_defect_is_one_line_and_exit_70_with_the_traceback_kept(tmp_path, monk
     assert err == (f"rsg query: internal error, TypeError: unsupported operand; "
                    f"details in {crash}\n")
     assert "in broken" in crash.read_text() and "unsupported operand" in crash.read_text()
+
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("torch", "mujoco", "networkx", "sklearn", "cv2")
+
+
+def run_python(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter on this checkout: what a cold ``rsg`` loads."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (
+        str(ROOT), os.environ.get("PYTHONPATH"))))}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=120)
+
+
+def test_version_comes_from_the_package_metadata(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out == f"rsg {version('rsg-a1')}\n"
+
+
+def test_importing_the_command_line_loads_nothing_heavy():
+    done = run_python("import sys, rsg.cli\n"
+                      f"print([m for m in {HEAVY!r} if m in sys.modules])")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "[]\n"
+
+
+def test_a_command_with_nothing_to_do_is_refused_before_anything_heavy_loads():
+    done = run_python("import sys\nfrom rsg.cli import main\ncode = main(['run', 'dance'])\n"
+                      f"print([m for m in {HEAVY!r} if m in sys.modules])\nsys.exit(code)")
+    assert done.returncode == 2
+    assert done.stderr == "rsg run: nothing to do in 'dance': did not understand 'dance'\n"
+    assert done.stdout == "[]\n"
+
+
+def test_a_query_loads_neither_torch_nor_networkx(tmp_path):
+    done = run_python(f"import os, sys\nos.environ['RSG_HOME'] = {str(tmp_path)!r}\n"
+                      "from rsg.cli import main\n"
+                      "code = main(['query', '--env', 'Grassland', '--task', 'Forward Walking',"
+                      " '--json'])\n"
+                      f"print([m for m in {HEAVY!r} if m in sys.modules])\nsys.exit(code)")
+    assert done.returncode == 0, done.stderr
+    result, loaded = done.stdout.splitlines()
+    assert json.loads(result)["ranked"][0]["env_class"] == "Grassland"
+    assert loaded == "[]"
+
+
+def _parsers(parser: argparse.ArgumentParser):
+    """The parser and every subcommand's, by name."""
+    yield "rsg", parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            yield from action.choices.items()
+
+
+def test_every_option_has_help_and_the_help_shows_defaults_and_the_environment():
+    parser = build_parser()
+    bare = [f"{name} {action.dest}" for name, sub in _parsers(parser) for action in sub._actions
+            if not action.help and not isinstance(action, argparse._SubParsersAction)]
+    assert not bare
+    query = dict(_parsers(parser))["query"].format_help()
+    assert "how many skills to list (default: 5)" in " ".join(query.split())
+    assert "(default: None)" not in query and "(default: False)" not in query
+    top = parser.format_help()
+    for variable in ("GEMINI_API_KEY", "GOOGLE_API_KEY", "GOOGLE_GEMINI_BASE_URL",
+                     "OPENAI_API_KEY", "OPENAI_BASE_URL", "RSG_LLM_DEADLINE_S", "RSG_HOME",
+                     "MUJOCO_GL"):
+        assert variable in top

@@ -152,6 +152,36 @@ def test_save_and_load_give_identical_scores(trained, tmp_path):
         TrainedGraph.load(tmp_path, graph.contexts)
 
 
+def test_scores_from_the_arrays_match_the_torch_module(trained):
+    graph, held = trained
+    env, task = held.env[:, 0], held.task[:, 0]
+    s_env, s_task = graph.ranker().scores(env, task)
+    t_env, t_task = graph.model.scores(torch.as_tensor(graph.scale.env(env), dtype=torch.float32),
+                                       torch.as_tensor(graph.scale.task(task),
+                                                       dtype=torch.float32))
+    np.testing.assert_allclose(s_env, t_env.numpy(), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(s_task, t_task.numpy(), rtol=0, atol=1e-5)
+
+
+def test_weights_of_the_wrong_shape_are_refused_on_load(trained, tmp_path):
+    import hashlib
+    import io
+
+    graph, _ = trained
+    folder = graph.save(tmp_path)
+    manifest = json.loads((folder / "graph.json").read_text())
+    with np.load(folder / manifest["weights_file"]) as data:
+        weights = {k: data[k] for k in data.files}
+    weights["translations"] = weights["translations"][:, :-1]
+    buffer = io.BytesIO()
+    np.savez(buffer, **weights)
+    (folder / manifest["weights_file"]).write_bytes(buffer.getvalue())
+    manifest["weights_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
+    (folder / "graph.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=r"do not fit the graph.*translations"):
+        TrainedGraph.load(tmp_path, graph.contexts)
+
+
 def test_modes_follow_the_thresholds():
     t = Thresholds()
     assert [t.mode(s) for s in (1.0, 0.9, 0.899, 0.7, 0.699, 0.0)] == [

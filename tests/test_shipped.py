@@ -72,6 +72,25 @@ def test_a_graph_whose_weights_hold_nan_is_refused(tmp_path):
         load_graph(tmp_path / "lib")
 
 
+def test_a_query_is_the_same_with_the_networkx_structure_built():
+    """A loaded graph ranks from its arrays; building its networkx structure (``rsg graph
+    info``) changes no score."""
+    graph = load_graph(SHIPPED_LIBRARY)
+    env = EnvQuery(friction=0.8, flatness=3.0, slope_rad=0.05)
+
+    def ranking() -> list[tuple[str, float, float, float]]:
+        result = graph.infer(env, graph.named_task("Forward Walking", env),
+                             k=len(graph.contexts.skills))
+        return [(r.skill, r.score, r.score_task, r.score_env) for r in result.ranked]
+
+    before = ranking()
+    assert graph.structure.graph.number_of_nodes() == 201 * len(graph.contexts.skills)
+    after = ranking()
+    assert [r[0] for r in after] == [r[0] for r in before]
+    np.testing.assert_allclose([r[1:] for r in after], [r[1:] for r in before], rtol=0,
+                               atol=1e-9)
+
+
 def test_the_shipped_graph_answers_a_query():
     graph = load_graph(SHIPPED_LIBRARY)
     assert len(graph.contexts.skills) == len(SkillLibrary(SHIPPED_LIBRARY))
