@@ -185,7 +185,11 @@ def build_parser() -> argparse.ArgumentParser:
     graph.add_argument("action", choices=["info", "export"],
                        help="info: node counts per class; export: write the graph")
     graph.add_argument("--path", type=Path, help=LIBRARY_HELP)
-    graph.add_argument("--out", help="export: FILE.graphml or FILE.json")
+    graph.add_argument("--out", help="export: FILE.graphml or FILE.json; the skill level "
+                       "(skills, classes, tasks, scores) with the contexts as arrays in "
+                       "FILE.contexts.npz")
+    graph.add_argument("--contexts-as-nodes", action="store_true",
+                       help="export: every context a node instead (68k nodes when shipped)")
     graph.add_argument("--json", action="store_true", help="info: print the counts as JSON")
     graph.set_defaults(func=_run("rsg.graph.cli", "graph_info"))
     query = command("query", "rank the skills for an environment and a task")

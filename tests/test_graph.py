@@ -354,6 +354,25 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
     assert main(["graph", "info", "--path", str(tmp_path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["skills_per_task"] == {"Forward Walking": 2,
                                                                        "Crawl": 2}
+    out = tmp_path / "export" / "g.graphml"
+    assert main(["graph", "export", "--path", str(tmp_path), "--out", str(out)]) == 0
+    import networkx as nx
+
+    exported = nx.read_graphml(out)
+    assert sorted(exported.nodes) == sorted(
+        [f"skill:{s.id}" for s in ctx.skills] + ["class:Indoor Floor", "class:Grassland",
+                                                 "task:Forward Walking", "task:Crawl"])
+    edge = exported.edges["skill:crawl--grassland", "class:Grassland"]
+    # the edge's score is the S_env the query above ranked with (Grassland's midpoint)
+    assert edge["relation"] == "in_environment"
+    assert edge["score"] == pytest.approx(result["ranked"][0]["score_env"], abs=1e-6)
+    assert exported.nodes["class:Grassland"]["friction_min"] == ENV_CLASSES["Grassland"].friction[0]
+    arrays = np.load(out.with_suffix(".contexts.npz"), allow_pickle=False)
+    ids = [s.id for s in ctx.skills]
+    assert sorted(arrays["skill"]) == sorted(ids)
+    for row, sid in enumerate(arrays["skill"]):  # in the library's order
+        np.testing.assert_allclose(arrays["task"][row], ctx.task[ids.index(sid)].astype(np.float32))
+    assert main(["graph", "export", "--path", str(tmp_path), "--out", "g.csv"]) == 2
 
 
 def test_refit_from_the_command_line_keeps_every_other_vector(tmp_path, capsys):

@@ -26,15 +26,17 @@ def load_graph(library: Path) -> TrainedGraph:
 def graph_info(args: argparse.Namespace) -> int:
     from rsg.graph.store import SkillGraph
 
-    structure = SkillGraph.from_contexts(load_contexts(args.path))
     if args.action == "export":
-        if not args.out:
+        if not args.out or Path(args.out).suffix not in (".graphml", ".json"):
             print("rsg graph export: give --out FILE.graphml or FILE.json", file=sys.stderr)
             return 2
-        structure.export(Path(args.out))
-        print(f"wrote {args.out}")
-        return 0
-    counts = structure.counts()
+        out = Path(args.out)
+        if args.contexts_as_nodes:
+            SkillGraph.from_contexts(load_contexts(args.path)).export(out)
+            print(f"wrote {out}")
+            return 0
+        return _export_skill_level(load_graph(args.path), out)
+    counts = SkillGraph.from_contexts(load_contexts(args.path)).counts()
     if args.json:
         print(json.dumps(counts))
         return 0
@@ -42,6 +44,39 @@ def graph_info(args: argparse.Namespace) -> int:
         print(f"{title.replace('_', ' ')}:")
         for name, n in sorted(table.items()):
             print(f"  {name:32s} {n}")
+    return 0
+
+
+def _export_skill_level(graph: TrainedGraph, out: Path) -> int:
+    """``store.skill_level`` with each skill's scores for its own class's midpoint and its
+    own task's query (a table task's named query on its anchor class, a new task's mean
+    context), and the contexts beside as ``.contexts.npz``."""
+    import numpy as np
+
+    from rsg.graph.data import named_task_profile
+    from rsg.graph.store import skill_level, write_contexts, write_graph
+    from sim.tasks import TASKS
+    from sim.terrain import ENV_CLASSES
+
+    contexts, ranker = graph.contexts, graph.ranker()
+    tasks = sorted({s.task for s in contexts.skills})
+    # a class of the table (a user's own class has no midpoint: its skills score NaN)
+    known = sorted({s.env_class for s in contexts.skills if s.env_class in ENV_CLASSES})
+    envs = np.array([[m.friction, m.flatness, m.slope_rad]
+                     for m in (ENV_CLASSES[c].midpoint() for c in known)]).reshape(-1, 3)
+    profiles = np.array([named_task_profile(contexts, t) if t in TASKS else
+                         contexts.task[[k for k, s in enumerate(contexts.skills)
+                                        if s.task == t]].mean(axis=(0, 1)) for t in tasks])
+    s_env_all = ranker.scores(envs, np.zeros((len(envs), *profiles.shape[1:])))[0]
+    s_task_all = ranker.scores(np.zeros((len(tasks), 3)), profiles)[1]
+    s_env = np.array([s_env_all[known.index(s.env_class), k] if s.env_class in known
+                      else np.nan for k, s in enumerate(contexts.skills)])
+    s_task = np.array([s_task_all[tasks.index(s.task), k]
+                       for k, s in enumerate(contexts.skills)])
+    write_graph(skill_level(contexts, s_env, s_task), out)
+    arrays = out.with_suffix(".contexts.npz")
+    write_contexts(contexts, arrays)
+    print(f"wrote {out} and {arrays}")
     return 0
 
 

@@ -1,6 +1,7 @@
 """The graph's structure in networkx: skill, environment and task nodes with class labels,
-and the facts env -> skill and task -> skill (section 3.2); export to GraphML and node-link
-JSON."""
+and the facts env -> skill and task -> skill (section 3.2); the skill-level view (skills,
+their classes and tasks, the scores on the edges, the contexts as arrays beside); export to
+GraphML and node-link JSON."""
 
 from __future__ import annotations
 
@@ -66,18 +67,67 @@ class SkillGraph:
         }
 
     def export(self, path: Path) -> None:
-        """GraphML (``.graphml``) or node-link JSON (``.json``), written atomically; context
-        values become a JSON string attribute in GraphML (it holds scalars only)."""
-        path = Path(path)
-        if path.suffix == ".graphml":
-            flat = self.graph.copy()
+        """``write_graph`` of every context node; context values become a JSON string
+        attribute in GraphML (it holds scalars only)."""
+        flat = self.graph.copy()
+        if Path(path).suffix == ".graphml":
             for _, attrs in flat.nodes(data=True):
                 if "values" in attrs:
                     attrs["values"] = json.dumps(attrs["values"])
-            with atomic_path(path) as tmp:
-                nx.write_graphml(flat, tmp)
-        elif path.suffix == ".json":
-            with atomic_path(path) as tmp:
-                tmp.write_text(json.dumps(nx.node_link_data(self.graph, edges="edges")))
+        write_graph(flat, path)
+
+
+def skill_level(contexts: GraphContexts, s_env: np.ndarray, s_task: np.ndarray) -> nx.DiGraph:
+    """Skills, their classes and tasks: nodes ``skill:<id>`` (task, env_class, kind),
+    ``class:<name>`` (its ranges) and ``task:<name>`` (the table's command); edges skill ->
+    class (``in_environment``, ``score``: S_env of the skill for the class's midpoint) and
+    skill -> task (``performs``, ``score``: S_task for the task's named query). ``s_env``
+    and ``s_task`` [K]: those scores of each skill, in the contexts' order. Every attribute
+    is a number or a string, so GraphML keeps its type."""
+    from sim.tasks import TASKS
+    from sim.terrain import ENV_CLASSES
+
+    graph = nx.DiGraph()
+    for k, info in enumerate(contexts.skills):
+        cls = ENV_CLASSES.get(info.env_class)
+        if cls is not None:
+            graph.add_node(f"class:{cls.name}", kind="class",
+                           **{f"{field}_{end}": float(v) for field in
+                              ("friction", "flatness", "slope_rad")
+                              for end, v in zip(("min", "max"), getattr(cls, field),
+                                                strict=True)})
         else:
-            raise ValueError(f"export to .graphml or .json, not {path.suffix!r}")
+            graph.add_node(f"class:{info.env_class}", kind="class")
+        table = TASKS.get(info.task)
+        command = table.command if table else (float("nan"),) * 6
+        graph.add_node(f"task:{info.task}", kind="task",
+                       **{f"command_{c}": float(v) for c, v in
+                          zip(("vx", "vy", "vz", "wx", "wy", "wz"), command, strict=True)})
+        node = f"skill:{info.id}"
+        graph.add_node(node, kind="skill", task=info.task, env_class=info.env_class,
+                       motion=info.kind)
+        graph.add_edge(node, f"class:{info.env_class}", relation="in_environment",
+                       score=float(s_env[k]))
+        graph.add_edge(node, f"task:{info.task}", relation="performs", score=float(s_task[k]))
+    return graph
+
+
+def write_graph(graph: nx.DiGraph, path: Path) -> None:
+    """GraphML (``.graphml``) or node-link JSON (``.json``), written atomically."""
+    path = Path(path)
+    if path.suffix == ".graphml":
+        with atomic_path(path) as tmp:
+            nx.write_graphml(graph, tmp)
+    elif path.suffix == ".json":
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(nx.node_link_data(graph, edges="edges")))
+    else:
+        raise ValueError(f"export to .graphml or .json, not {path.suffix!r}")
+
+
+def write_contexts(contexts: GraphContexts, path: Path) -> None:
+    """The contexts as arrays (``.npz``, no object arrays: it loads with
+    ``allow_pickle=False``): ``skill`` [K] ids, ``env`` [K, Me, 3], ``task`` [K, Mt, 11, 7]."""
+    with atomic_path(Path(path)) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(f, skill=np.array([s.id for s in contexts.skills]),
+                            env=contexts.env, task=contexts.task)
