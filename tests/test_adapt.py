@@ -9,6 +9,7 @@ import torch
 
 from rsg.adapt.compose import ComposeConfig, compose, gaussian_process
 from rsg.adapt.composite import BIAS_MAX, CompositePolicy, encode, mix, weights_and_bias
+from rsg.adapt.realize import keep_if_better
 from rsg.adapt.target import TARGET_REWARD_SCALES, profile_command, target_task
 from rsg.contexts import constant_profile
 from rsg.skills.base import Skill, SkillMeta
@@ -226,6 +227,23 @@ def test_ppo_from_scratch_has_the_tables_actor():
 TINY_SKILLS = (("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
                ("Forward Walking", "Indoor Floor"), ("Forward Walking", "Marble Slope Uphill"),
                ("Spin Counter-clockwise", "Indoor Floor"))
+
+
+def test_a_tuned_composite_acts_only_when_it_beats_the_first_skill_on_unseen_episodes():
+    tuned, first = np.array([0.3, -0.2]), np.array([2.0, -2.0])
+    asked = []
+
+    def objective(returns):
+        def score(xs):
+            asked.append(xs.copy())
+            return np.array(returns)
+        return score
+
+    np.testing.assert_array_equal(keep_if_better(objective([0.2, 0.5]), tuned, first), first)
+    np.testing.assert_array_equal(keep_if_better(objective([0.6, 0.5]), tuned, first), tuned)
+    np.testing.assert_array_equal(asked[0], np.vstack([tuned, first]))  # both, one batch
+    assert keep_if_better(objective([0.0, 0.0]), first.copy(), first) is first
+    assert len(asked) == 2  # BO's best already the skill alone: nothing to check
 
 
 def tiny_graph(root, skills=TINY_SKILLS):

@@ -5,7 +5,8 @@ becomes the policy that acts.
   skill;
 * compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
-  from the scores' weights and from each skill alone;
+  from the scores' weights and from each skill alone, and kept only when it beats the
+  first-ranked skill alone on an episode BO did not see (``keep_if_better``);
 * fine-tune (below): PPO is minutes of work and is not run inside this step: the policy is
   the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
   (``rsg bench adapt sketch`` runs the fine-tuning itself).
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +37,8 @@ from rsg.graph.inference import Inference, Mode, Thresholds
 from rsg.skills.base import Policy
 from rsg.skills.library import SkillLibrary
 from sim.tasks import TaskKind
+
+VALIDATION_SEED = 1  # of the episode a tuned composite is checked on (BO tunes on seed 0)
 
 
 @dataclass(frozen=True)
@@ -112,12 +116,29 @@ class PolicyRealizer:
 
     def _compose(self, parts: tuple[str, ...], scores: list[float], env: EnvQuery,
                  profile: TaskQuery) -> CompositePolicy:
+        """BO from the scores' weights and each skill alone, then ``keep_if_better``."""
         policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
-        tune_composite(policy, env, profile.array(),
-                       np.vstack([score_x(scores), vertex_x(len(parts))]),
-                       ComposeConfig(evaluations=self.config.compose_evaluations),
-                       self.config.compose_episode_s)
+        vertices = vertex_x(len(parts))
+        result = tune_composite(policy, env, profile.array(),
+                                np.vstack([score_x(scores), vertices]),
+                                ComposeConfig(evaluations=self.config.compose_evaluations),
+                                self.config.compose_episode_s)
+        check = target_objective(policy, [env.instance()], profile.array(),
+                                 self.config.compose_episode_s, seed=VALIDATION_SEED)
+        policy.set_params(keep_if_better(check, result.best_x, vertices[0]))
         return policy
+
+
+def keep_if_better(objective: Callable[[np.ndarray], np.ndarray], tuned_x: np.ndarray,
+                   first_x: np.ndarray) -> np.ndarray:
+    """``tuned_x`` when ``objective`` (on episodes BO did not see) scores it above ``first_x``,
+    the first-ranked skill alone, else ``first_x``: twelve 2 s evaluations on one seed can
+    tune a composite to that seed's episode, and the composite must beat the skill it would
+    replace on another one to act."""
+    if np.array_equal(tuned_x, first_x):
+        return first_x
+    tuned, first = objective(np.vstack([tuned_x, first_x]))
+    return tuned_x if tuned > first else first_x
 
 
 def tune_composite(policy: CompositePolicy, env: EnvQuery, profile: np.ndarray,
