@@ -9,7 +9,14 @@ import torch
 
 from rsg.adapt.compose import ComposeConfig, compose, gaussian_process
 from rsg.adapt.composite import BIAS_MAX, CompositePolicy, encode, mix, weights_and_bias
-from rsg.adapt.target import TARGET_REWARD_SCALES, profile_command, target_task
+from rsg.adapt.target import (
+    COMMAND_OBS_DIM,
+    PROFILE_PERIOD_S,
+    TARGET_REWARD_SCALES,
+    profile_command,
+    profile_observation,
+    target_task,
+)
 from rsg.contexts import constant_profile
 from rsg.skills.base import Skill, SkillMeta
 from sim.rewards import REWARD_TERMS
@@ -71,6 +78,57 @@ def test_the_target_reward_and_its_periodic_command():
     np.testing.assert_allclose(cmd[0], [0.6, 0, 0, 0, 0, -0.4])
     np.testing.assert_allclose(cmd[1], [0.0, 0.3, 0, 0, 0, 0.8])  # 0.61 s: point 3
     np.testing.assert_allclose(cmd[3], cmd[1])  # periodic: 2.2 s later the same point
+
+
+def test_the_observed_command_is_the_profiles_command_and_phase_by_hand():
+    assert COMMAND_OBS_DIM == 5
+    assert pytest.approx(2.2) == PROFILE_PERIOD_S
+    walk = constant_profile(0.6, 0.0, 0.0)  # 0.6 m/s straight ahead throughout
+    obs = profile_observation(walk, np.array([0.0, 0.55, 1.1, 1.65, 2.2]))
+    assert obs.shape == (5, 5)
+    # phase 2 pi t / 2.2: a quarter period at 0.55 s, half at 1.1 s, three quarters, a full
+    np.testing.assert_allclose(obs, [[0.6, 0, 0, 0, 1], [0.6, 0, 0, 1, 0],
+                                     [0.6, 0, 0, 0, -1], [0.6, 0, 0, -1, 0],
+                                     [0.6, 0, 0, 0, 1]], atol=1e-12)
+    turn = constant_profile(0.4, 0.0, -0.8)  # forward while turning right
+    turn[3] = constant_profile(0.0, 0.3, 0.5)[3]  # point 3 (0.6-0.8 s) sidesteps, turns left
+    obs = profile_observation(turn, np.array([[0.0, 0.61], [0.8, 2.2 + 0.61]]))
+    assert obs.shape == (2, 2, 5)
+    np.testing.assert_allclose(obs[0, 0], [0.4, 0, -0.8, 0, 1], atol=1e-12)
+    a = 2 * np.pi * 0.61 / 2.2
+    np.testing.assert_allclose(obs[0, 1], [0.0, 0.3, 0.5, np.sin(a), np.cos(a)], atol=1e-12)
+    b = 2 * np.pi * 0.8 / 2.2  # 0.8 s: point 4, the right turn again
+    np.testing.assert_allclose(obs[1, 0], [0.4, 0, -0.8, np.sin(b), np.cos(b)], atol=1e-12)
+    np.testing.assert_allclose(obs[1, 1], obs[0, 1], atol=1e-12)  # one period later
+    # the three values are profile_command's; the three it leaves out are always 0
+    cmd = profile_command(turn, np.arange(0, 2.2, 0.02))
+    assert not cmd[:, 2:5].any()
+
+
+def test_the_ppo_env_tells_the_command_the_sim_is_given_next():
+    from rsg.adapt.ppo import PPOConfig, SkillVecEnv
+    from sim.terrain import get_env_class
+
+    profile = constant_profile(0.4, 0.0, -0.8)
+    profile[1] = constant_profile(0.0, 0.3, 0.5)[1]  # 0.2-0.4 s: sidestep and turn left
+    config = PPOConfig(num_envs=3, steps_per_env=8, episode_s=0.3)  # 15-step episodes
+    venv = SkillVecEnv(get_env_class("Indoor Floor").midpoint(), profile, config)
+    obs = venv.get_observations()
+    assert obs["command"].shape == (3, 5) and obs["command"].dtype == torch.float32
+    np.testing.assert_allclose(obs["command"], np.tile([0.4, 0, -0.8, 0, 1], (3, 1)))
+    zero = torch.zeros(3, 12)
+    for step in range(1, 15):
+        told = venv.get_observations()["command"].numpy()
+        obs, *_ = venv.step(zero)
+        # the command in force for that step is the one told in the observation before it
+        np.testing.assert_allclose(told[:, :3], venv.venv.sim.state.command[:, [0, 1, 5]],
+                                   rtol=1e-6)
+        if step == 10:  # t = 0.2 s: point 1
+            a = 2 * np.pi * 0.2 / 2.2
+            np.testing.assert_allclose(obs["command"], np.tile(
+                [0.0, 0.3, 0.5, np.sin(a), np.cos(a)], (3, 1)), rtol=1e-6, atol=1e-7)
+    obs, *_ = venv.step(zero)  # the 15th step ends the episodes: time 0 again
+    np.testing.assert_allclose(obs["command"], np.tile([0.4, 0, -0.8, 0, 1], (3, 1)))
 
 
 def test_the_gp_has_the_tables_fixed_hyperparameters():
@@ -191,6 +249,10 @@ def test_ppo_fine_tunes_the_composite_through_its_stored_skill_actions():
     assert result.steps == [32, 64, 96]
     assert np.isfinite(result.mean_return[-1])  # 15-step episodes ended and were counted
     assert not torch.equal(result.actor.mlp.x.detach().double(), start)  # w, b were trained
+    # the composite's groups are as they were: no command (it would change what it learns)
+    assert result.actor.obs_groups == ["policy", "base_actions"]
+    assert result.critic.obs_groups == ["policy", "privileged"]
+    assert result.critic.mlp[0].in_features == 44 + 169
 
 
 def test_ppo_runs_through_rsl_rls_runner_into_tensorboard(tmp_path, capsys):
@@ -221,6 +283,11 @@ def test_ppo_from_scratch_has_the_tables_actor():
                        progress=False)
     sizes = [m.out_features for m in result.actor.mlp if isinstance(m, torch.nn.Linear)]
     assert sizes == [512, 256, 128, 12]
+    # the fair baseline: actor and critic are told the command and the phase
+    assert result.actor.obs_groups == ["policy", "command"]
+    assert result.actor.mlp[0].in_features == 44 + COMMAND_OBS_DIM
+    assert result.critic.obs_groups == ["policy", "privileged", "command"]
+    assert result.critic.mlp[0].in_features == 44 + 169 + COMMAND_OBS_DIM
 
 
 TINY_SKILLS = (("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor"),
@@ -276,15 +343,26 @@ def assert_clear_ranking(graph, env_class: str, task: str, first: str, margin: f
     assert ranked[0].score - ranked[1].score >= margin, ranked
 
 
-def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
-    from rsg.adapt.experiments import bench_jfc, bench_sketch, bench_slope
+def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monkeypatch):
+    from rsg.adapt import experiments
+    from rsg.adapt.experiments import SCRATCH_LABEL, bench_jfc, bench_sketch, bench_slope
     from rsg.adapt.ppo import PPOConfig
 
+    legends: dict[str, list[str]] = {}  # per plot, its curves' labels
+    save = experiments.save_figure
+
+    def recording_save(fig, path, *args, **kwargs):
+        legends[path.name] = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+        save(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(experiments, "save_figure", recording_save)
     graph, library = tiny_graph(tmp_path / "lib")
     circle = bench_jfc(graph, library, tmp_path, seeds=1, evaluations=3, episode_s=0.4,
                           ppo_iterations=1)
     assert circle["inferred"][0]["task"].startswith("Jump")  # a jump for a jumping profile
     assert len(circle["curves"]["score_init"]) == 3 and (tmp_path / "jfc.png").is_file()
+    assert circle["scratch_obs_groups"]["actor"] == ["policy", "command"]
+    assert f"{SCRATCH_LABEL}, same env steps" in legends["jfc.png"]  # the fair baseline
     finals = circle["final_per_seed"]  # one seed: its final return is the mean curve's end
     assert finals["score_init"] == [pytest.approx(circle["bo_final_return"], abs=1e-4)]
     slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4)
@@ -299,6 +377,8 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path):
     assert [len(c[0]) for c in sketch["curves"]["scratch"]] == [2, 2]  # 64 steps of 32
     assert json.loads((tmp_path / "sketch.json").read_text())["seeds"] == 2
     assert (tmp_path / "sketch.png").is_file()
+    assert legends["sketch.png"] == ["fine-tuning the inferred skills", SCRATCH_LABEL]
+    assert sketch["scratch_obs_groups"]["critic"] == ["policy", "privileged", "command"]
     assert len(list(tmp_path.glob("runs/sketch-*/*-seed*/events.out.tfevents.*"))) == 4
 
 

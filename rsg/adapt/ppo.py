@@ -8,9 +8,19 @@ action to PPO as an observation group (``base_actions``); the actor (``Composite
 computes ``mean = sum_i w_i (base_i + residual_i(obs)) + b`` from it, a pure function of what
 is stored, with ``w``, ``b`` and the zero-initialised residual MLPs trainable. The critic is
 an MLP on the actor and privileged observations (asymmetric); the learning rate is
-KL-adaptive. Hyperparameters follow the appendix table (Adam, 5 epochs, clipped value loss,
-gamma 0.99, lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch. The runner
-writes TensorBoard events and checkpoints into a run's log folder when it is given one.
+KL-adaptive.
+
+PPO from scratch is the fair baseline: neither the actor's 44-d observation nor the critic's
+privileged one holds the command or the time, so a blind MLP could only learn the profile's
+mean. The env therefore also hands out the group ``command`` (``profile_observation``: the
+commanded vx, vy, yaw rate at each robot's episode time and the phase in the 2.2 s period,
+5 values), which the scratch actor and critic get; the composite's groups stay as they were
+(its residuals are the skills' own 44-input nets and its skills keep their own clocks), so
+fine-tuning is what it was.
+
+Hyperparameters follow the appendix table (Adam, 5 epochs, clipped value loss, gamma 0.99,
+lambda 0.95, gradient norm 1), the minibatch scaled to a CPU batch. The runner writes
+TensorBoard events and checkpoints into a run's log folder when it is given one.
 """
 
 from __future__ import annotations
@@ -31,7 +41,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from rsg.adapt.composite import CompositePolicy, mix, weights_and_bias
-from rsg.adapt.target import profile_command, target_task
+from rsg.adapt.target import profile_command, profile_observation, target_task
 from rsg.skills.base import Residual, Skill
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
@@ -70,8 +80,10 @@ class PPOConfig:
 
 class SkillVecEnv(RslVecEnv):
     """The PPO env: ``RslVecEnv`` on the target reward with the profile's periodic command
-    (each robot at its own episode time) and, for a composite, the sub-skills' structured
-    actions as the observation group ``base_actions``. It keeps the learning curve: after
+    (each robot at its own episode time), what a policy is told of it as the observation
+    group ``command`` (``profile_observation`` at the time the next action is applied: the
+    command the sim is given then) and, for a composite, the sub-skills' structured actions as
+    the observation group ``base_actions``. It keeps the learning curve: after
     every ``steps_per_env`` steps (one iteration's rollout) the mean return of the last
     ``num_envs`` episodes completed, passed to ``on_iteration`` too when given."""
 
@@ -91,17 +103,24 @@ class SkillVecEnv(RslVecEnv):
         self._steps = 0
         for skill in self.skills:
             skill.reset(self.num_envs)
-        self._add_base_actions()
+        self._add_groups()
 
-    def _add_base_actions(self) -> None:
+    def _time_s(self) -> np.ndarray:
+        """Each robot's episode time [N] (its policy steps since its reset)."""
+        return self.venv.sim.state.step_count * POLICY_DT_S
+
+    def _add_groups(self) -> None:
+        """The groups this env adds to ``RslVecEnv``'s: ``command`` and ``base_actions``."""
+        self.obs["command"] = torch.from_numpy(
+            profile_observation(self.profile, self._time_s()).astype(np.float32))
         if self.skills:
             with torch.no_grad():
                 self.obs["base_actions"] = torch.cat(
                     [s.structured(self.obs["policy"]).to(torch.float32) for s in self.skills], -1)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        t_s = self.venv.sim.state.step_count * POLICY_DT_S
-        self.venv.sim.set_command(np.arange(self.num_envs), profile_command(self.profile, t_s))
+        self.venv.sim.set_command(np.arange(self.num_envs),
+                                  profile_command(self.profile, self._time_s()))
         obs, reward, dones, extras = super().step(actions)
         done = dones.numpy()
         self._episode_return += reward.numpy()
@@ -111,7 +130,7 @@ class SkillVecEnv(RslVecEnv):
         for skill in self.skills:  # the env reset these robots: restart their clocks
             if len(ids):
                 skill.reset(self.num_envs, ids)
-        self._add_base_actions()
+        self._add_groups()
         self._steps += 1
         if self._steps % self.steps_per_env == 0:
             recent = self.returns[-self.num_envs:]  # the last num_envs episodes completed
@@ -164,16 +183,22 @@ class PPOResult:
     critic: nn.Module
 
 
+FINETUNE_OBS_GROUPS = {"actor": ["policy", "base_actions"], "critic": ["policy", "privileged"]}
+# the fair baseline: from scratch, actor and critic are told the command and the phase
+SCRATCH_OBS_GROUPS = {"actor": ["policy", "command"],
+                      "critic": ["policy", "privileged", "command"]}
+
+
 def runner_config(config: PPOConfig, composite: CompositePolicy | None) -> dict:
     """The ``OnPolicyRunner``'s configuration: rsl-rl's PPO with ``config``'s settings, the
-    composite's actor (or an MLP from scratch, ``scratch_hidden``) and the critic."""
-    critic_groups = {"critic": ["policy", "privileged"]}
+    composite's actor (or an MLP from scratch, ``scratch_hidden``) and the critic, on their
+    observation groups (``FINETUNE_OBS_GROUPS``, ``SCRATCH_OBS_GROUPS``)."""
     if composite is not None:
-        groups = {"actor": ["policy", "base_actions"], **critic_groups}
+        groups = {k: list(v) for k, v in FINETUNE_OBS_GROUPS.items()}
         actor = {"class_name": _actor_class(), "composite": composite,
                  "init_std": config.finetune_std}
     else:
-        groups = {"actor": ["policy"], **critic_groups}
+        groups = {k: list(v) for k, v in SCRATCH_OBS_GROUPS.items()}
         actor = {"class_name": "MLPModel", "hidden_dims": list(config.scratch_hidden),
                  "distribution_cfg": {"class_name": "GaussianDistribution",
                                       "init_std": config.init_std}}
@@ -197,7 +222,8 @@ def train_ppo(env: EnvParams, profile: np.ndarray, config: PPOConfig = PPOConfig
               critic_state: dict | None = None, label: str = "PPO",
               log_dir: Path | None = None) -> PPOResult:
     """PPO on the target reward through rsl-rl's ``OnPolicyRunner``: fine-tuning a copy of
-    ``composite`` or, without one, from scratch with an MLP actor (``scratch_hidden``); the
+    ``composite`` or, without one, from scratch with an MLP actor (``scratch_hidden``) that
+    also observes the command and the phase (``SCRATCH_OBS_GROUPS``); the
     critic starts from ``critic_state`` when given (the top skill's value net, when it has
     one); returns the learning curve and the trained models. With ``log_dir`` the runner
     writes its TensorBoard events (losses, returns, the reward terms), checkpoints
