@@ -10,6 +10,10 @@ returns a JSON-able dict of figures and writes its plots.
 3. ``sketch``: the shipped hand-drawn S (low inference score): PPO fine-tuning of the
    inferred skills against PPO from scratch, return against env steps.
 
+PPO from scratch is the fair baseline: its actor and critic also observe the command and the
+phase of the profile (``ppo.SCRATCH_OBS_GROUPS``), which the skills' observations do not hold;
+the figures record its groups (``scratch_obs_groups``) and the plots label it so.
+
 Each PPO run writes its TensorBoard events and checkpoints to
 ``<out>/runs/<experiment>-<date>-<time>/<run>`` (``tensorboard --logdir <out>/runs``).
 """
@@ -24,7 +28,7 @@ import numpy as np
 
 from rsg.adapt.compose import ComposeConfig
 from rsg.adapt.composite import CompositePolicy, encode, score_x, uniform_x
-from rsg.adapt.ppo import PPOConfig, train_ppo
+from rsg.adapt.ppo import SCRATCH_OBS_GROUPS, PPOConfig, train_ppo
 from rsg.adapt.realize import tune_composite
 from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery, TaskQuery, constant_profile
@@ -39,6 +43,7 @@ CIRCLE_YAW_RATE = 0.8  # rad/s while jumping forward (at 1.5 rad/s the spins out
 SKETCH_SPEED_MPS = 0.4
 SKETCH_METRES_PER_PIXEL = 0.005
 COMPOSE_TOP_N = 3
+SCRATCH_LABEL = "PPO from scratch (fair baseline: observes the command and phase)"
 
 
 def circle_profile(graph: TrainedGraph) -> TaskQuery:
@@ -95,7 +100,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
                "uniform_start_return": float(mean["uniform_init"][-1]),
                "final_per_seed": {k: [round(c[-1], 4) for c in v] for k, v in curves.items()},
                "bo_evals_to_90pct": reach, "scratch_return": float(scratch.mean_return[-1]),
-               "scratch_steps": scratch.steps[-1],
+               "scratch_steps": scratch.steps[-1], "scratch_obs_groups": SCRATCH_OBS_GROUPS,
                "curves": {k: v.tolist() for k, v in mean.items()}}
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -105,7 +110,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
         ax.plot(x, v.mean(0), label=f"BO, {name.replace('_', ' ')}")
         ax.fill_between(x, v.min(0), v.max(0), alpha=0.2)
     ppo_x = np.array(scratch.steps) / steps_per_eval
-    ax.plot(ppo_x, scratch.mean_return, label="PPO from scratch (same env steps)")
+    ax.plot(ppo_x, scratch.mean_return, label=f"{SCRATCH_LABEL}, same env steps")
     ax.set_xlabel("evaluations (episodes)")
     ax.set_ylabel(f"return of R_target per {episode_s:g} s episode")
     ax.set_title("jump to form a circle")
@@ -226,7 +231,7 @@ def _sketch_figures(curves: dict[str, list], scratch_steps: int) -> dict:
         hit = np.flatnonzero(np.nan_to_num(returns, nan=-np.inf) >= scratch_final)
         reached.append(int(steps[hit[0]]) if len(hit) else None)
     return {"scratch_return": scratch_final, "finetune_steps_to_scratch_return": reached,
-            "scratch_budget_steps": scratch_steps,
+            "scratch_budget_steps": scratch_steps, "scratch_obs_groups": SCRATCH_OBS_GROUPS,
             "curves": {k: [(s, r) for s, r in v] for k, v in curves.items()}}
 
 
@@ -237,7 +242,7 @@ def _plot_sketch(curves: dict[str, list], path: Path) -> None:
         for k, (steps, returns) in enumerate(runs):
             ax.plot(steps, returns, color="C0" if name == "finetune" else "C1", alpha=0.6,
                     label=("fine-tuning the inferred skills" if name == "finetune"
-                           else "PPO from scratch") if k == 0 else None)
+                           else SCRATCH_LABEL) if k == 0 else None)
     ax.set_xscale("log")
     ax.set_xlabel("env steps")
     ax.set_ylabel("mean episode return (R_target)")
