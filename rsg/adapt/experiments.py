@@ -43,7 +43,7 @@ CIRCLE_YAW_RATE = 0.8  # rad/s while jumping forward (at 1.5 rad/s the spins out
 SKETCH_SPEED_MPS = 0.4
 SKETCH_METRES_PER_PIXEL = 0.005
 COMPOSE_TOP_N = 3
-SCRATCH_LABEL = "PPO from scratch (fair baseline: observes the command and phase)"
+SCRATCH_LABEL = "PPO from scratch, fair baseline (sees command, phase)"
 
 
 def circle_profile(graph: TrainedGraph) -> TaskQuery:
