@@ -249,12 +249,13 @@ class _Worker:
                  and (self.config.tasks is None or s.task in self.config.tasks)]
         rows = []
         for task in tasks:
+            table_task = get_task(task)
             chosen: dict[str, tuple[str, str, Policy]] = {}
             candidates = {s.id for s in self.graph.contexts.skills if s.task == task}
             for name, ranker in self.rankers.items():
                 profile = named_task_query(ranker, self.graph.contexts, task, query)
                 inference = infer(ranker, query, profile, k=self.config.oracle_top,
-                                  kind=get_task(task).kind)
+                                  kind=table_task.kind)
                 candidates |= {r.skill for r in inference.ranked}
                 realized = self.realizer.realize(inference, query, profile, task)
                 chosen[name] = (realized.name, realized.mode, realized.policy)
@@ -264,10 +265,9 @@ class _Worker:
             extra = list({c[0]: c for c in chosen.values()
                           if c[0] not in candidates | {pick}}.values())  # composites, once
             policies = [self.realizer.skill(sid) for sid in order] + [c[2] for c in extra]
-            kind = get_task(task).kind
-            outcome = run_policies(policies, instance.params, get_task(task), instance.seed,
-                                   EPISODE_S[kind] * self.config.episode_scale)
-            perf = performance(get_task(task), outcome)
+            outcome = run_policies(policies, instance.params, table_task, instance.seed,
+                                   EPISODE_S[table_task.kind] * self.config.episode_scale)
+            perf = performance(table_task, outcome)
             names = order + [c[0] for c in extra]
             by_name = {nm: (float(p), bool(f)) for nm, p, f in
                        zip(names, perf, outcome["fell"], strict=True)}

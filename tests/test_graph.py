@@ -163,21 +163,33 @@ def test_scores_from_the_arrays_match_the_torch_module(trained):
     np.testing.assert_allclose(s_task, t_task.numpy(), rtol=0, atol=1e-5)
 
 
-def test_weights_of_the_wrong_shape_are_refused_on_load(trained, tmp_path):
+def rewrite_weights(folder, edit) -> dict:
+    """Replace the saved graph's weights in ``folder`` by ``edit(weights)`` (a dict of
+    arrays, changed in place) with a matching checksum: a save that passes the checksum.
+    Returns the weights written."""
     import hashlib
     import io
 
-    graph, _ = trained
-    folder = graph.save(tmp_path)
     manifest = json.loads((folder / "graph.json").read_text())
     with np.load(folder / manifest["weights_file"]) as data:
         weights = {k: data[k] for k in data.files}
-    weights["translations"] = weights["translations"][:, :-1]
+    edit(weights)
     buffer = io.BytesIO()
     np.savez(buffer, **weights)
     (folder / manifest["weights_file"]).write_bytes(buffer.getvalue())
     manifest["weights_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
     (folder / "graph.json").write_text(json.dumps(manifest))
+    return weights
+
+
+def test_weights_of_the_wrong_shape_are_refused_on_load(trained, tmp_path):
+    graph, _ = trained
+    folder = graph.save(tmp_path)
+
+    def cut(weights):
+        weights["translations"] = weights["translations"][:, :-1]
+
+    rewrite_weights(folder, cut)
     with pytest.raises(ValueError, match=r"do not fit the graph.*translations"):
         TrainedGraph.load(tmp_path, graph.contexts)
 

@@ -49,25 +49,19 @@ def test_a_changed_file_is_refused(tmp_path):
 def test_a_graph_whose_weights_hold_nan_is_refused(tmp_path):
     """NaN weights with a matching checksum (a hostile or broken save) are refused on load,
     not turned into null scores and mode finetune."""
-    import hashlib
-    import io
-    import json
     import shutil
+
+    from test_graph import rewrite_weights
 
     from rsg.graph.trained import GraphLoadError
 
     shutil.copytree(SHIPPED_LIBRARY, tmp_path / "lib")
-    folder = tmp_path / "lib" / "graph"
-    manifest = json.loads((folder / "graph.json").read_text())
-    with np.load(folder / manifest["weights_file"]) as data:
-        weights = {k: data[k] for k in data.files}
-    name = sorted(weights)[0]
-    weights[name] = np.full_like(weights[name], np.nan)
-    buffer = io.BytesIO()
-    np.savez(buffer, **weights)
-    (folder / manifest["weights_file"]).write_bytes(buffer.getvalue())
-    manifest["weights_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
-    (folder / "graph.json").write_text(json.dumps(manifest))
+
+    def poison(weights):
+        first = sorted(weights)[0]
+        weights[first] = np.full_like(weights[first], np.nan)
+
+    name = sorted(rewrite_weights(tmp_path / "lib" / "graph", poison))[0]
     with pytest.raises(GraphLoadError, match=f"non-finite or non-positive values in {name}"):
         load_graph(tmp_path / "lib")
 

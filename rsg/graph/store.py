@@ -69,40 +69,39 @@ class SkillGraph:
     def export(self, path: Path) -> None:
         """``write_graph`` of every context node; context values become a JSON string
         attribute in GraphML (it holds scalars only)."""
-        flat = self.graph.copy()
+        graph = self.graph
         if Path(path).suffix == ".graphml":
-            for _, attrs in flat.nodes(data=True):
+            graph = graph.copy()
+            for _, attrs in graph.nodes(data=True):
                 if "values" in attrs:
                     attrs["values"] = json.dumps(attrs["values"])
-        write_graph(flat, path)
+        write_graph(graph, path)
 
 
 def skill_level(contexts: GraphContexts, s_env: np.ndarray, s_task: np.ndarray) -> nx.DiGraph:
-    """Skills, their classes and tasks: nodes ``skill:<id>`` (task, env_class, kind),
-    ``class:<name>`` (its ranges) and ``task:<name>`` (the table's command); edges skill ->
-    class (``in_environment``, ``score``: S_env of the skill for the class's midpoint) and
-    skill -> task (``performs``, ``score``: S_task for the task's named query). ``s_env``
-    and ``s_task`` [K]: those scores of each skill, in the contexts' order. Every attribute
-    is a number or a string, so GraphML keeps its type."""
+    """Skills, their classes and tasks: nodes ``skill:<id>`` (task, env_class, motion: the
+    task's kind), ``class:<name>`` (its ranges) and ``task:<name>`` (the table's command);
+    edges skill -> class (``in_environment``, ``score``: S_env of the skill for the class's
+    midpoint) and skill -> task (``performs``, ``score``: S_task for the task's named query).
+    ``s_env`` and ``s_task`` [K]: those scores of each skill, in the contexts' order. Every
+    attribute is a number or a string, so GraphML keeps its type."""
     from sim.tasks import TASKS
     from sim.terrain import ENV_CLASSES
 
     graph = nx.DiGraph()
-    for k, info in enumerate(contexts.skills):
-        cls = ENV_CLASSES.get(info.env_class)
-        if cls is not None:
-            graph.add_node(f"class:{cls.name}", kind="class",
-                           **{f"{field}_{end}": float(v) for field in
-                              ("friction", "flatness", "slope_rad")
-                              for end, v in zip(("min", "max"), getattr(cls, field),
-                                                strict=True)})
-        else:
-            graph.add_node(f"class:{info.env_class}", kind="class")
-        table = TASKS.get(info.task)
+    for name in sorted({s.env_class for s in contexts.skills}):
+        cls = ENV_CLASSES.get(name)  # None: a user's own class, no ranges known
+        ranges = {} if cls is None else {
+            f"{field}_{end}": float(v) for field in ("friction", "flatness", "slope_rad")
+            for end, v in zip(("min", "max"), getattr(cls, field), strict=True)}
+        graph.add_node(f"class:{name}", kind="class", **ranges)
+    for name in sorted({s.task for s in contexts.skills}):
+        table = TASKS.get(name)
         command = table.command if table else (float("nan"),) * 6
-        graph.add_node(f"task:{info.task}", kind="task",
+        graph.add_node(f"task:{name}", kind="task",
                        **{f"command_{c}": float(v) for c, v in
                           zip(("vx", "vy", "vz", "wx", "wy", "wz"), command, strict=True)})
+    for k, info in enumerate(contexts.skills):
         node = f"skill:{info.id}"
         graph.add_node(node, kind="skill", task=info.task, env_class=info.env_class,
                        motion=info.kind)
