@@ -107,7 +107,8 @@ class TrainedGraph:
     @property
     def model(self) -> GraphEmbedding:
         """The embedding as a torch module (from the loaded arrays on first use); once built,
-        it is what the graph scores with."""
+        it is what the graph scores with: ``grow``, ``refit`` and ``remove`` change it and
+        the arrays queries score with are taken from it again (``_changed``)."""
         if self._model is None:
             import torch
 
@@ -116,7 +117,7 @@ class TrainedGraph:
             assert self._state is not None  # a graph holds a module or its state
             model = GraphEmbedding(self._state["skills"].shape[0], self.config.embedding)
             model.load_state_dict({k: torch.from_numpy(v) for k, v in self._state.items()})
-            self._model, self._state, self._arrays = model, None, None
+            self._model, self._state = model, None  # the arrays stay: the same weights
         return self._model
 
     @property
@@ -142,9 +143,9 @@ class TrainedGraph:
         return cls(contexts, model, scale, config, time.perf_counter() - start)
 
     def ranker(self) -> EmbeddingRanker:
-        arrays = self._arrays if self._model is None else self._model.arrays()
-        assert arrays is not None  # the loaded state's, or the module's
-        return EmbeddingRanker(arrays, self.scale, self.contexts.skills)
+        if self._arrays is None:  # a trained or changed module's, taken once
+            self._arrays = self.model.arrays()
+        return EmbeddingRanker(self._arrays, self.scale, self.contexts.skills)
 
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
               thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None
@@ -180,7 +181,6 @@ class TrainedGraph:
         self.contexts = GraphContexts((*self.contexts.skills, info),
                                       np.concatenate([self.contexts.env, env[None]]),
                                       np.concatenate([self.contexts.task, task[None]]))
-        self._structure = None
         start = start_vector(self.model, self.scale, env, task)
         with torch.no_grad():
             self.model.skills = torch.nn.Parameter(torch.cat([self.model.skills, start[None]]))
@@ -192,6 +192,7 @@ class TrainedGraph:
             optimise(self.model, Tensors.of(self.contexts, self.scale),
                      replace(self.config, lr=self.config.lr / 3), np.asarray(self.scale.env_max),
                      progress=False, steps=fine_tune_steps, focus=self.model.n_skills - 1)
+        self._changed()
 
     def refit(self, skill_id: str, env: np.ndarray, task: np.ndarray, steps: int = 300) -> None:
         """Replace a rebuilt skill's contexts ([M, 3], [M, 11, 7]) and refit its vector alone
@@ -208,10 +209,10 @@ class TrainedGraph:
         all_env, all_task = self.contexts.env.copy(), self.contexts.task.copy()
         all_env[index], all_task[index] = env, task
         self.contexts = GraphContexts(self.contexts.skills, all_env, all_task)
-        self._structure = None
         with torch.no_grad():
             self.model.skills[index] = start_vector(self.model, self.scale, env, task)
         fit_vector(self.model, self.contexts, self.scale, self.config, index, steps)
+        self._changed()
 
     def remove(self, skill_id: str) -> None:
         """Drop a skill: its contexts, its nodes and its vector. Nothing else is touched, so
@@ -223,9 +224,14 @@ class TrainedGraph:
             raise ValueError(f"skill {skill_id!r} is not in the graph")
         self.contexts = GraphContexts(tuple(self.contexts.skills[k] for k in keep),
                                       self.contexts.env[keep], self.contexts.task[keep])
-        self._structure = None
         with torch.no_grad():
             self.model.skills = torch.nn.Parameter(self.model.skills[keep].clone())
+        self._changed()
+
+    def _changed(self) -> None:
+        """Forget what is derived from the skills and the module (the structure, the
+        scoring arrays): ``grow``, ``refit`` and ``remove`` change both."""
+        self._structure, self._arrays = None, None
 
     def _checked(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.contexts.env.shape[1]
