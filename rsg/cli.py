@@ -148,21 +148,23 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     bench.set_defaults(func=_bench)
     library = command("library", "build, describe, verify (every checksum) or evaluate the "
-                      "skill library; forget a grown skill")
+                      "skill library; let skills adopt other classes' better policies "
+                      "(transfer); forget a grown skill")
     library.add_argument("action", choices=["build", "info", "verify", "report", "contexts",
-                                            "forget"], help="what to do")
+                                            "transfer", "forget"], help="what to do")
     library.add_argument("skill_id", nargs="?", metavar="ID", help="forget: the grown skill")
     library.add_argument("--path", type=Path, help=LIBRARY_HELP)
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=workers, default=2,
-                         help="build, report, contexts: processes")
+                         help="build, report, contexts, transfer: processes")
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
                          help="build: drop this skill (id), or the skills of this env class "
                               "or task, first (repeatable)")
     library.add_argument("--json", action="store_true", help="info, report: print JSON")
     library.add_argument("--episodes", type=episodes, default=20, help="report: episodes per skill")
     library.add_argument("--skill", action="append",
-                         help="report, contexts: only these skill ids (repeatable)")
+                         help="report, contexts, transfer: only these skill ids "
+                         "(repeatable)")
     library.add_argument("--pushes", action="store_true", help="report: random pushes on")
     library.add_argument("--plot", help="report: write the return heat map to this file")
     library.set_defaults(func=_run("rsg.skills.cli", "library"))
@@ -268,7 +270,7 @@ def _default_library(args: argparse.Namespace) -> None:
         return
     from rsg.paths import library_to_read, library_to_write
 
-    changes = ((args.command == "library" and args.action in ("build", "contexts"))
+    changes = ((args.command == "library" and args.action in ("build", "contexts", "transfer"))
                or (args.command == "train" and args.what == "graph")
                or getattr(args, "learn", False))
     if args.command == "library" and args.action == "forget":  # grown skills are the user's

@@ -11,7 +11,7 @@ from rsg.skills.library import MANIFEST, SkillLibrary
 
 
 def library(args: argparse.Namespace) -> int:
-    """``rsg library build|info|verify|report|contexts|forget``."""
+    """``rsg library build|info|verify|report|contexts|transfer|forget``."""
     if args.action == "build":
         return _library_build(args)
     if args.action == "forget":
@@ -27,6 +27,8 @@ def library(args: argparse.Namespace) -> int:
         print(f"task contexts recorded anew for {len(args.skill or library.ids)} skills in "
               f"{args.path}; retrain the graph with `rsg train graph`")
         return 0
+    if args.action == "transfer":
+        return _library_transfer(library, args)
     if args.action == "verify":
         problems = library.verify()
         for line in problems:
@@ -60,6 +62,23 @@ def _library_build(args: argparse.Namespace) -> int:
                       if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
     library = build_library(str(args.path), config, only=only)
     print(f"{len(library)} skills in {args.path}")
+    return 0
+
+
+def _library_transfer(library: SkillLibrary, args: argparse.Namespace) -> int:
+    """Judge skills against the other classes' of their task; adopt the clearly better."""
+    from rsg.skills.transfer import TransferConfig, transfer
+
+    verdicts = transfer(library, TransferConfig(workers=args.workers), args.skill or None)
+    changed = sorted(v.skill for v in verdicts.values() if v.adopt is not None)
+    for v in verdicts.values():
+        if v.adopt is not None:
+            print(f"  {v.skill} adopts {v.adopt}")
+    print(f"{len(changed)} of {len(verdicts)} skills judged adopted another class's policy "
+          f"in {args.path}")
+    if changed:
+        print("refit their graph vectors: rsg train graph --path "
+              f"{args.path} " + " ".join(f"--refit {sid}" for sid in changed))
     return 0
 
 

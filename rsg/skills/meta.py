@@ -23,3 +23,6 @@ class SkillMeta(BaseModel):
     params: list[float] = Field(description="the structured policy's parameters, in [0, 1]")
     train_return: float | None = None
     parts: list[str] = Field(default_factory=list, description="a composite's skill ids")
+    adopted_from: str | None = Field(
+        None, description="the skill of another class whose gait and parameters this one "
+        "took (``rsg.skills.transfer``)")

@@ -1,0 +1,218 @@
+"""Cross-class selection: each skill is the best policy the build found for its task and class,
+among its own tuning and the same task's skills of the other classes.
+
+A skill is tuned on a few instances of its class from one warm start, so on new instances
+another class's skill of the same task can do clearly better: on the decision benchmark's
+held-out instances Ice Surface's Sidestep Left walked 0.83 of its command on DownStairs where
+DownStairs' own walked 0.33, and DownStairs' stand-up stood the robot up in 3 of 3 episodes on
+the classes whose own did in 2. No ranker of contexts can find that: a skill's environment
+contexts are its own class's.
+
+For every skill the candidates are its own policy and every other class's skill of its task
+(their gait too: a walk may replace a trot). Each runs one seeded episode of
+``TransferConfig.episode_s`` (at most the skill's tuning episode) on each of
+``TransferConfig.instances`` instances of the skill's class, seeds ``TRANSFER_SEED + k`` (apart
+from the build's, the reports' and the decision benchmark's), pushes as in its tuning, and is
+judged as the build's held-out choice judges (``collect.held_out_choice``): falls, tracking
+error, the tuning objective. A candidate replaces the skill only when it is clearly better
+(``clearly_better``), except the pairs that keep a start searched for them
+(``budgets.PAIR_STARTS``: the stair climbs, which no episode objective of the build judges).
+The skill then keeps its id, task, class and environment contexts,
+takes the candidate's gait and parameters (``SkillMeta.adopted_from`` names it) and records its
+task contexts anew; its graph vector is then refit (``rsg train graph --refit``).
+
+The evaluations are kept in ``transfer.json`` in the library, written after every skill, so
+an interrupted run resumes where it stopped; adoption starts once every skill is judged.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel
+from rich.progress import Progress
+
+from rsg.skills.base import Skill
+from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
+from rsg.skills.collect import TRACKING_TOLERANCE, held_out_choice, job_seed
+from rsg.skills.library import SkillLibrary
+from rsg.skills.meta import SkillMeta
+from rsg.skills.recording import context_instances, task_contexts
+from rsg.skills.rollout import tracking_error
+from rsg.skills.tune import episode_stats
+from sim.files import write_json
+from sim.tasks import TASKS, get_task
+from sim.terrain import get_env_class
+
+TRANSFER_SEED = 30_000
+TRANSFER_FILE = "transfer.json"
+FALLS_MARGIN = 1  # fewer falls, summed over the instances, that make a candidate better
+ERROR_MARGIN = 0.05  # lower relative tracking error that makes a gait better
+FITNESS_MARGIN = 0.10  # higher objective, a share of the skill's, that makes a motion better
+
+
+@dataclass(frozen=True)
+class TransferConfig:
+    instances: int = 5
+    episode_s: float = 6.0
+    workers: int = 2
+
+
+class Judged(BaseModel):
+    """One candidate's figures on a skill's transfer instances."""
+
+    source: str  # the skill whose policy it is
+    falls: int
+    error: float  # relative tracking error (0 for motions)
+    fitness: float  # the tuning objective (``TuneConfig.fitness``)
+
+
+class Verdict(BaseModel):
+    """A skill's candidates, its own first, and the one it adopts (None: it keeps its own)."""
+
+    skill: str
+    candidates: list[Judged]
+    adopt: str | None
+
+
+def clearly_better(own: Judged, other: Judged, locomotion: bool) -> bool:
+    """Whether ``other`` beats ``own`` by more than the noise of a few episodes: at least
+    ``FALLS_MARGIN`` fewer falls with a tracking error no worse than ``own``'s (or within
+    ``TRACKING_TOLERANCE``); else as many falls and, for a gait, a tracking error lower by
+    ``ERROR_MARGIN``, for a motion an objective higher by ``FITNESS_MARGIN`` of ``own``'s."""
+    error_ok = other.error <= max(own.error, TRACKING_TOLERANCE)
+    if own.falls - other.falls >= FALLS_MARGIN:
+        return error_ok
+    if other.falls > own.falls:
+        return False
+    if locomotion:
+        return other.error < own.error - ERROR_MARGIN
+    return other.fitness > own.fitness + FITNESS_MARGIN * abs(own.fitness)
+
+
+def choose(candidates: list[Judged], locomotion: bool) -> str | None:
+    """The candidate a skill adopts: of those ``clearly_better`` than its own (the first),
+    the ``held_out_choice``; None when none is."""
+    own, better = candidates[0], [c for c in candidates[1:]
+                                  if clearly_better(candidates[0], c, locomotion)]
+    if not better:
+        return None
+    best = held_out_choice(np.array([c.falls for c in better]),
+                           np.array([c.error for c in better]),
+                           np.array([c.fitness for c in better]))
+    return better[best].source if better[best].source != own.source else None
+
+
+def keeps_its_start(meta: SkillMeta) -> bool:
+    """Whether a skill keeps the start searched for its pair (``budgets.PAIR_STARTS``)."""
+    return (meta.task, meta.env_class) in PAIR_STARTS
+
+
+def candidate_ids(library: SkillLibrary, skill_id: str) -> list[str]:
+    """The skill itself, then every other class's skill of its task (composites and learned
+    skills have no candidates but themselves)."""
+    meta = library.record(skill_id).meta
+    others = sorted(r.meta.id for r in library.manifest.skills
+                    if r.meta.task == meta.task and r.meta.id != skill_id
+                    and r.meta.family == meta.family)
+    return [skill_id, *others]
+
+
+def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
+    """Every candidate of one skill on its transfer instances (runs in a worker)."""
+    torch.set_num_threads(1)
+    library = SkillLibrary(root)
+    meta = library.record(skill_id).meta
+    task = get_task(meta.task)
+    tune = budget(meta.task, meta.env_class, True, BuildConfig()).tune
+    rng = np.random.default_rng([TRANSFER_SEED, zlib.crc32(skill_id.encode())])
+    cls = get_env_class(meta.env_class)
+    instances = [cls.sample(rng) for _ in range(config.instances)]
+    ids = candidate_ids(library, skill_id)
+    skills = {sid: library.load(sid) for sid in ids}
+    by_policy: dict[tuple[type, str], list[str]] = {}  # candidates that step as one batch
+    for sid, skill in skills.items():
+        by_policy.setdefault((type(skill), skill.meta.kind), []).append(sid)
+    command = np.asarray(task.command)[[0, 1, 5]]
+    judged: dict[str, Judged] = {}
+    for group in by_policy.values():
+        skill = skills[group[0]]
+        assert isinstance(skill, Skill), f"{group[0]} is not a structured skill"
+        params = np.stack([skills[sid].params01.numpy() for sid in group])
+        stats = episode_stats(skill, params, instances, min(config.episode_s, tune.episode_s),
+                              TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes)
+        error = (tracking_error(stats.velocity, command) if meta.family == "locomotion"
+                 else np.zeros(len(group)))
+        fitness = getattr(stats, tune.fitness)
+        judged |= {sid: Judged(source=sid, falls=int(stats.falls[i]), error=float(error[i]),
+                               fitness=float(fitness[i])) for i, sid in enumerate(group)}
+    candidates = [judged[sid] for sid in ids]
+    return Verdict(skill=skill_id, candidates=candidates,
+                   adopt=None if keeps_its_start(meta)
+                   else choose(candidates, meta.family == "locomotion"))
+
+
+def adopted(root: str, skill_id: str, source_id: str) -> tuple[Skill, dict[str, np.ndarray]]:
+    """``skill_id`` with ``source_id``'s gait and parameters, its task contexts recorded
+    anew on its own class (runs in a worker)."""
+    torch.set_num_threads(1)
+    library = SkillLibrary(root)
+    own = library.record(skill_id).meta
+    skill = library.load(source_id)
+    assert isinstance(skill, Skill), f"{source_id} is not a structured skill"
+    skill.meta = skill.meta.model_copy(update={
+        "id": own.id, "env_class": own.env_class, "train_return": None,
+        "adopted_from": source_id})
+    arrays = library.arrays(skill_id)
+    instances = context_instances(arrays["env_contexts"], own.env_class)
+    task_ctx = task_contexts(skill, instances, len(arrays["task_contexts"]),
+                             job_seed(own.task, own.env_class))
+    extra = {k: v for k, v in arrays.items() if not k.startswith("state/")}
+    return skill, {**extra, "task_contexts": task_ctx.astype(np.float32)}
+
+
+def read_verdicts(root: Path) -> dict[str, Verdict]:
+    """The verdicts of ``transfer.json`` by skill id (none when there is no file)."""
+    path = root / TRANSFER_FILE
+    if not path.is_file():
+        return {}
+    return {v["skill"]: Verdict.model_validate(v) for v in json.loads(path.read_text())}
+
+
+def _judged_skill(meta: SkillMeta) -> bool:
+    """A skill of the table's tasks, structured, that has not adopted a policy yet."""
+    return meta.task in TASKS and meta.family != "composite" and meta.adopted_from is None
+
+
+def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
+             ids: list[str] | None = None) -> dict[str, Verdict]:
+    """Judge every skill (or ``ids``) against its candidates, then let those with a clearly
+    better candidate adopt it; the verdicts (``transfer.json``) by skill id."""
+    root = Path(library.root)
+    verdicts = read_verdicts(root)
+    todo = [sid for sid in (ids or library.ids) if sid not in verdicts
+            and _judged_skill(library.record(sid).meta)]
+    with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
+        job = bar.add_task("transfer", total=len(todo))
+        futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
+        for future in as_completed(futures):
+            verdict = future.result()
+            verdicts[verdict.skill] = verdict
+            write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
+            bar.update(job, advance=1, description=f"transfer ({verdict.skill})")
+        changes = [(v.skill, v.adopt) for v in verdicts.values() if v.adopt is not None
+                   and _judged_skill(library.record(v.skill).meta)
+                   and not keeps_its_start(library.record(v.skill).meta)]
+        job = bar.add_task("adopt", total=len(changes))
+        adoptions = [pool.submit(adopted, str(root), sid, source) for sid, source in changes]
+        for adoption in as_completed(adoptions):
+            skill, extra = adoption.result()
+            library.add(skill, extra)
+            bar.update(job, advance=1, description=f"adopt ({skill.meta.id})")
+    return verdicts

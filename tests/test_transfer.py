@@ -1,0 +1,90 @@
+"""Cross-class selection: the margins a candidate must clear, and a skill that adopts a
+clearly better policy of another class, keeping its identity and environment contexts."""
+
+import json
+
+import numpy as np
+
+from rsg.skills.collect import make_skill
+from rsg.skills.gait import DEFAULT_PARAMS
+from rsg.skills.library import SkillLibrary
+from rsg.skills.transfer import (
+    TRANSFER_FILE,
+    Judged,
+    TransferConfig,
+    choose,
+    clearly_better,
+    transfer,
+)
+from sim.terrain import get_env_class
+
+
+def judged(source: str, falls: int, error: float = 0.0, fitness: float = 0.0) -> Judged:
+    return Judged(source=source, falls=falls, error=error, fitness=fitness)
+
+
+def test_a_candidate_must_clear_a_margin():
+    own = judged("own", falls=1, error=0.30, fitness=10.0)
+    # one fall fewer (5 instances) with no worse tracking: better
+    assert clearly_better(own, judged("a", 0, error=0.30), locomotion=True)
+    # one fall fewer but tracking worse than own's 0.30 and than the tolerance 0.15: not
+    assert not clearly_better(own, judged("b", 0, error=0.31), locomotion=True)
+    # as many falls: a gait needs an error lower by 0.05 (0.30 - 0.05 = 0.25)
+    assert clearly_better(own, judged("c", 1, error=0.24), locomotion=True)
+    assert not clearly_better(own, judged("d", 1, error=0.26), locomotion=True)
+    # more falls never
+    assert not clearly_better(own, judged("e", 2, error=0.0, fitness=99.0), locomotion=True)
+    # a motion needs 10 % more of its objective: 10.0 * 1.1 = 11.0
+    assert clearly_better(own, judged("f", 1, fitness=11.5), locomotion=False)
+    assert not clearly_better(own, judged("g", 1, fitness=10.5), locomotion=False)
+
+
+def test_choose_keeps_its_own_unless_one_is_clearly_better():
+    own = judged("own", falls=0, error=0.10, fitness=5.0)
+    assert choose([own, judged("a", 0, error=0.08), judged("b", 0, error=0.12)],
+                  locomotion=True) is None
+    # of the two clearly better ones, the held-out choice: both within tolerance, more return
+    pick = choose([judged("own", 2, error=0.4), judged("a", 0, error=0.10, fitness=3.0),
+                   judged("b", 0, error=0.12, fitness=4.0)], locomotion=True)
+    assert pick == "b"
+
+
+def _skill_with_contexts(library: SkillLibrary, env_class: str, params: list[float]) -> None:
+    skill = make_skill("Forward Walking", env_class, params)
+    rng = np.random.default_rng(0)
+    env = np.array([[p.friction, p.flatness, p.slope_rad]
+                    for p in (get_env_class(env_class).sample(rng) for _ in range(4))])
+    library.add(skill, {"env_contexts": env.astype(np.float32),
+                        "task_contexts": np.zeros((4, 11, 7), dtype=np.float32)})
+
+
+def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path):
+    library = SkillLibrary(tmp_path)
+    _skill_with_contexts(library, "Indoor Floor", list(DEFAULT_PARAMS))
+    _skill_with_contexts(library, "Grassland", [0.0] * len(DEFAULT_PARAMS))  # crouched, slow
+    env_before = library.arrays("forward_walking--grassland")["env_contexts"]
+    config = TransferConfig(instances=2, episode_s=3.0, workers=1)
+    verdicts = transfer(library, config)
+
+    grass = verdicts["forward_walking--grassland"]
+    assert [c.source for c in grass.candidates] == ["forward_walking--grassland",
+                                                    "forward_walking--indoor_floor"]
+    own, other = grass.candidates
+    assert other.error < own.error - 0.05, (own, other)
+    assert grass.adopt == "forward_walking--indoor_floor"
+    assert verdicts["forward_walking--indoor_floor"].adopt is None
+
+    library = SkillLibrary(tmp_path)
+    meta = library.record("forward_walking--grassland").meta
+    assert meta.adopted_from == "forward_walking--indoor_floor"
+    assert meta.env_class == "Grassland" and meta.id == "forward_walking--grassland"
+    assert np.allclose(meta.params, DEFAULT_PARAMS)
+    arrays = library.arrays("forward_walking--grassland")
+    assert np.array_equal(arrays["env_contexts"], env_before)
+    assert arrays["task_contexts"].shape == (4, 11, 7)
+    assert arrays["task_contexts"][:, :, 0].mean() > 0.1  # recorded anew: it walks forward
+    assert len(json.loads((tmp_path / TRANSFER_FILE).read_text())) == 2
+
+    manifest = (tmp_path / "manifest.json").read_text()
+    transfer(library, config)  # every skill judged: nothing to do
+    assert (tmp_path / "manifest.json").read_text() == manifest
