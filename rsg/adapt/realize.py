@@ -6,7 +6,7 @@ becomes the policy that acts.
 * compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
   from the scores' weights and from each skill alone, and kept only when it beats the
-  first-ranked skill alone on an episode BO did not see (``keep_if_better``);
+  first-ranked skill alone on episodes BO did not see (``keep_if_better``);
 * fine-tune (below): PPO is minutes of work and is not run inside this step: the policy is
   the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
   (``rsg bench adapt sketch`` runs the fine-tuning itself).
@@ -38,7 +38,11 @@ from rsg.skills.base import Policy
 from rsg.skills.library import SkillLibrary
 from sim.tasks import TaskKind
 
-VALIDATION_SEED = 1  # of the episode a tuned composite is checked on (BO tunes on seed 0)
+# A tuned composite is checked on VALIDATION_EPISODES episodes seeded VALIDATION_SEED + k (BO
+# tunes on seed 0): checked on one, composites that beat their first skill there lost to it
+# on the decision benchmark's held-out instances in 5 of 56 pairs.
+VALIDATION_SEED = 1
+VALIDATION_EPISODES = 3
 
 
 @dataclass(frozen=True)
@@ -123,18 +127,19 @@ class PolicyRealizer:
                                 np.vstack([score_x(scores), vertices]),
                                 ComposeConfig(evaluations=self.config.compose_evaluations),
                                 self.config.compose_episode_s)
-        check = target_objective(policy, [env.instance()], profile.array(),
-                                 self.config.compose_episode_s, seed=VALIDATION_SEED)
+        check = target_objective(policy, [env.instance()] * VALIDATION_EPISODES,
+                                 profile.array(), self.config.compose_episode_s,
+                                 seed=VALIDATION_SEED)
         policy.set_params(keep_if_better(check, result.best_x, vertices[0]))
         return policy
 
 
 def keep_if_better(objective: Callable[[np.ndarray], np.ndarray], tuned_x: np.ndarray,
                    first_x: np.ndarray) -> np.ndarray:
-    """``tuned_x`` when ``objective`` (on episodes BO did not see) scores it above ``first_x``,
-    the first-ranked skill alone, else ``first_x``: twelve 2 s evaluations on one seed can
-    tune a composite to that seed's episode, and the composite must beat the skill it would
-    replace on another one to act."""
+    """``tuned_x`` when ``objective`` (mean over episodes BO did not see) scores it above
+    ``first_x``, the first-ranked skill alone, else ``first_x``: twelve 2 s evaluations on
+    one seed can tune a composite to that seed's episode, and the composite must beat the
+    skill it would replace on other ones to act."""
     if np.array_equal(tuned_x, first_x):
         return first_x
     tuned, first = objective(np.vstack([tuned_x, first_x]))
