@@ -88,3 +88,10 @@ def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path)
     manifest = (tmp_path / "manifest.json").read_text()
     transfer(library, config)  # every skill judged: nothing to do
     assert (tmp_path / "manifest.json").read_text() == manifest
+    # named, a skill is judged again (after a rebuild); the adopted one keeps its policy
+    (tmp_path / TRANSFER_FILE).unlink()
+    again = transfer(library, config, ids=["forward_walking--indoor_floor",
+                                           "forward_walking--grassland"])
+    assert list(again) == ["forward_walking--indoor_floor"] and again[
+        "forward_walking--indoor_floor"].adopt is None
+    assert (tmp_path / "manifest.json").read_text() == manifest

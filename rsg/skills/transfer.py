@@ -21,8 +21,9 @@ The skill then keeps its id, task, class and environment contexts,
 takes the candidate's gait and parameters (``SkillMeta.adopted_from`` names it) and records its
 task contexts anew; its graph vector is then refit (``rsg train graph --refit``).
 
-The evaluations are kept in ``transfer.json`` in the library, written after every skill, so
+The verdicts are kept in ``transfer.json`` in the library, written after every skill, so
 an interrupted run resumes where it stopped; adoption starts once every skill is judged.
+Skills named explicitly (a rebuilt one) are judged again.
 """
 
 from __future__ import annotations
@@ -192,12 +193,13 @@ def _judged_skill(meta: SkillMeta) -> bool:
 
 def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
              ids: list[str] | None = None) -> dict[str, Verdict]:
-    """Judge every skill (or ``ids``) against its candidates, then let those with a clearly
-    better candidate adopt it; the verdicts (``transfer.json``) by skill id."""
+    """Judge every skill not judged yet (or ``ids``, again: after a rebuild) against its
+    candidates, then let those with a clearly better candidate adopt it; the verdicts
+    (``transfer.json``) by skill id."""
     root = Path(library.root)
     verdicts = read_verdicts(root)
-    todo = [sid for sid in (ids or library.ids) if sid not in verdicts
-            and _judged_skill(library.record(sid).meta)]
+    todo = [sid for sid in (ids or [i for i in library.ids if i not in verdicts])
+            if _judged_skill(library.record(sid).meta)]
     with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
         job = bar.add_task("transfer", total=len(todo))
         futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
