@@ -95,3 +95,10 @@ def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path)
     assert list(again) == ["forward_walking--indoor_floor"] and again[
         "forward_walking--indoor_floor"].adopt is None
     assert (tmp_path / "manifest.json").read_text() == manifest
+
+
+def test_a_motion_with_fewer_falls_must_keep_its_objective():
+    """Jumps' travel score already pays -2 a fall: one fall fewer and a lower score is worse."""
+    own = judged("own", falls=1, fitness=0.49)
+    assert not clearly_better(own, judged("a", 0, fitness=0.24), locomotion=False)
+    assert clearly_better(own, judged("b", 0, fitness=0.49), locomotion=False)

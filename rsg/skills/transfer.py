@@ -85,11 +85,12 @@ class Verdict(BaseModel):
 def clearly_better(own: Judged, other: Judged, locomotion: bool) -> bool:
     """Whether ``other`` beats ``own`` by more than the noise of a few episodes: at least
     ``FALLS_MARGIN`` fewer falls with a tracking error no worse than ``own``'s (or within
-    ``TRACKING_TOLERANCE``); else as many falls and, for a gait, a tracking error lower by
-    ``ERROR_MARGIN``, for a motion an objective higher by ``FITNESS_MARGIN`` of ``own``'s."""
-    error_ok = other.error <= max(own.error, TRACKING_TOLERANCE)
+    ``TRACKING_TOLERANCE``; a motion: an objective no lower); else as many falls and, for a
+    gait, a tracking error lower by ``ERROR_MARGIN``, for a motion an objective higher by
+    ``FITNESS_MARGIN`` of ``own``'s."""
     if own.falls - other.falls >= FALLS_MARGIN:
-        return error_ok
+        return (other.error <= max(own.error, TRACKING_TOLERANCE) if locomotion
+                else other.fitness >= own.fitness)
     if other.falls > own.falls:
         return False
     if locomotion:
@@ -153,8 +154,13 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
         fitness = getattr(stats, tune.fitness)
         judged |= {sid: Judged(source=sid, falls=int(stats.falls[i]), error=float(error[i]),
                                fitness=float(fitness[i])) for i, sid in enumerate(group)}
-    candidates = [judged[sid] for sid in ids]
-    return Verdict(skill=skill_id, candidates=candidates,
+    return verdict(meta, [judged[sid] for sid in ids])
+
+
+def verdict(meta: SkillMeta, candidates: list[Judged]) -> Verdict:
+    """The ``Verdict`` on a skill's ``candidates`` (its own first): ``choose``, unless it
+    keeps its start."""
+    return Verdict(skill=meta.id, candidates=candidates,
                    adopt=None if keeps_its_start(meta)
                    else choose(candidates, meta.family == "locomotion"))
 
@@ -197,20 +203,21 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
     candidates, then let those with a clearly better candidate adopt it; the verdicts
     (``transfer.json``) by skill id."""
     root = Path(library.root)
-    verdicts = read_verdicts(root)
+    verdicts = {sid: verdict(library.record(sid).meta, v.candidates)  # under today's rules
+                for sid, v in read_verdicts(root).items() if sid in library.ids}
     todo = [sid for sid in (ids or [i for i in library.ids if i not in verdicts])
             if _judged_skill(library.record(sid).meta)]
     with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
         job = bar.add_task("transfer", total=len(todo))
         futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
         for future in as_completed(futures):
-            verdict = future.result()
-            verdicts[verdict.skill] = verdict
+            done = future.result()
+            verdicts[done.skill] = done
             write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
-            bar.update(job, advance=1, description=f"transfer ({verdict.skill})")
+            bar.update(job, advance=1, description=f"transfer ({done.skill})")
+        write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
         changes = [(v.skill, v.adopt) for v in verdicts.values() if v.adopt is not None
-                   and _judged_skill(library.record(v.skill).meta)
-                   and not keeps_its_start(library.record(v.skill).meta)]
+                   and _judged_skill(library.record(v.skill).meta)]
         job = bar.add_task("adopt", total=len(changes))
         adoptions = [pool.submit(adopted, str(root), sid, source) for sid, source in changes]
         for adoption in as_completed(adoptions):
