@@ -9,6 +9,8 @@ from typing import Any
 
 from rsg.skills.library import MANIFEST, SkillLibrary
 
+REFIT_AT_MOST = 20  # changed skills refit alone (10 s each); more: retrain (14 minutes)
+
 
 def library(args: argparse.Namespace) -> int:
     """``rsg library build|info|verify|report|contexts|transfer|forget``."""
@@ -76,7 +78,9 @@ def _library_transfer(library: SkillLibrary, args: argparse.Namespace) -> int:
             print(f"  {v.skill} adopts {v.adopt}")
     print(f"{len(changed)} of {len(verdicts)} skills judged adopted another class's policy "
           f"in {args.path}")
-    if changed:
+    if len(changed) > REFIT_AT_MOST:
+        print(f"retrain the graph: rsg train graph --path {args.path}")
+    elif changed:
         print("refit their graph vectors: rsg train graph --path "
               f"{args.path} " + " ".join(f"--refit {sid}" for sid in changed))
     return 0
