@@ -61,30 +61,19 @@ def _run_with_status(agent, intents: list, course, args: argparse.Namespace,
 
 
 def run(args: argparse.Namespace) -> int:
-    """Parse the command and run it. The offline parser refuses a command before anything
+    """Run a command or a sketch. The offline parser refuses a command before anything
     heavy loads; with an LLM the graph loads while the model reads the command.
     ``startup_wall_s``: from here to the agent's start (``first_action_wall_s`` counts from
     there)."""
-    from agent.llm_intents import parse_intents
-    from perception.cli import llm_config
-
     started = time.perf_counter()
-    agent = None
-    with ThreadPoolExecutor(1) as pool:
-        config = None if args.llm == "offline" else llm_config(args, args.llm)
-        parsing = pool.submit(parse_intents, args.text, args.llm, config)
-        if args.llm != "offline" and not args.plan_only:
-            agent = _agent(args)
-        parsed = parsing.result()  # IntentError -> exit 2, nothing run
+    parsed, agent = _sketch(args) if args.sketch is not None else _parse(args)
     if args.plan_only:
         from agent.progress import plan_text
 
         shown = plan(parsed)
         print(json.dumps(shown) if args.json else plan_text(shown))
         return 0
-    from sim.course import course_by_name
-
-    course = course_by_name(args.course, args.seed)
+    course = _course(args)
     agent = agent or _agent(args)
     startup_wall_s = time.perf_counter() - started
     summary = _run_with_status(agent, parsed.intents, course, args)
@@ -93,6 +82,47 @@ def run(args: argparse.Namespace) -> int:
     summary["unknown_words"], summary["intents_source"] = parsed.unknown_words, parsed.source
     summary["ignored_words"] = parsed.ignored_words
     return _report(summary, args)
+
+
+def _parse(args: argparse.Namespace):
+    """(the parsed command, the agent when it was loaded meanwhile, else None)."""
+    from agent.llm_intents import parse_intents
+    from perception.cli import llm_config
+
+    if args.text is None:
+        raise ValueError("give a COMMAND to run, or --sketch FILE")
+    agent = None
+    with ThreadPoolExecutor(1) as pool:
+        config = None if args.llm == "offline" else llm_config(args, args.llm)
+        parsing = pool.submit(parse_intents, args.text, args.llm, config)
+        if args.llm != "offline" and not args.plan_only:
+            agent = _agent(args)
+        return parsing.result(), agent  # IntentError -> exit 2, nothing run
+
+
+def _sketch(args: argparse.Namespace):
+    """(a parsed command of the one intent of walking the ``--sketch`` file at ``--speed``,
+    None: no agent loaded yet)."""
+    from agent.intents import ParsedCommand
+    from agent.profiles import sketch_intent
+    from rsg.sketches import load_sketch
+
+    if args.text is not None:
+        raise ValueError("give a COMMAND or --sketch FILE, not both")
+    path = Path(args.sketch)
+    intent = sketch_intent(load_sketch(path, args.metres_per_pixel), args.speed,
+                           name=f"sketch {path.name}")
+    return ParsedCommand(intents=[intent], source="sketch"), None
+
+
+def _course(args: argparse.Namespace):
+    """``--env CLASS``: a course of that class's midpoint instance; else ``--course``."""
+    from sim.course import course_by_name, single_env_course
+    from sim.terrain import get_env_class
+
+    if args.env is not None:
+        return single_env_course(get_env_class(args.env).midpoint())
+    return course_by_name(args.course, args.seed)
 
 
 def plan(parsed) -> dict:

@@ -15,6 +15,7 @@ from rsg.cli_types import (
     LIBRARY_HELP,
     add_llm_arguments,
     episodes,
+    positive_upto,
     seed,
     steps,
     workers,
@@ -208,10 +209,19 @@ def build_parser() -> argparse.ArgumentParser:
     query.set_defaults(func=_run("rsg.graph.cli", "query"))
     from agent.cli import add_arguments
 
-    run = command("run", "run a natural-language command on a course")
-    run.add_argument("text", metavar="COMMAND",
+    run = command("run", "run a natural-language command, or walk a sketch, on a course")
+    run.add_argument("text", metavar="COMMAND", nargs="?",
                      help='e.g. "walk forward slowly, then turn left and jump"')
+    run.add_argument("--sketch", metavar="FILE", help="instead of a COMMAND: walk a drawn "
+                     "CoM path, a JSON list of [x, y] metres or an image of a dark stroke")
+    run.add_argument("--speed", type=positive_upto(2.5, "a speed (m/s)"), default=0.4,
+                     help="--sketch: walking speed (m/s)")
+    run.add_argument("--metres-per-pixel", type=positive_upto(1.0, "a scale (m/px)"),
+                     default=0.005,
+                     help="--sketch: an image's scale (that of the shipped S)")
     add_arguments(run, "out/run", "flat")
+    run.add_argument("--env", metavar="CLASS", help="run on a course of this terrain class "
+                     "(its midpoint instance) instead of --course")
     run.add_argument("--plan-only", action="store_true",
                      help="print the parsed plan (intents with task, command and how long) "
                           "and run nothing")

@@ -36,6 +36,22 @@ episodes = count_upto(MAX_EPISODES, "a number of episodes, seeds, frames or cand
 steps = count_upto(MAX_STEPS, "a number of steps")
 
 
+def positive_upto(high: float, what: str) -> Callable[[str], float]:
+    """A number above 0 and at most ``high``."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not 0.0 < value <= high:  # NaN fails both
+            raise argparse.ArgumentTypeError(f"{what} is above 0 and at most {high:g}, "
+                                             f"not {text}")
+        return value
+
+    parse.__name__ = what
+    return parse
+
+
 def seed(text: str) -> int:
     """A random seed: a whole number from 0 to 2^32 - 1 (numpy's range)."""
     return _int(text, 0, 2**32 - 1, "a seed")
