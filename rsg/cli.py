@@ -15,6 +15,7 @@ from rsg.cli_types import (
     LIBRARY_HELP,
     add_llm_arguments,
     episodes,
+    port,
     positive_upto,
     seed,
     steps,
@@ -226,6 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="print the parsed plan (intents with task, command and how long) "
                           "and run nothing")
     run.set_defaults(func=_run("agent.cli", "run"))
+    ui = command("ui", "the sketch pad: a local web page to draw a path, pick a terrain, see "
+                 "the ranked skills and run the agent on it (pip install 'rsg-a1[ui]')")
+    ui.add_argument("--host", default="127.0.0.1", help="the address to serve on")
+    ui.add_argument("--port", type=port, default=8765, help="the port (0: a free one)")
+    ui.add_argument("--out", default="out/ui", help="folder for the runs, one folder each")
+    ui.add_argument("--path", type=Path, help=LIBRARY_HELP)
+    ui.set_defaults(func=_run("agent.ui.serve", "serve"))
     parkour = command("parkour", "cross the parkour course autonomously")
     add_arguments(parkour, "out/parkour", "default")
     parkour.add_argument("--knock-at", type=float, help="knock the robot over at this time (s)")

@@ -57,6 +57,11 @@ def seed(text: str) -> int:
     return _int(text, 0, 2**32 - 1, "a seed")
 
 
+def port(text: str) -> int:
+    """A TCP port: 0 (a free one) to 65535."""
+    return _int(text, 0, 65535, "a port")
+
+
 LIBRARY_HELP = ("the library (default: the user's, $RSG_HOME/library, when there is one, "
                 "else the shipped one; commands that change it copy the shipped one there)")
 

@@ -80,7 +80,7 @@ def test_a_defect_is_one_line_and_exit_70_with_the_traceback_kept(tmp_path, monk
 
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("torch", "mujoco", "networkx", "sklearn", "cv2")
+HEAVY = ("torch", "mujoco", "networkx", "sklearn", "cv2", "fastapi", "uvicorn")
 
 
 def run_python(code: str) -> subprocess.CompletedProcess:
