@@ -1,5 +1,5 @@
-"""``rsg run "COMMAND"`` and ``rsg parkour``: the agent on a course; the summary to stdout,
-the video, decision log and summary to ``--out``."""
+"""``rsg run "COMMAND"`` (or ``--sketch FILE``) and ``rsg parkour``: the agent on a course;
+the summary to stdout, the video, decision log and summary to ``--out``."""
 
 from __future__ import annotations
 
