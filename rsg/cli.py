@@ -15,6 +15,8 @@ from rsg.cli_types import (
     LIBRARY_HELP,
     add_llm_arguments,
     episodes,
+    port,
+    positive_upto,
     seed,
     steps,
     workers,
@@ -210,14 +212,30 @@ def build_parser() -> argparse.ArgumentParser:
     query.set_defaults(func=_run("rsg.graph.cli", "query"))
     from agent.cli import add_arguments
 
-    run = command("run", "run a natural-language command on a course")
-    run.add_argument("text", metavar="COMMAND",
+    run = command("run", "run a natural-language command, or walk a sketch, on a course")
+    run.add_argument("text", metavar="COMMAND", nargs="?",
                      help='e.g. "walk forward slowly, then turn left and jump"')
+    run.add_argument("--sketch", metavar="FILE", help="instead of a COMMAND: walk a drawn "
+                     "CoM path, a JSON list of [x, y] metres or an image of a dark stroke")
+    run.add_argument("--speed", type=positive_upto(2.5, "a speed (m/s)"), default=0.4,
+                     help="--sketch: walking speed (m/s)")
+    run.add_argument("--metres-per-pixel", type=positive_upto(1.0, "a scale (m/px)"),
+                     default=0.005,
+                     help="--sketch: an image's scale (that of the shipped S)")
     add_arguments(run, "out/run", "flat")
+    run.add_argument("--env", metavar="CLASS", help="run on a course of this terrain class "
+                     "(its midpoint instance) instead of --course")
     run.add_argument("--plan-only", action="store_true",
                      help="print the parsed plan (intents with task, command and how long) "
                           "and run nothing")
     run.set_defaults(func=_run("agent.cli", "run"))
+    ui = command("ui", "the sketch pad: a local web page to draw a path, pick a terrain, see "
+                 "the ranked skills and run the agent on it (pip install 'rsg-a1[ui]')")
+    ui.add_argument("--host", default="127.0.0.1", help="the address to serve on")
+    ui.add_argument("--port", type=port, default=8765, help="the port (0: a free one)")
+    ui.add_argument("--out", default="out/ui", help="folder for the runs, one folder each")
+    ui.add_argument("--path", type=Path, help=LIBRARY_HELP)
+    ui.set_defaults(func=_run("agent.ui.serve", "serve"))
     parkour = command("parkour", "cross the parkour course autonomously")
     add_arguments(parkour, "out/parkour", "default")
     parkour.add_argument("--knock-at", type=float, help="knock the robot over at this time (s)")
