@@ -210,16 +210,26 @@ def job_seed(task_name: str, env_class: str, seed: int = 0) -> int:
     return (seed + zlib.crc32(skill_id(task_name, env_class).encode())) % 2**31
 
 
-def _rerecorded(root: str, skill_id_: str, seed: int) -> tuple[str, np.ndarray]:
-    """One skill's task contexts recorded anew, as many as it had (runs in a worker)."""
+def contexts_anew(skill: Skill, arrays: dict[str, np.ndarray], seed: int = 0
+                  ) -> dict[str, np.ndarray]:
+    """A stored skill's arrays (``SkillLibrary.arrays``) for ``skill`` to be saved with: its
+    environment contexts kept, its task contexts recorded anew by ``skill`` on them, as many
+    as it had, seeded as its build job (the policy's own tensors left for ``add`` to write)."""
+    meta = skill.meta
+    instances = context_instances(arrays["env_contexts"], meta.env_class)
+    task_ctx = task_contexts(skill, instances, len(arrays["task_contexts"]),
+                             job_seed(meta.task, meta.env_class, seed))
+    extra = {k: v for k, v in arrays.items() if not k.startswith("state/")}
+    return {**extra, "task_contexts": task_ctx.astype(np.float32)}
+
+
+def _rerecorded(root: str, skill_id_: str, seed: int) -> tuple[Skill, dict[str, np.ndarray]]:
+    """One skill with its task contexts recorded anew (runs in a worker)."""
     torch.set_num_threads(1)
     library = SkillLibrary(root)
     skill = library.load(skill_id_)
-    arrays = library.arrays(skill_id_)
-    meta = skill.meta
-    instances = context_instances(arrays["env_contexts"], meta.env_class)
-    return skill_id_, task_contexts(skill, instances, len(arrays["task_contexts"]),
-                                    job_seed(meta.task, meta.env_class, seed))
+    assert isinstance(skill, Skill), f"{skill_id_} is not a structured skill"
+    return skill, contexts_anew(skill, library.arrays(skill_id_), seed)
 
 
 def record_task_contexts(library: SkillLibrary, ids: list[str] | None = None, workers: int = 2,
@@ -232,8 +242,6 @@ def record_task_contexts(library: SkillLibrary, ids: list[str] | None = None, wo
         job = bar.add_task("task contexts", total=len(ids))
         futures = [pool.submit(_rerecorded, str(library.root), i, seed) for i in ids]
         for future in as_completed(futures):
-            sid, task_ctx = future.result()
-            arrays = library.arrays(sid)
-            extra = {k: v for k, v in arrays.items() if not k.startswith("state/")}
-            library.add(library.load(sid), {**extra, "task_contexts": task_ctx.astype(np.float32)})
-            bar.update(job, advance=1, description=f"task contexts ({sid})")
+            skill, extra = future.result()
+            library.add(skill, extra)
+            bar.update(job, advance=1, description=f"task contexts ({skill.meta.id})")

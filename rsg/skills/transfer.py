@@ -19,7 +19,7 @@ error, the tuning objective. A candidate replaces the skill only when it is clea
 (``budgets.PAIR_STARTS``: the stair climbs, which no episode objective of the build judges).
 The skill then keeps its id, task, class and environment contexts,
 takes the candidate's gait and parameters (``SkillMeta.adopted_from`` names it) and records its
-task contexts anew; its graph vector is then refit (``rsg train graph --refit``).
+task contexts anew; then its graph vector is refit, or the graph retrained when many changed.
 
 The verdicts are kept in ``transfer.json`` in the library, written after every skill, so
 an interrupted run resumes where it stopped; adoption starts once every skill is judged.
@@ -41,10 +41,9 @@ from rich.progress import Progress
 
 from rsg.skills.base import Skill
 from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
-from rsg.skills.collect import TRACKING_TOLERANCE, held_out_choice, job_seed
+from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choice
 from rsg.skills.library import SkillLibrary
 from rsg.skills.meta import SkillMeta
-from rsg.skills.recording import context_instances, task_contexts
 from rsg.skills.rollout import tracking_error
 from rsg.skills.tune import episode_stats
 from sim.files import write_json
@@ -176,12 +175,7 @@ def adopted(root: str, skill_id: str, source_id: str) -> tuple[Skill, dict[str, 
     skill.meta = skill.meta.model_copy(update={
         "id": own.id, "env_class": own.env_class, "train_return": None,
         "adopted_from": source_id})
-    arrays = library.arrays(skill_id)
-    instances = context_instances(arrays["env_contexts"], own.env_class)
-    task_ctx = task_contexts(skill, instances, len(arrays["task_contexts"]),
-                             job_seed(own.task, own.env_class))
-    extra = {k: v for k, v in arrays.items() if not k.startswith("state/")}
-    return skill, {**extra, "task_contexts": task_ctx.astype(np.float32)}
+    return skill, contexts_anew(skill, library.arrays(skill_id))
 
 
 def read_verdicts(root: Path) -> dict[str, Verdict]:
@@ -203,8 +197,9 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
     candidates, then let those with a clearly better candidate adopt it; the verdicts
     (``transfer.json``) by skill id."""
     root = Path(library.root)
+    present = set(library.ids)
     verdicts = {sid: verdict(library.record(sid).meta, v.candidates)  # under today's rules
-                for sid, v in read_verdicts(root).items() if sid in library.ids}
+                for sid, v in read_verdicts(root).items() if sid in present}
     todo = [sid for sid in (ids or [i for i in library.ids if i not in verdicts])
             if _judged_skill(library.record(sid).meta)]
     with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
