@@ -10,9 +10,10 @@ import torch
 
 from rsg.cli import main
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, kappa_env, kappa_task
-from rsg.graph.data import GraphContexts, SkillInfo
+from rsg.graph.arrays import EmbeddingArrays
+from rsg.graph.data import GraphContexts, SkillInfo, kinds_of
 from rsg.graph.evaluation import metrics, score_matrix
-from rsg.graph.inference import SimilarityRanker, Thresholds, infer
+from rsg.graph.inference import SimilarityRanker, Thresholds, infer, top_k
 from rsg.graph.model import EmbeddingConfig, GraphEmbedding, orthonormal
 from rsg.graph.scoring import (
     all_pairs_score,
@@ -25,6 +26,7 @@ from rsg.graph.store import SkillGraph
 from rsg.graph.trained import TrainedGraph
 from rsg.graph.training import TrainConfig
 from rsg.graph.triples import KAPPA_TASK_MAX, ContextArrays, sample_triples
+from rsg.paths import SHIPPED_LIBRARY
 from rsg.skills.collect import make_skill
 from rsg.skills.library import SkillLibrary
 from sim.tasks import get_task
@@ -163,6 +165,90 @@ def test_scores_from_the_arrays_match_the_torch_module(trained):
     np.testing.assert_allclose(s_task, t_task.numpy(), rtol=0, atol=1e-5)
 
 
+def test_the_scan_scores_by_hand():
+    """D = 2, encoders of one linear layer: env head (1, 2), task head (1, 2), skill (3, 5)."""
+    env_layers = ((np.array([[1.0, 0, 0], [0, 1, 0]]), np.zeros(2)),)
+    task_layers = ((np.zeros((2, 77)), np.array([1.0, 2.0])),)
+    skills, translations = np.array([[3.0, 5.0]]), np.array([[0.5, 0.0], [0.0, 0.5]])
+    normals = np.array([[[0.0, 1.0]], [[1.0, 0.0]]])
+    env, task = np.array([[1.0, 2.0, 0.0]]), np.zeros((1, 77))
+    transh = EmbeddingArrays(env_layers, task_layers, skills, normals, translations, 3.0)
+    s_env, s_task = transh.scores(env, task)
+    # env: (1, 0) + (0.5, 0) against (3, 0), 1.5 apart; task: (0, 2) + (0, 0.5) against (0, 5)
+    np.testing.assert_allclose([s_env[0, 0], s_task[0, 0]], [math.exp(-4.5), math.exp(-7.5)],
+                               rtol=1e-12)
+    transe = EmbeddingArrays(env_layers, task_layers, skills, None, translations, 3.0)
+    s_env, s_task = transe.scores(env, task)
+    # (1.5, 2) against (3, 5) and (1, 2.5) against (3, 5)
+    np.testing.assert_allclose([s_env[0, 0], s_task[0, 0]], [math.exp(-3 * math.hypot(1.5, 3)),
+                                                              math.exp(-3 * math.hypot(2, 2.5))],
+                               rtol=1e-12)
+
+
+def definition_scores(a: EmbeddingArrays, env: np.ndarray, task: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """``exp(-lambda ||h_perp + d_r - t_perp||)`` term by term, from the differences."""
+    def forward(layers, x):
+        for i, (weight, bias) in enumerate(layers):
+            x = x @ weight.T + bias
+            x = np.where(x > 0, x, np.expm1(np.minimum(x, 0.0))) if i < len(layers) - 1 else x
+        return x
+
+    def perp(x, r):
+        return x if a.normals is None else x - (x @ a.normals[r].T) @ a.normals[r]
+
+    def pairs(heads, r):
+        diff = perp(heads, r)[:, None] + a.translations[r] - perp(a.skills, r)[None]
+        return np.exp(-a.lam * np.linalg.norm(diff, axis=-1))
+
+    return pairs(forward(a.env_layers, env), 0), pairs(forward(a.task_layers, task), 1)
+
+
+@pytest.mark.skipif(not (SHIPPED_LIBRARY / "manifest.json").is_file(),
+                    reason="no shipped library")
+def test_the_shipped_graph_scores_as_defined_single_and_batched():
+    """The scan's scores within 1e-6 of the definition on the shipped graph's own contexts
+    (distances near zero, where the expansion of the square loses digits), one query at a
+    time and in a batch."""
+    from rsg.graph.cli import load_graph
+
+    graph = load_graph(SHIPPED_LIBRARY)
+    ranker = graph.ranker()
+    env = ranker.scale.env(graph.contexts.env[:, ::25].reshape(-1, 3))
+    task = ranker.scale.task(graph.contexts.task[:, ::25].reshape(-1, 11, 7))
+    want_env, want_task = definition_scores(ranker.arrays, env, task)
+    got_env, got_task = ranker.arrays.scores(env, task)
+    assert want_env.max() > 0.99 and want_task.max() > 0.99  # a query near its own skill
+    np.testing.assert_allclose(got_env, want_env, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got_task, want_task, rtol=0, atol=1e-6)
+    for i in (0, 17, len(env) - 1):
+        one_env, one_task = ranker.arrays.scores(env[i:i + 1], task[i:i + 1])
+        np.testing.assert_allclose(one_env[0], want_env[i], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(one_task[0], want_task[i], rtol=0, atol=1e-6)
+
+
+def test_top_k_is_the_stable_sorts_first_k():
+    values = np.array([0.5, 0.9, 0.9, 0.1, 0.9])
+    assert top_k(values, 2).tolist() == [1, 2]  # ties in index order
+    assert top_k(values, 9).tolist() == [1, 2, 4, 0, 3]
+    assert top_k(values, 2, np.array([0, 3, 4])).tolist() == [4, 0]
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        v = rng.integers(0, 5, size=rng.integers(1, 40)).astype(float)  # many ties
+        among = np.flatnonzero(rng.random(len(v)) < 0.5)
+        k = int(rng.integers(1, 8))
+        order = np.argsort(-v, kind="stable")
+        assert top_k(v, k).tolist() == order[:k].tolist()
+        assert top_k(v, k, among).tolist() == [i for i in order if i in among][:k]
+    # past the sampled bound: ties, and the largest values where the sample does not look
+    many = rng.integers(0, 50, size=5000).astype(float)
+    hidden = np.zeros(5000)
+    hidden[1::4] = np.arange(1250)  # the sample takes every 4th value from the first
+    for v in (many, hidden, -hidden):
+        for k in (1, 5, 300):
+            assert top_k(v, k).tolist() == np.argsort(-v, kind="stable")[:k].tolist()
+
+
 def rewrite_weights(folder, edit) -> dict:
     """Replace the saved graph's weights in ``folder`` by ``edit(weights)`` (a dict of
     arrays, changed in place) with a matching checksum: a save that passes the checksum.
@@ -210,6 +296,7 @@ class FixedRanker:
 
     def __init__(self, skills: list[SkillInfo], s_task: list[float]) -> None:
         self.skills, self.s_task = tuple(skills), np.array([s_task])
+        self.kinds = kinds_of(self.skills)
 
     def scores(self, env, task):
         return np.ones_like(self.s_task), self.s_task

@@ -77,28 +77,51 @@ class EmbeddingArrays:
         return self.skills.shape[0]
 
     @cached_property
-    def _tails(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-        """Per relation: the skill vectors projected [N, D] and their squared norms [N]."""
-        tails = tuple(self._perp(self.skills, r) for r in range(2))
-        return tuple((t, (t * t).sum(-1)) for t in tails)
-
-    def _perp(self, x: np.ndarray, r: int) -> np.ndarray:
-        if self.normals is None:
-            return x
-        w = self.normals[r]
-        return x - (x @ w.T) @ w
+    def _scan(self) -> _Scan:
+        """What every query scans, prepared once (``_Scan``)."""
+        folded, shifts, tail_sq = [], [], []
+        for r, layers in enumerate((self.env_layers, self.task_layers)):
+            w = self.normals[r] if self.normals is not None else self.skills[:0]
+            p = np.eye(self.skills.shape[1]) - w.T @ w
+            d = self.translations[r]
+            weight, bias = layers[-1]
+            folded.append((*layers[:-1], (p @ weight, p @ bias + d)))
+            shifts.append(-(d @ w.T) @ w)
+            tails = self.skills @ p
+            tail_sq.append((tails * tails).sum(-1))
+        return _Scan(folded[0], folded[1], np.stack(shifts),
+                     np.ascontiguousarray(self.skills), np.stack(tail_sq, axis=1))
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S_env, S_task) [B, N] for normalised environments [B, 3] and task profiles
-        [B, 77]: ``exp(-lambda ||h_perp + d_r - t_perp||)`` of every query with every skill."""
-        return (self._all_pairs(_forward(self.env_layers, env), 0),
-                self._all_pairs(_forward(self.task_layers, task), 1))
+        [B, 77]: ``exp(-lambda ||h_perp + d_r - t_perp||)`` of every query with every skill,
+        both relations' heads against the skill vectors in one matrix product."""
+        scan = self._scan
+        heads = np.concatenate([_forward(scan.env_layers, env),
+                                _forward(scan.task_layers, task)])  # [B_env + B_task, D]
+        b = len(heads) - len(task)
+        squared = scan.skills @ (-2.0 * (heads + np.repeat(scan.shifts, [b, len(task)], 0))).T
+        squared[:, :b] += scan.tail_sq[:, :1]
+        squared[:, b:] += scan.tail_sq[:, 1:]
+        squared += (heads * heads).sum(-1)
+        np.sqrt(np.maximum(squared, 0.0, out=squared), out=squared)
+        scores = np.exp(np.multiply(squared, -self.lam, out=squared), out=squared)
+        return scores[:, :b].T, scores[:, b:].T
 
-    def _all_pairs(self, heads: np.ndarray, r: int) -> np.ndarray:
-        h = self._perp(heads, r) + self.translations[r]
-        tails, tail_sq = self._tails[r]
-        squared = (h * h).sum(-1)[:, None] + tail_sq[None] - 2.0 * (h @ tails.T)
-        return np.exp(-self.lam * np.sqrt(np.maximum(squared, 0.0)))
+
+@dataclass(frozen=True)
+class _Scan:
+    """A query's side of the scores folded into its encoders, so that both relations' heads
+    dot the raw skill vectors in one scan. Relation r projects with the symmetric, idempotent
+    ``P_r = I - W_r^T W_r`` (I for TransE); a head is ``h = P_r e + d_r`` with e the encoder's
+    output, and its squared distance to skill t is
+    ``|h - P_r t|^2 = |h|^2 + |P_r t|^2 - 2 (h + shift_r) . t``, ``shift_r = P_r d_r - d_r``."""
+
+    env_layers: Layers  # the encoders with P_r and d_r folded into their last layer
+    task_layers: Layers
+    shifts: np.ndarray  # [2, D]
+    skills: np.ndarray  # [N, D], contiguous
+    tail_sq: np.ndarray  # [N, 2]: |P_r t|^2 per skill and relation
 
 
 def _forward(layers: Layers, x: np.ndarray) -> np.ndarray:

@@ -35,6 +35,11 @@ class SkillInfo:
         return TASKS[name].kind if name in TASKS else "locomotion"
 
 
+def kinds_of(skills: tuple[SkillInfo, ...]) -> np.ndarray:
+    """[N] the kinds of the skills' tasks (``SkillInfo.kind``), for masks over N skills."""
+    return np.array([s.kind for s in skills], dtype=str)
+
+
 @dataclass(frozen=True)
 class GraphContexts:
     """Skills and their contexts: ``env`` [K, Me, 3] and ``task`` [K, Mt, 11, 7] per skill."""

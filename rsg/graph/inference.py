@@ -16,11 +16,12 @@ from pydantic import BaseModel
 
 from rsg.contexts import PROFILE_POINTS, TASK_FEATURES, ContextScale, EnvQuery, TaskQuery
 from rsg.graph.arrays import EmbeddingArrays
-from rsg.graph.data import GraphContexts, SkillInfo, named_task_profile
+from rsg.graph.data import GraphContexts, SkillInfo, kinds_of, named_task_profile
 from sim.tasks import TaskKind
 
 Mode = Literal["execute", "compose", "finetune"]
 SBM_TEMPERATURE = 3.0  # tau of appendix F
+TOP_K_SAMPLE = 1024  # values sampled to bound the k-th largest score (``top_k``)
 # Kinds of task whose skills are executed whatever the score: they start lying and are judged
 # by the pose they reach, while composition and fine-tuning optimise R_target, the tracking of
 # the profile's velocities from a standing start (``docs/design.md``, "Modes by kind of task").
@@ -48,6 +49,7 @@ class Thresholds:
 
 class Ranker(Protocol):
     skills: tuple[SkillInfo, ...]
+    kinds: np.ndarray  # [N] each skill's ``SkillInfo.kind``, in the skills' order
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S_env, S_task) [B, N] for raw environment [B, 3] and task [B, 11, 7] contexts."""
@@ -63,6 +65,7 @@ class EmbeddingRanker:
         if arrays.n_skills != len(skills):
             raise ValueError(f"{arrays.n_skills} skill vectors for {len(skills)} skills")
         self.arrays, self.scale, self.skills = arrays, scale, tuple(skills)
+        self.kinds = kinds_of(self.skills)
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.arrays.scores(self.scale.env(env), self.scale.task(task))
@@ -75,7 +78,7 @@ class SimilarityRanker:
     is read as a typo, since the score must fall with the distance."""
 
     def __init__(self, contexts: GraphContexts, temperature: float = SBM_TEMPERATURE) -> None:
-        self.skills = contexts.skills
+        self.skills, self.kinds = contexts.skills, kinds_of(contexts.skills)
         self.scale = contexts.scale()
         self.env_centroids = self.scale.env(contexts.env).mean(axis=1)  # [N, 3]
         self.task_centroids = self.scale.task(contexts.task).mean(axis=1)  # [N, 77]
@@ -144,12 +147,32 @@ def infer(ranker: Ranker, env: EnvQuery, task: TaskQuery, k: int = 5,
     env_x = np.array([[env.friction, env.flatness, env.slope_rad]])
     s_env, s_task = (s[0] for s in ranker.scores(env_x, task.array()[None]))
     total = s_env * s_task
-    of_kind = np.array([kind is None or s.kind == kind for s in ranker.skills])
-    if not of_kind.any():
-        kind, of_kind = None, np.ones_like(of_kind)
-    order = np.argsort(-total, kind="stable")
-    top = order[of_kind[order]][:k]
+    of_kind = None if kind is None else np.flatnonzero(ranker.kinds == kind)
+    if of_kind is not None and not len(of_kind):
+        kind, of_kind = None, None
     ranked = [RankedSkill(skill=ranker.skills[i].id, task=ranker.skills[i].task,
                           env_class=ranker.skills[i].env_class, score=float(total[i]),
-                          score_task=float(s_task[i]), score_env=float(s_env[i])) for i in top]
+                          score_task=float(s_task[i]), score_env=float(s_env[i]))
+              for i in top_k(total, k, of_kind)]
     return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score, kind), kind=kind)
+
+
+def top_k(values: np.ndarray, k: int, among: np.ndarray | None = None) -> np.ndarray:
+    """The indices of the ``k`` largest ``values`` [N] (of the indices ``among`` only, in
+    ascending order, when given), largest first and ties in index order: the first k of a
+    stable ``argsort(-values)``, in O(N). The k-th largest of a sample of about
+    ``TOP_K_SAMPLE`` values bounds the k-th largest of all from below, so one comparison
+    leaves a few candidates that hold every one of the k, and only those are partitioned."""
+    v = values if among is None else values[among]
+    keep = np.arange(len(v))
+    if len(v) > k:
+        keep = np.flatnonzero(v >= _kth_largest(v[::max(1, len(v) // TOP_K_SAMPLE)], k))
+        keep = keep[v[keep] >= _kth_largest(v[keep], k)]
+    keep = keep[np.argsort(-v[keep], kind="stable")[:k]]
+    return keep if among is None else among[keep]
+
+
+def _kth_largest(values: np.ndarray, k: int) -> float:
+    """The k-th largest of ``values`` (the smallest when there are fewer than k)."""
+    at = max(len(values) - k, 0)
+    return float(np.partition(values, at)[at])

@@ -95,12 +95,13 @@ class TrainedGraph:
         self.train_seconds = train_seconds
         self._model: GraphEmbedding | None = None
         self._state: dict[str, np.ndarray] | None = None
-        self._arrays: EmbeddingArrays | None = None
+        self._ranker: EmbeddingRanker | None = None
         self._structure: SkillGraph | None = None
         if isinstance(weights, dict):
             self._state = weights
-            self._arrays = EmbeddingArrays.from_state(weights, config.embedding,
-                                                      len(contexts.skills))
+            self._ranker = EmbeddingRanker(
+                EmbeddingArrays.from_state(weights, config.embedding, len(contexts.skills)),
+                scale, contexts.skills)
         else:
             self._model = weights
 
@@ -108,7 +109,7 @@ class TrainedGraph:
     def model(self) -> GraphEmbedding:
         """The embedding as a torch module (from the loaded arrays on first use); once built,
         it is what the graph scores with: ``grow``, ``refit`` and ``remove`` change it and
-        the arrays queries score with are taken from it again (``_changed``)."""
+        the ranker queries score with is taken from it again (``_changed``)."""
         if self._model is None:
             import torch
 
@@ -117,7 +118,7 @@ class TrainedGraph:
             assert self._state is not None  # a graph holds a module or its state
             model = GraphEmbedding(self._state["skills"].shape[0], self.config.embedding)
             model.load_state_dict({k: torch.from_numpy(v) for k, v in self._state.items()})
-            self._model, self._state = model, None  # the arrays stay: the same weights
+            self._model, self._state = model, None  # the ranker stays: the same weights
         return self._model
 
     @property
@@ -143,9 +144,10 @@ class TrainedGraph:
         return cls(contexts, model, scale, config, time.perf_counter() - start)
 
     def ranker(self) -> EmbeddingRanker:
-        if self._arrays is None:  # a trained or changed module's, taken once
-            self._arrays = self.model.arrays()
-        return EmbeddingRanker(self._arrays, self.scale, self.contexts.skills)
+        if self._ranker is None:  # a trained or changed module's, taken once
+            self._ranker = EmbeddingRanker(self.model.arrays(), self.scale,
+                                           self.contexts.skills)
+        return self._ranker
 
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
               thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None
@@ -230,8 +232,8 @@ class TrainedGraph:
 
     def _changed(self) -> None:
         """Forget what is derived from the skills and the module (the structure, the
-        scoring arrays): ``grow``, ``refit`` and ``remove`` change both."""
-        self._structure, self._arrays = None, None
+        ranker and its arrays): ``grow``, ``refit`` and ``remove`` change both."""
+        self._structure, self._ranker = None, None
 
     def _checked(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m = self.contexts.env.shape[1]
