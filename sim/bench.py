@@ -5,10 +5,12 @@
 Both loops run the same model from the same state with the same joint targets: the env is
 stepped with an open-loop trot (a stand-in for a skill's motion) and the physics state it
 started from is restored for the bare loop, which only sets ``ctrl`` and calls
-``mj_step(model, data, nstep=4)``. The ratio is env time over bare time per policy step, for
-the single gymnasium env and, per env, for the batched form. The robot standing still is
-reported too: its physics is the cheapest there is, so it is the worst case for the ratio.
-Each figure is the best of a few runs, as timing is.
+``mj_step(model, data, nstep=4)`` on one core. The ratio is env time over bare time per
+policy step, for the single gymnasium env and, per env, for the batched form on one thread.
+``threaded_speedup`` is the batched env on ``threads`` threads (``sim.threads``: every core)
+in steps per second over the bare loop's on one core. The robot standing still is reported
+too: its physics is the cheapest there is, so it is the worst case for the ratio. Each
+figure is the best of a few runs, as timing is.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from sim import constants as c
 from sim.core import SimConfig
 from sim.env import QuadrupedEnv
 from sim.gaits import open_loop_trot
+from sim.threads import sim_threads
 from sim.vec_env import BatchedQuadrupedEnv
 
 BENCH_CONFIG = SimConfig(pushes=False)  # pushes would make the bare replay diverge
@@ -68,9 +71,10 @@ def bench_single(actions: np.ndarray) -> tuple[float, float]:
     return elapsed, _bare(pairs, states, actions)
 
 
-def bench_batched(actions: np.ndarray, n: int) -> tuple[float, float]:
-    """(env seconds, bare seconds) for ``actions`` on ``n`` batched envs."""
-    venv = BatchedQuadrupedEnv(n, config=BENCH_CONFIG)
+def bench_batched(actions: np.ndarray, n: int, threads: int = 1) -> tuple[float, float]:
+    """(env seconds, bare seconds) for ``actions`` on ``n`` batched envs stepped on
+    ``threads`` threads (the bare loop on one)."""
+    venv = BatchedQuadrupedEnv(n, config=BENCH_CONFIG, threads=threads)
     venv.reset()
     pairs = list(zip(venv.sim.models, venv.sim.datas, strict=True))
     states = _save(pairs)
@@ -88,13 +92,16 @@ def best_of(repeats: int, measure, *args) -> tuple[float, float]:
     return min(r[0] for r in runs), min(r[1] for r in runs)
 
 
-def run(steps: int = 450, envs: int = 64, repeats: int = 3) -> dict[str, float]:
+def run(steps: int = 450, envs: int = 64, repeats: int = 3,
+        threads: int | None = None) -> dict[str, float]:
     """The benchmark's figures (steps below one 10 s episode, so no env resets), each the best
-    of ``repeats`` runs."""
+    of ``repeats`` runs; ``threads`` for the threaded batch (default: ``sim_threads()``)."""
+    threads = threads or sim_threads()
     trot = open_loop_trot(steps)
     env_s, bare_s = best_of(repeats, bench_single, trot)
     still_env_s, still_bare_s = best_of(repeats, bench_single, np.zeros_like(trot))
     batch_env_s, batch_bare_s = best_of(repeats, bench_batched, trot, envs)
+    threaded_env_s, _ = best_of(repeats, bench_batched, trot, envs, threads)
     return {
         "env_steps_per_s": steps / env_s,
         "physics_steps_per_s": steps / bare_s,
@@ -104,6 +111,9 @@ def run(steps: int = 450, envs: int = 64, repeats: int = 3) -> dict[str, float]:
         "batched_env_steps_per_s": steps * envs / batch_env_s,
         "batched_physics_steps_per_s": steps * envs / batch_bare_s,
         "batched_ratio": batch_env_s / batch_bare_s,
+        "threads": threads,
+        "threaded_env_steps_per_s": steps * envs / threaded_env_s,
+        "threaded_speedup": batch_bare_s / threaded_env_s,
     }
 
 
@@ -112,9 +122,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=450, help="policy steps (< 500)")
     parser.add_argument("--envs", type=int, default=64, help="batched env count")
     parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
+    parser.add_argument("--threads", type=int, help="threads of the threaded batch "
+                        "(default: RSG_SIM_THREADS, else every core)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
-    figures = run(args.steps, args.envs, args.repeats)
+    figures = run(args.steps, args.envs, args.repeats, args.threads)
     if args.json:
         print(json.dumps(figures))
         return
@@ -124,6 +136,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"batched x{args.envs}: {figures['batched_env_steps_per_s']:8.0f} env "
           f"steps/s, bare physics {figures['batched_physics_steps_per_s']:8.0f}/s, "
           f"ratio {figures['batched_ratio']:.2f}")
+    print(f"threaded x{figures['threads']}: {figures['threaded_env_steps_per_s']:8.0f} env "
+          f"steps/s, {figures['threaded_speedup']:.2f} times bare physics on one core")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,10 @@
 
 This is the machinery under both :class:`sim.env.QuadrupedEnv` (N = 1, gymnasium) and
 :class:`sim.vec_env.BatchedQuadrupedEnv` (N copies, torch). Each robot has its own
-``MjModel`` copy (domain randomisation changes masses and gains) and ``MjData``; everything
-after the physics step is numpy over the batch.
+``MjModel`` copy (domain randomisation changes masses and gains) and ``MjData``, so the
+robots' physics steps run on threads (``sim.threads``), each over its own block of robots,
+with the same results as one after another; everything after the physics step is numpy
+over the batch.
 
 Actor observation (44; the paper's actor terms), in SI units:
 ``[projected gravity (3), q - q_default (12), qd (12), previous action (12),
@@ -22,6 +24,7 @@ physics step, a one-physics-step sensor latency (the A1's encoders and IMU lag a
 from __future__ import annotations
 
 import copy
+import itertools
 from dataclasses import dataclass
 
 import mujoco
@@ -39,6 +42,7 @@ from sim.rewards import REWARD_TERMS
 from sim.robot import sensor_slices
 from sim.state import SimState
 from sim.tasks import Task
+from sim.threads import pool, sim_threads
 from sim.world import World
 
 SCAN_X_M = np.linspace(-0.4, 0.8, 13)
@@ -76,10 +80,12 @@ class QuadrupedSim:
 
     ``state`` (a :class:`SimState`) and ``obs``/``privileged`` are buffers that every step
     overwrites in place: copy what must outlive a step. ``state.command`` starts as the task's
-    command and may be changed between steps (:meth:`set_command`).
+    command and may be changed between steps (:meth:`set_command`). ``threads``: how many
+    threads step the physics (default ``sim.threads.sim_threads()``; at most one per robot).
     """
 
-    def __init__(self, world: World, task: Task, n: int = 1, config: SimConfig = SimConfig()):
+    def __init__(self, world: World, task: Task, n: int = 1, config: SimConfig = SimConfig(),
+                 threads: int | None = None):
         self.world, self.task, self.n, self.config = world, task, n, config
         self.models = [copy.copy(world.model) for _ in range(n)]
         self.datas = [mujoco.MjData(m) for m in self.models]
@@ -100,8 +106,12 @@ class QuadrupedSim:
         self._targets = np.zeros((n, c.NUM_JOINTS))
         # Per robot: (model, data, its ctrl, its sensordata, its target row, its sensor row);
         # MuJoCo's arrays are fixed for the life of an MjData, so the views are taken once.
-        self._robots = [(mdl, d, d.ctrl, d.sensordata, self._targets[i], self.sensors[i])
-                        for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True))]
+        robots = [(mdl, d, d.ctrl, d.sensordata, self._targets[i], self.sensors[i])
+                  for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True))]
+        self.threads = max(1, min(n, sim_threads() if threads is None else threads))
+        bounds = np.linspace(0, n, self.threads + 1).round().astype(int)
+        self._blocks = [robots[a:b] for a, b in itertools.pairwise(bounds)]
+        self._pool = pool(self.threads - 1)  # the caller's thread steps a block too
 
         sl = sensor_slices()
         assert sl["joint_pos"].stop == sl["joint_vel"].start, "joint blocks must be adjacent"
@@ -235,10 +245,10 @@ class QuadrupedSim:
         self._targets += c.DEFAULT_JOINT_POS
         st.prev_joint_vel[:] = st.joint_vel
         self.prev_contact[:] = st.foot_contact
-        for mdl, d, ctrl, sensordata, target, row in self._robots:
-            ctrl[:] = target
-            mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
-            row[:] = sensordata
+        others = [self._pool.submit(_step_robots, block) for block in self._blocks[1:]]
+        _step_robots(self._blocks[0])  # the first block on the caller's own thread
+        for future in others:
+            future.result()
         self.steps += 1
         self._track_contacts()
         self._derive()
@@ -326,3 +336,13 @@ class QuadrupedSim:
     def fallen(self) -> np.ndarray:
         """Whether each robot is down now (trunk touching or flipped), whatever the task."""
         return (self._touch[:, 4] > CONTACT_FORCE_N) | (self.state.projected_gravity[:, 2] > 0.0)
+
+
+def _step_robots(robots: list[tuple]) -> None:
+    """One policy step of the physics of a block of robots, one after another: the target
+    into ``ctrl``, ``SUBSTEPS`` calls of ``mj_step`` (which releases the GIL), the sensors
+    out into the robot's row of the batch's buffer."""
+    for mdl, d, ctrl, sensordata, target, row in robots:
+        ctrl[:] = target
+        mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
+        row[:] = sensordata

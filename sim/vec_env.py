@@ -21,7 +21,8 @@ from sim.world import build_world
 
 
 class BatchedQuadrupedEnv:
-    """N robots, one task, one terrain instance (or course)."""
+    """N robots, one task, one terrain instance (or course); their physics steps on
+    ``threads`` threads (``sim.core.QuadrupedSim``)."""
 
     num_obs = ACTOR_OBS_DIM
     num_privileged_obs = PRIVILEGED_OBS_DIM
@@ -29,12 +30,13 @@ class BatchedQuadrupedEnv:
 
     def __init__(self, num_envs: int, env: EnvParams | dict | str = ANCHOR_ENV,
                  task: Task | str = DEFAULT_TASK, course: Course | None = None,
-                 config: SimConfig = SimConfig(), seed: int = 0, terrain_seed: int = 0):
+                 config: SimConfig = SimConfig(), seed: int = 0, terrain_seed: int = 0,
+                 threads: int | None = None):
         course = course or single_env_course(as_env_params(env))
         self.world = build_world(course, seed=terrain_seed)
         self.task = as_task(task)
         self.num_envs = num_envs
-        self.sim = QuadrupedSim(self.world, self.task, num_envs, config)
+        self.sim = QuadrupedSim(self.world, self.task, num_envs, config, threads)
         self.max_episode_length = config.max_steps
         self.rng = np.random.default_rng(seed)
         self.episode_return = np.zeros(num_envs)

@@ -32,9 +32,10 @@ def test_demo_writes_video_and_summary(tmp_path, capsys):
 
 
 def test_bench_reports_its_figures_quickly():
-    figures = bench.run(steps=20, envs=2, repeats=1)
-    assert set(figures) >= {"env_steps_per_s", "physics_steps_per_s", "ratio", "batched_ratio"}
-    assert all(v > 0 for v in figures.values())
+    figures = bench.run(steps=20, envs=2, repeats=1, threads=2)
+    assert set(figures) >= {"env_steps_per_s", "physics_steps_per_s", "ratio", "batched_ratio",
+                            "threaded_speedup"}
+    assert all(v > 0 for v in figures.values()) and figures["threads"] == 2
 
 
 def test_a_users_mistake_is_one_line_and_exit_2(tmp_path, capsys):

@@ -117,6 +117,31 @@ def test_batched_env_shapes_and_auto_reset():
     assert (venv.sim.steps == 0).all()  # reset at once
 
 
+def test_threaded_physics_steps_the_same_trajectories_bit_for_bit():
+    """Robots stepped on 3 threads (blocks of 2, 2, 3) or one after another: the same
+    trajectories to the last bit, through resets, pushes, randomisation and noise."""
+    config = SimConfig(episode_length_s=0.6, push_interval_s=0.2)  # resets and pushes
+    actions = torch.from_numpy(np.random.default_rng(5).uniform(-1.5, 1.5, (70, 7, 12)))
+
+    def run(threads: int) -> list[np.ndarray]:
+        venv = BatchedQuadrupedEnv(7, task="Forward Walking", seed=3, config=config,
+                                   threads=threads)
+        assert venv.sim.threads == threads
+        obs, _ = venv.reset()
+        trace = [obs.numpy()]
+        for a in actions:
+            obs, reward, terminated, truncated, info = venv.step(a.float())
+            trace += [obs.numpy(), reward.numpy(), terminated.numpy(), truncated.numpy(),
+                      info["privileged_obs"].numpy(), np.stack([d.qpos for d in venv.sim.datas]),
+                      np.stack([d.qvel for d in venv.sim.datas])]
+        return trace
+
+    serial, threaded = run(1), run(3)
+    assert sum(t.sum() for t in serial[4::7]) == 2 * 7  # every robot's episode ended twice
+    for a, b in zip(serial, threaded, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_rsl_adapter_keeps_rsl_rls_vec_env_contract():
     from rsl_rl.env import VecEnv
     from tensordict import TensorDict
@@ -253,3 +278,18 @@ def test_registered_with_gymnasium_and_passes_its_checker(kwargs):
     # the wrapped env: only check_env's notice that gymnasium.make's wrappers are on it
     wrapped = _check_env_warnings(env)
     assert len(wrapped) == 1 and "is different from the unwrapped version" in wrapped[0]
+
+
+def test_thread_counts_follow_the_cores_and_the_worker_processes(monkeypatch):
+    from sim import threads
+
+    monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3, 4})
+    monkeypatch.delenv(threads.THREADS_ENV, raising=False)
+    assert threads.sim_threads() == 5
+    assert BatchedQuadrupedEnv(3).sim.threads == 3  # at most one per robot
+    for processes, each in ((2, "2"), (5, "1"), (8, "1"), (1, "5")):
+        threads.share_cores(processes)
+        assert threads.os.environ[threads.THREADS_ENV] == each
+    monkeypatch.setenv(threads.THREADS_ENV, "0")
+    with pytest.raises(ValueError, match="RSG_SIM_THREADS"):
+        threads.sim_threads()
