@@ -192,7 +192,8 @@ def bench_parkour(args: argparse.Namespace) -> int:
                                 pushes=not args.no_pushes, workers=args.workers,
                                 learn=args.learn)
     course_by_name(config.course, config.first_seed)  # a bad course: exit 2 now
-    result = run_parkour_bench(Path(args.path), config, progress=not args.json)
+    result = run_parkour_bench(Path(args.path), config, progress=not args.json,
+                               ray_address=args.ray)
     out = Path(args.out or "out/bench_parkour")
     write_json(out / "parkour_bench.json", result)
     plot_parkour(result, out / "parkour_bench.png")
@@ -211,7 +212,8 @@ def decisions(args: argparse.Namespace) -> int:
 
     config = DecisionConfig.quick() if args.quick else DecisionConfig()
     config = replace(config, workers=args.workers)
-    result = evaluate_decisions(Path(args.path), config, progress=not args.json)
+    result = evaluate_decisions(Path(args.path), config, progress=not args.json,
+                                ray_address=args.ray)
     out = Path(args.out)
     write_json(out / "decisions.json", result)
     plot_regret(result, out / "decisions.png")

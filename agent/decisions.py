@@ -28,9 +28,7 @@ oracle`` (0 when the oracle scores 0).
 from __future__ import annotations
 
 import zlib
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import cast
 
@@ -38,6 +36,7 @@ import numpy as np
 import torch
 
 from agent.decision_figures import pair_figures, summarise
+from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
 from rsg.skills.flight import (
@@ -295,18 +294,18 @@ def _evaluate(instance: Instance) -> list[dict]:
 
 
 def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
-                       progress: bool = True) -> dict:
+                       progress: bool = True, ray_address: str | None = None) -> dict:
     """The benchmark's JSON (module docstring): per ranker in range, RSG and lookup out of
-    range, and the per-pair rows."""
+    range, and the per-pair rows; on ``config.workers`` processes or the Ray cluster at
+    ``ray_address`` (``rsg.cluster.worker_pool``)."""
     from rich.progress import track
 
     instances = (in_range_instances(config.instances_per_class)
                  + out_of_range_instances(config.out_of_range))
     # spawned, not forked: a fork of a process that has rendered inherits its OpenGL context
     # and hangs in the next one it makes
-    with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
-                             initializer=_start_worker,
-                             initargs=(str(library_root), config)) as pool:
+    with worker_pool(config.workers, ray_address, _start_worker, (str(library_root), config),
+                     spawn=True) as pool:
         # a class's instances in one chunk: one worker, whose composites of the class serve
         # all of them (``PolicyRealizer``'s cache)
         chunks = pool.map(_evaluate, instances, chunksize=config.instances_per_class)

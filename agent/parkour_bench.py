@@ -18,12 +18,12 @@ depend on which worker ran what before it, and no two processes write the same f
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+
+from rsg.cluster import worker_pool
 
 
 @dataclass(frozen=True)
@@ -98,18 +98,18 @@ def summarise(per_run: list[dict]) -> dict:
 
 
 def run_parkour_bench(library_root: Path, config: ParkourBenchConfig = ParkourBenchConfig(),
-                      progress: bool = True) -> dict:
+                      progress: bool = True, ray_address: str | None = None) -> dict:
     """Runs seeds ``first_seed .. first_seed + seeds - 1``; returns ``summarise`` of them with
-    ``per_run`` (sorted by seed) and the config."""
+    ``per_run`` (sorted by seed) and the config; on ``config.workers`` processes or the Ray
+    cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
     from rich.progress import track
 
     from rsg.adapt.learned import save_learned
 
     seeds = range(config.first_seed, config.first_seed + config.seeds)
     # spawned, not forked: a fork of a process that has rendered hangs in its next GL context
-    with ProcessPoolExecutor(config.workers, mp_context=get_context("spawn"),
-                             initializer=_start_worker,
-                             initargs=(str(library_root), config)) as pool:
+    with worker_pool(config.workers, ray_address, _start_worker, (str(library_root), config),
+                     spawn=True) as pool:
         per_run = list(track(pool.map(_run_seed, seeds), total=len(seeds),
                              description=f"parkour ({config.course})", disable=not progress))
     learned = [item for run in per_run for item in run["learned"]]

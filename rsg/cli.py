@@ -14,6 +14,7 @@ from rsg.cli_types import (
     LEARN_HELP,
     LIBRARY_HELP,
     add_llm_arguments,
+    add_ray_argument,
     episodes,
     seed,
     steps,
@@ -135,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
     bench.add_argument("--workers", type=workers, default=2, help="parkour: worker processes")
+    add_ray_argument(bench, "parkour")
     bench.add_argument("--learn", action="store_true", help=f"parkour: {LEARN_HELP}, once "
                        "every run is over")
     bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")
@@ -156,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     library.add_argument("--quick", action="store_true", help="build: three skills, tiny budget")
     library.add_argument("--workers", type=workers, default=2,
                          help="build, report, contexts: processes")
+    add_ray_argument(library, "build, report, contexts")
     library.add_argument("--rebuild", action="append", default=[], metavar="NAME",
                          help="build: drop this skill (id), or the skills of this env class "
                               "or task, first (repeatable)")
@@ -248,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--task", default="Forward Walking", help="choice: the named task")
     evaluate.add_argument("--episodes", type=episodes, default=20, help="choice: per skill")
     evaluate.add_argument("--workers", type=workers, default=2, help="choice, decisions: processes")
+    add_ray_argument(evaluate, "choice, decisions")
     evaluate.add_argument("--quick", action="store_true",
                           help="decisions: 3 instances per class, 5 tasks, 4 out of range")
     evaluate.add_argument("--json", action="store_true", help="print the figures as JSON")

@@ -57,5 +57,14 @@ def add_llm_arguments(parser: argparse.ArgumentParser) -> None:
                              "http://localhost:8000/v1 for a local OpenAI-compatible one)")
 
 
+def add_ray_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--ray [ADDRESS]``: ``what`` runs its units of work on a Ray cluster instead of local
+    worker processes (``rsg.cluster``)."""
+    parser.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
+                        help=f"{what}: run on the Ray cluster at ADDRESS (host:port of its "
+                             "head), or with no ADDRESS on $RAY_ADDRESS's or a local one; "
+                             "needs pip install 'rsg-a1[ray]'")
+
+
 LEARN_HELP = ("save the composites that moved the robot without a fall as skills of the "
               "user's library, grown into its graph (the next such query executes them)")

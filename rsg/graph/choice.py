@@ -14,11 +14,11 @@ climbs (or descends) 5 steps in at least ``STAIR_SHARE`` of the episodes.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from rich.progress import track
 
+from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
 from rsg.graph.data import GraphContexts
 from rsg.graph.inference import Ranker, infer, named_task_query
@@ -32,9 +32,11 @@ STAIR_SHARE = 0.8  # 16 of 20 episodes with five 10 cm steps
 
 def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
                     task: str = "Forward Walking", episodes: int = 20, k: int = 3,
-                    workers: int = 2, progress: bool = True) -> dict:
+                    workers: int = 2, progress: bool = True,
+                    ray_address: str | None = None) -> dict:
     """Per class, the first skill's figures against the best candidate's (module
-    docstring); ``contexts`` are the ranker's skills' (in its order)."""
+    docstring); ``contexts`` are the ranker's skills' (in its order); the skills run on
+    ``workers`` processes or the Ray cluster at ``ray_address``."""
     group = task_group(get_task(task).name)
     group_tasks = {t for t in TASKS if task_group(t) == group}
     classes = sorted({s.env_class for s in ranker.skills if s.task in group_tasks})
@@ -48,7 +50,7 @@ def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
                if s.env_class == env_class and s.task in group_tasks]
         plan[env_class] = ranked[0], list(dict.fromkeys([*ranked, *own]))
     jobs = [(c, sid) for c, (_, ids) in plan.items() for sid in ids]
-    with ProcessPoolExecutor(workers) as pool:
+    with worker_pool(workers, ray_address) as pool:
         futures = [pool.submit(evaluate_in_worker, str(library_root), sid, episodes, False,
                                c, task) for c, sid in jobs]
         figures = {job: f.result() for job, f in zip(jobs, track(

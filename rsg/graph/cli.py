@@ -174,7 +174,8 @@ def choice(args: argparse.Namespace) -> int:
 
     graph = load_graph(args.path)
     result = evaluate_choice(graph.ranker(), graph.contexts, args.path, args.task,
-                             args.episodes, workers=args.workers, progress=not args.json)
+                             args.episodes, workers=args.workers, progress=not args.json,
+                             ray_address=args.ray)
     out = Path(args.out)
     write_json(out / "choice.json", result)
     plot_choice(result, out / "choice.png")

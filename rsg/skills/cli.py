@@ -23,7 +23,7 @@ def library(args: argparse.Namespace) -> int:
     if args.action == "contexts":
         from rsg.skills.collect import record_task_contexts
 
-        record_task_contexts(library, args.skill or None, args.workers)
+        record_task_contexts(library, args.skill or None, args.workers, ray_address=args.ray)
         print(f"task contexts recorded anew for {len(args.skill or library.ids)} skills in "
               f"{args.path}; retrain the graph with `rsg train graph`")
         return 0
@@ -58,7 +58,7 @@ def _library_build(args: argparse.Namespace) -> int:
                  for n in args.rebuild if n not in ids}
         stale.remove([r.meta.id for r in stale.manifest.skills
                       if r.meta.id in ids or {r.meta.env_class, r.meta.task} & names])
-    library = build_library(str(args.path), config, only=only)
+    library = build_library(str(args.path), config, only=only, ray_address=args.ray)
     print(f"{len(library)} skills in {args.path}")
     return 0
 
@@ -95,7 +95,7 @@ def _library_report(library: SkillLibrary, args: argparse.Namespace) -> int:
     from rsg.skills.report import heatmap, report
 
     rows = report(library, args.skill or None, args.episodes, args.pushes, args.workers,
-                  progress=not args.json)
+                  progress=not args.json, ray_address=args.ray)
     if args.json:
         print(json.dumps(rows))
     else:

@@ -14,19 +14,20 @@ Budgets and objectives: ``rsg.skills.budgets``; the contexts recorded:
 ``rsg.skills.recording``. The start and CMA-ES's best candidates are then compared on
 held-out instances (``held_out_choice``).
 
-Work runs in worker processes; only the parent writes the library, one skill at a time and
-atomically, so a build can stop anywhere and resume.
+Work runs in worker processes or on a Ray cluster (``rsg.cluster``); only the parent writes
+the library, one skill at a time and atomically, so a build can stop anywhere and resume.
 """
 
 from __future__ import annotations
 
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 
 import numpy as np
 import torch
 from rich.progress import Progress
 
+from rsg.cluster import worker_pool
 from rsg.skills.base import Skill, SkillMeta
 from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
 from rsg.skills.gait import (
@@ -184,13 +185,16 @@ def build_skill(task_name: str, env_class: str, start: list[float] | None, confi
 
 
 def build_library(root: str, config: BuildConfig = BuildConfig(),
-                  only: list[tuple[str, str]] | None = None, seed: int = 0) -> SkillLibrary:
-    """Build (or resume) the library in ``root``: anchors first, then every other class."""
+                  only: list[tuple[str, str]] | None = None, seed: int = 0,
+                  ray_address: str | None = None) -> SkillLibrary:
+    """Build (or resume) the library in ``root``: anchors first, then every other class,
+    each skill a ``build_skill`` job on ``config.workers`` processes or on the Ray cluster at
+    ``ray_address`` (``rsg.cluster.worker_pool``)."""
     library = SkillLibrary(root)
     todo = [p for p in (only or pairs()) if skill_id(*p) not in library.ids]
     anchors = [p for p in todo if p[1] == ANCHOR_ENV]
     others = [p for p in todo if p[1] != ANCHOR_ENV]
-    with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
+    with Progress() as bar, worker_pool(config.workers, ray_address) as pool:
         job = bar.add_task("skills", total=len(todo))
         for stage in (anchors, others):
             futures = {}
@@ -223,12 +227,12 @@ def _rerecorded(root: str, skill_id_: str, seed: int) -> tuple[str, np.ndarray]:
 
 
 def record_task_contexts(library: SkillLibrary, ids: list[str] | None = None, workers: int = 2,
-                         seed: int = 0) -> None:
+                         seed: int = 0, ray_address: str | None = None) -> None:
     """Record the task contexts of the library's skills (or of ``ids``) anew, as a build
     does, keeping their parameters and environment contexts: after a change to how task
     contexts are measured. Composites (their own tasks are not in the table) are skipped."""
     ids = [i for i in (ids or library.ids) if library.record(i).meta.family != "composite"]
-    with Progress() as bar, ProcessPoolExecutor(workers) as pool:
+    with Progress() as bar, worker_pool(workers, ray_address) as pool:
         job = bar.add_task("task contexts", total=len(ids))
         futures = [pool.submit(_rerecorded, str(library.root), i, seed) for i in ids]
         for future in as_completed(futures):

@@ -33,12 +33,12 @@ skills a graph might choose for one intent on one class.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from rich.progress import track
 
+from rsg.cluster import worker_pool
 from rsg.skills.base import Policy
 from rsg.skills.flight import (
     UPRIGHT_GRAVITY_Z,
@@ -172,13 +172,15 @@ def evaluate_in_worker(root: str, skill_id: str, episodes: int, pushes: bool = F
 
 
 def report(library: SkillLibrary, ids: list[str] | None = None, episodes: int = 20,
-           pushes: bool = False, workers: int = 1, progress: bool = True) -> list[dict]:
-    """Figures of every skill (or of ``ids``), in order, over ``workers`` processes."""
+           pushes: bool = False, workers: int = 1, progress: bool = True,
+           ray_address: str | None = None) -> list[dict]:
+    """Figures of every skill (or of ``ids``), in order, over ``workers`` processes or on
+    the Ray cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
     ids = ids or library.ids
-    if workers <= 1:
+    if workers <= 1 and ray_address is None:
         return [evaluate(library.load(i), episodes, pushes) for i in track(
             ids, description="evaluating skills", transient=True, disable=not progress)]
-    with ProcessPoolExecutor(workers) as pool:
+    with worker_pool(workers, ray_address) as pool:
         jobs = [pool.submit(evaluate_in_worker, str(library.root), i, episodes, pushes)
                 for i in ids]
         return [job.result() for job in track(jobs, description="evaluating skills",
