@@ -164,10 +164,11 @@ def top_k(values: np.ndarray, k: int, among: np.ndarray | None = None) -> np.nda
     ``TOP_K_SAMPLE`` values bounds the k-th largest of all from below, so one comparison
     leaves a few candidates that hold every one of the k, and only those are partitioned."""
     v = values if among is None else values[among]
-    keep = np.arange(len(v))
     if len(v) > k:
         keep = np.flatnonzero(v >= _kth_largest(v[::max(1, len(v) // TOP_K_SAMPLE)], k))
         keep = keep[v[keep] >= _kth_largest(v[keep], k)]
+    else:
+        keep = np.arange(len(v))
     keep = keep[np.argsort(-v[keep], kind="stable")[:k]]
     return keep if among is None else among[keep]
 
