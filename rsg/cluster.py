@@ -21,6 +21,7 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from multiprocessing import get_context
 from typing import Any
 
+from rsg.errors import UserError
 from sim.threads import THREADS_ENV, share_cores
 
 RAY_RETRIES = 3  # runs of a task whose worker process died, beyond the first
@@ -67,11 +68,11 @@ def _run_chunk(fn: Callable[..., Any], items: list[tuple]) -> list:
 
 
 def import_ray() -> Any:
-    """The ``ray`` module, or an ImportError naming the extra that installs it."""
+    """The ``ray`` module, or a ``UserError`` naming the extra that installs it."""
     try:
         import ray
     except ImportError as err:
-        raise ImportError("--ray needs Ray: pip install 'rsg-a1[ray]'") from err
+        raise UserError("--ray needs Ray: pip install 'rsg-a1[ray]'") from err
     return ray
 
 

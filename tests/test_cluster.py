@@ -18,6 +18,7 @@ import pytest
 
 from rsg.cli import main
 from rsg.cluster import worker_pool
+from rsg.errors import UserError
 
 needs_ray = pytest.mark.skipif(find_spec("ray") is None, reason="Ray is not installed")
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,10 +121,12 @@ def test_a_ray_build_survives_a_killed_worker(head, local_build, tmp_path):
     assert checksums(tmp_path) == local_build
 
 
-def test_without_ray_the_message_names_the_extra(monkeypatch):
+def test_without_ray_the_message_names_the_extra(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
-    with pytest.raises(ImportError, match=r"pip install 'rsg-a1\[ray\]'"):
+    with pytest.raises(UserError, match=r"pip install 'rsg-a1\[ray\]'"):
         worker_pool(2, "")
+    assert main(["library", "build", "--quick", "--ray", "--path", str(tmp_path)]) == 2
+    assert "pip install 'rsg-a1[ray]'" in capsys.readouterr().err
 
 
 def _threads(_: int) -> str:
