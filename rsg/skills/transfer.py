@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import json
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +39,7 @@ import torch
 from pydantic import BaseModel
 from rich.progress import Progress
 
+from rsg.cluster import worker_pool
 from rsg.skills.base import Skill
 from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
 from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choice
@@ -192,17 +193,19 @@ def _judged_skill(meta: SkillMeta) -> bool:
 
 
 def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
-             ids: list[str] | None = None) -> dict[str, Verdict]:
+             ids: list[str] | None = None, ray_address: str | None = None
+             ) -> dict[str, Verdict]:
     """Judge every skill not judged yet (or ``ids``, again: after a rebuild) against its
     candidates, then let those with a clearly better candidate adopt it; the verdicts
-    (``transfer.json``) by skill id."""
+    (``transfer.json``) by skill id. The jobs run on ``config.workers`` local processes or
+    the Ray cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
     root = Path(library.root)
     present = set(library.ids)
     verdicts = {sid: verdict(library.record(sid).meta, v.candidates)  # under today's rules
                 for sid, v in read_verdicts(root).items() if sid in present}
     todo = [sid for sid in (ids or [i for i in library.ids if i not in verdicts])
             if _judged_skill(library.record(sid).meta)]
-    with Progress() as bar, ProcessPoolExecutor(config.workers) as pool:
+    with Progress() as bar, worker_pool(config.workers, ray_address) as pool:
         job = bar.add_task("transfer", total=len(todo))
         futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
         for future in as_completed(futures):
