@@ -13,7 +13,7 @@ from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, ka
 from rsg.graph.arrays import EmbeddingArrays
 from rsg.graph.data import GraphContexts, SkillInfo, kinds_of
 from rsg.graph.evaluation import metrics, score_matrix
-from rsg.graph.inference import SimilarityRanker, Thresholds, infer, top_k
+from rsg.graph.inference import SimilarityRanker, Thresholds, best_by_scores, infer
 from rsg.graph.model import EmbeddingConfig, GraphEmbedding, orthonormal
 from rsg.graph.scoring import (
     all_pairs_score,
@@ -23,6 +23,7 @@ from rsg.graph.scoring import (
     triple_score,
 )
 from rsg.graph.store import SkillGraph
+from rsg.graph.topk import top_k
 from rsg.graph.trained import TrainedGraph
 from rsg.graph.training import TrainConfig
 from rsg.graph.triples import KAPPA_TASK_MAX, ContextArrays, sample_triples
@@ -227,6 +228,36 @@ def test_the_shipped_graph_scores_as_defined_single_and_batched():
         np.testing.assert_allclose(one_task[0], want_task[i], rtol=0, atol=1e-6)
 
 
+def _brute_best(ranker, env, task, k, among):
+    s_env, s_task = (s[0] for s in ranker.scores(env[None], task[None]))
+    total = s_env * s_task
+    rows = np.arange(len(total)) if among is None else among
+    rows = rows[np.argsort(-total[rows], kind="stable")[:k]]
+    return rows, s_env[rows], s_task[rows]
+
+
+@pytest.mark.parametrize("n_skills", [340, 100_000])
+def test_the_float32_scan_finds_the_exact_best(n_skills):
+    """``best`` (a float32 scan bounding the candidates, float64 on those) returns what
+    ranking every skill's float64 scores returns: the same skills, scores within 1e-9."""
+    from rsg.graph.latency import synthetic_ranker
+
+    ranker = synthetic_ranker(n_skills)
+    rng = np.random.default_rng(3)
+    # skills close together, so that the float32 sums of many are near the k-th
+    ranker.arrays.skills[:] = ranker.arrays.skills[0] + 1e-4 * rng.normal(
+        size=ranker.arrays.skills.shape)
+    ranker.arrays.__dict__.pop("_scan", None)
+    for q in range(4):
+        env = np.array([rng.uniform(0.1, 1.4), rng.uniform(0, 10), rng.uniform(-0.3, 0.3)])
+        task = constant_profile(rng.uniform(-1, 1), rng.uniform(-0.5, 0.5), rng.uniform(-1, 1))
+        among = None if q % 2 else np.flatnonzero(rng.random(n_skills) < 0.3)
+        got, want = ranker.best(env, task, 5, among), _brute_best(ranker, env, task, 5, among)
+        assert got[0].tolist() == want[0].tolist()
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got[2], want[2], rtol=0, atol=1e-9)
+
+
 def test_top_k_is_the_stable_sorts_first_k():
     values = np.array([0.5, 0.9, 0.9, 0.1, 0.9])
     assert top_k(values, 2).tolist() == [1, 2]  # ties in index order
@@ -300,6 +331,8 @@ class FixedRanker:
 
     def scores(self, env, task):
         return np.ones_like(self.s_task), self.s_task
+
+    best = best_by_scores
 
 
 def test_an_intents_kind_restricts_the_ranking_and_poses_are_executed():

@@ -13,6 +13,7 @@ import numpy as np
 
 from rsg.contexts import ENV_FEATURES, PROFILE_POINTS, TASK_FEATURES
 from rsg.graph.config import EmbeddingConfig
+from rsg.graph.topk import top_k
 
 Layers = tuple[tuple[np.ndarray, np.ndarray], ...]  # (weight [out, in], bias [out]) per layer
 
@@ -79,7 +80,7 @@ class EmbeddingArrays:
     @cached_property
     def _scan(self) -> _Scan:
         """What every query scans, prepared once (``_Scan``)."""
-        folded, shifts, tail_sq = [], [], []
+        folded, shifts, tail_rows = [], [], []
         for r, layers in enumerate((self.env_layers, self.task_layers)):
             w = self.normals[r] if self.normals is not None else self.skills[:0]
             p = np.eye(self.skills.shape[1]) - w.T @ w
@@ -88,17 +89,70 @@ class EmbeddingArrays:
             folded.append((*layers[:-1], (p @ weight, p @ bias + d)))
             shifts.append(-(d @ w.T) @ w)
             tails = self.skills @ p
-            tail_sq.append((tails * tails).sum(-1))
-        return _Scan(folded[0], folded[1], np.stack(shifts),
-                     np.ascontiguousarray(self.skills), np.stack(tail_sq, axis=1))
+            tail_rows.append((tails * tails).sum(-1))
+        tail_sq = np.stack(tail_rows, axis=1)
+        return _Scan(folded[0], folded[1], np.stack(shifts), np.ascontiguousarray(self.skills),
+                     tail_sq, self.skills.astype(np.float32), tail_sq.astype(np.float32),
+                     float(np.sqrt((self.skills * self.skills).sum(-1).max(initial=0.0))),
+                     np.sqrt(tail_sq.max(axis=0, initial=0.0)))
+
+    def _heads(self, env: np.ndarray, task: np.ndarray) -> np.ndarray:
+        """Both relations' heads [B_env + B_task, D] (``_Scan``)."""
+        scan = self._scan
+        return np.concatenate([_forward(scan.env_layers, env), _forward(scan.task_layers, task)])
+
+    def best(self, env: np.ndarray, task: np.ndarray, k: int, among: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``k`` skills (of the indices ``among``, ascending and not empty, when given)
+        of largest ``S = S_env S_task`` for one normalised query, env [3] and task [77]: their
+        indices (largest first, ties in index order) and their S_env and S_task [k], as
+        ``scores``.
+
+        S falls with the sum of the two distances, so the skills are ranked by that sum.
+        A float32 scan gives every sum to within ``2 delta`` (``delta = sum_r delta_r``,
+        ``delta_r = sqrt(E_r)``, ``E_r`` a bound on the float32 error of the expanded square
+        of relation r, and ``|sqrt(a) - sqrt(b)| <= sqrt(|a - b|)``). Every one of the true k
+        lies within ``2 delta`` of the float32 k-th smallest sum, and only those candidates
+        are measured again in float64 from the differences (the definition). At 10^5 skills
+        this reads 19 MB once instead of 38."""
+        scan = self._scan
+        heads = self._heads(env[None], task[None])  # [2, D]
+        q = -2.0 * (heads + scan.shifts)
+        distances = scan.skills32 @ q.T.astype(np.float32)  # [N, 2], squared first
+        distances += scan.tail_sq32
+        distances += (heads * heads).sum(-1).astype(np.float32)
+        np.sqrt(np.maximum(distances, 0.0, out=distances), out=distances)
+        sums = distances[:, 0] + distances[:, 1]
+        rows = np.arange(self.n_skills) if among is None else among
+        sums = sums if among is None else sums[among]
+        # gamma bounds the relative error of a float32 dot product of D terms and the
+        # rounding of its inputs (2 D + 8 units of 2^-24, twice over)
+        gamma = (2 * q.shape[1] + 8) * 2.0 ** -23
+        sizes = (np.linalg.norm(heads, axis=-1) + scan.tail_max) ** 2 + (
+            np.linalg.norm(q, axis=-1) * scan.skill_max)
+        margin = 2.0 * np.sqrt(gamma * sizes).sum()
+        kth = sums[top_k(-sums, k)[-1]]
+        candidates = rows[sums <= kth + margin]
+        s_env, s_task = self._exact(heads, candidates)
+        order = np.argsort(-(s_env * s_task), kind="stable")[:k]
+        return candidates[order], s_env[order], s_task[order]
+
+    def _exact(self, heads: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """S_env and S_task [R] of one query's ``heads`` [2, D] for the skills ``rows``,
+        ``exp(-lambda |h_r - P_r t|)`` from the differences."""
+        t = self.skills[rows]
+        out = []
+        for r in range(2):
+            tails = t if self.normals is None else t - (t @ self.normals[r].T) @ self.normals[r]
+            out.append(np.exp(-self.lam * np.linalg.norm(heads[r] - tails, axis=-1)))
+        return out[0], out[1]
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S_env, S_task) [B, N] for normalised environments [B, 3] and task profiles
         [B, 77]: ``exp(-lambda ||h_perp + d_r - t_perp||)`` of every query with every skill,
         both relations' heads against the skill vectors in one matrix product."""
         scan = self._scan
-        heads = np.concatenate([_forward(scan.env_layers, env),
-                                _forward(scan.task_layers, task)])  # [B_env + B_task, D]
+        heads = self._heads(env, task)
         b = len(heads) - len(task)
         squared = scan.skills @ (-2.0 * (heads + np.repeat(scan.shifts, [b, len(task)], 0))).T
         squared[:, :b] += scan.tail_sq[:, :1]
@@ -122,6 +176,10 @@ class _Scan:
     shifts: np.ndarray  # [2, D]
     skills: np.ndarray  # [N, D], contiguous
     tail_sq: np.ndarray  # [N, 2]: |P_r t|^2 per skill and relation
+    skills32: np.ndarray  # the same in float32, for ``EmbeddingArrays.best``'s bound
+    tail_sq32: np.ndarray
+    skill_max: float  # the largest |t|
+    tail_max: np.ndarray  # [2]: the largest |P_r t| per relation
 
 
 def _forward(layers: Layers, x: np.ndarray) -> np.ndarray:

@@ -17,11 +17,11 @@ from pydantic import BaseModel
 from rsg.contexts import PROFILE_POINTS, TASK_FEATURES, ContextScale, EnvQuery, TaskQuery
 from rsg.graph.arrays import EmbeddingArrays
 from rsg.graph.data import GraphContexts, SkillInfo, kinds_of, named_task_profile
+from rsg.graph.topk import top_k
 from sim.tasks import TaskKind
 
 Mode = Literal["execute", "compose", "finetune"]
 SBM_TEMPERATURE = 3.0  # tau of appendix F
-TOP_K_SAMPLE = 1024  # values sampled to bound the k-th largest score (``top_k``)
 # Kinds of task whose skills are executed whatever the score: they start lying and are judged
 # by the pose they reach, while composition and fine-tuning optimise R_target, the tracking of
 # the profile's velocities from a standing start (``docs/design.md``, "Modes by kind of task").
@@ -55,6 +55,21 @@ class Ranker(Protocol):
         """(S_env, S_task) [B, N] for raw environment [B, 3] and task [B, 11, 7] contexts."""
         ...
 
+    def best(self, env: np.ndarray, task: np.ndarray, k: int, among: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ``k`` skills (of the indices ``among`` only, ascending, when given) of largest
+        S = S_task * S_env for one raw query, environment [3] and task [11, 7]: their indices,
+        largest S first and ties in index order, and their S_env and S_task [k]."""
+        ...
+
+
+def best_by_scores(ranker: Ranker, env: np.ndarray, task: np.ndarray, k: int,
+                   among: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Ranker.best`` from every skill's scores (``top_k``)."""
+    s_env, s_task = (s[0] for s in ranker.scores(env[None], task[None]))
+    rows = top_k(s_env * s_task, k, among)
+    return rows, s_env[rows], s_task[rows]
+
 
 class EmbeddingRanker:
     """A trained embedding (RSG with TransH, or TransE) with its context scale, scored from
@@ -69,6 +84,12 @@ class EmbeddingRanker:
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.arrays.scores(self.scale.env(env), self.scale.task(task))
+
+    def best(self, env: np.ndarray, task: np.ndarray, k: int, among: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``Ranker.best`` by ``EmbeddingArrays.best``'s bounded float32 scan."""
+        return self.arrays.best(self.scale.env(env[None])[0],
+                                self.scale.task(task[None]).reshape(-1), k, among)
 
 
 class SimilarityRanker:
@@ -93,6 +114,8 @@ class SimilarityRanker:
 
         return (score(self.scale.env(env), self.env_centroids, self.env_max),
                 score(self.scale.task(task), self.task_centroids, self.task_max))
+
+    best = best_by_scores
 
 
 def _largest_distance(values: np.ndarray, centroids: np.ndarray) -> float:
@@ -144,36 +167,13 @@ def infer(ranker: Ranker, env: EnvQuery, task: TaskQuery, k: int = 5,
     ``kind``: the intent's kind of task (a named task's, a free jump's); only skills of that
     kind are ranked, so a jump is never a walk that matches its CoM speed and a composite's
     parts all do the motion asked for (``SkillInfo.kind``; a kind no skill has ranks all)."""
-    env_x = np.array([[env.friction, env.flatness, env.slope_rad]])
-    s_env, s_task = (s[0] for s in ranker.scores(env_x, task.array()[None]))
-    total = s_env * s_task
     of_kind = None if kind is None else np.flatnonzero(ranker.kinds == kind)
     if of_kind is not None and not len(of_kind):
         kind, of_kind = None, None
+    rows, s_env, s_task = ranker.best(np.array([env.friction, env.flatness, env.slope_rad]),
+                                      task.array(), k, of_kind)
     ranked = [RankedSkill(skill=ranker.skills[i].id, task=ranker.skills[i].task,
-                          env_class=ranker.skills[i].env_class, score=float(total[i]),
-                          score_task=float(s_task[i]), score_env=float(s_env[i]))
-              for i in top_k(total, k, of_kind)]
+                          env_class=ranker.skills[i].env_class, score=float(e * t),
+                          score_task=float(t), score_env=float(e))
+              for i, e, t in zip(rows, s_env, s_task, strict=True)]
     return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score, kind), kind=kind)
-
-
-def top_k(values: np.ndarray, k: int, among: np.ndarray | None = None) -> np.ndarray:
-    """The indices of the ``k`` largest ``values`` [N] (of the indices ``among`` only, in
-    ascending order, when given), largest first and ties in index order: the first k of a
-    stable ``argsort(-values)``, in O(N). The k-th largest of a sample of about
-    ``TOP_K_SAMPLE`` values bounds the k-th largest of all from below, so one comparison
-    leaves a few candidates that hold every one of the k, and only those are partitioned."""
-    v = values if among is None else values[among]
-    if len(v) > k:
-        keep = np.flatnonzero(v >= _kth_largest(v[::max(1, len(v) // TOP_K_SAMPLE)], k))
-        keep = keep[v[keep] >= _kth_largest(v[keep], k)]
-    else:
-        keep = np.arange(len(v))
-    keep = keep[np.argsort(-v[keep], kind="stable")[:k]]
-    return keep if among is None else among[keep]
-
-
-def _kth_largest(values: np.ndarray, k: int) -> float:
-    """The k-th largest of ``values`` (the smallest when there are fewer than k)."""
-    at = max(len(values) - k, 0)
-    return float(np.partition(values, at)[at])
