@@ -60,16 +60,25 @@ QUICK_TASKS = ("Forward Walking", "Sidestep Left", "Spin Clockwise Slow", "Jump 
 
 
 EPISODE_S = {"locomotion": 4.0, "jump": 3.0, "roll": 5.0, "standup": 5.0}  # by task kind
+# Judged by the pose reached at the end, a roll or a stand-up keeps its whole time under
+# ``episode_scale``: at 0.75 of 5 s, stand-ups that stand in 4 s counted as failures (on
+# DownStairs 1 of 3 against 3 of 3 for another class's).
+UNSCALED_KINDS = frozenset({"roll", "standup"})
 
 
 @dataclass(frozen=True)
 class DecisionConfig:
     instances_per_class: int = 5
     out_of_range: int = 20
-    episode_scale: float = 1.0  # of ``EPISODE_S``
+    episode_scale: float = 1.0  # of ``EPISODE_S``, except ``UNSCALED_KINDS``
     oracle_top: int = 10
     tasks: tuple[str, ...] | None = None  # None: every task
     workers: int = 2
+
+    def episode_s(self, kind: str) -> float:
+        """The episode of a task of ``kind`` (s)."""
+        scale = 1.0 if kind in UNSCALED_KINDS else self.episode_scale
+        return EPISODE_S[kind] * scale
 
     @classmethod
     def quick(cls) -> DecisionConfig:
@@ -265,7 +274,7 @@ class _Worker:
                           if c[0] not in candidates | {pick}}.values())  # composites, once
             policies = [self.realizer.skill(sid) for sid in order] + [c[2] for c in extra]
             outcome = run_policies(policies, instance.params, table_task, instance.seed,
-                                   EPISODE_S[table_task.kind] * self.config.episode_scale)
+                                   self.config.episode_s(table_task.kind))
             perf = performance(table_task, outcome)
             names = order + [c[0] for c in extra]
             by_name = {nm: (float(p), bool(f)) for nm, p, f in

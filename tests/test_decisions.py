@@ -141,3 +141,14 @@ def test_the_benchmark_runs_the_agents_decision_path_end_to_end(tmp_path):
         assert result[ranker]["pairs"] == 2
         assert all(p[ranker]["regret"] <= 1.0 for p in result["pairs"])
     assert result["out_of_range"]["rsg"]["pairs"] == 0
+
+
+def test_quick_episodes_shorten_walks_and_jumps_but_not_poses():
+    """``--quick`` runs 0.75 of a walk's 4 s and a jump's 3 s, but a roll or a stand-up, judged
+    by the pose at the end, keeps its 5 s."""
+    from agent.decisions import DecisionConfig
+
+    quick = DecisionConfig.quick()
+    assert [quick.episode_s(k) for k in ("locomotion", "jump", "roll", "standup")] == [
+        3.0, 2.25, 5.0, 5.0]
+    assert DecisionConfig().episode_s("locomotion") == 4.0
