@@ -88,13 +88,22 @@ def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path)
     manifest = (tmp_path / "manifest.json").read_text()
     transfer(library, config)  # every skill judged: nothing to do
     assert (tmp_path / "manifest.json").read_text() == manifest
-    # named, a skill is judged again (after a rebuild); the adopted one keeps its policy
+    # named, a skill is judged again (after a rebuild), an adopted one too: its policy is
+    # now the floor's, which is not clearly better than itself, so it keeps it
     (tmp_path / TRANSFER_FILE).unlink()
     again = transfer(library, config, ids=["forward_walking--indoor_floor",
                                            "forward_walking--grassland"])
-    assert list(again) == ["forward_walking--indoor_floor"] and again[
-        "forward_walking--indoor_floor"].adopt is None
+    assert sorted(again) == ["forward_walking--grassland", "forward_walking--indoor_floor"]
+    assert [v.adopt for v in again.values()] == [None, None]
+    own, floor = again["forward_walking--grassland"].candidates
+    assert (own.falls, own.error) == (floor.falls, floor.error)  # one policy, one seed
     assert (tmp_path / "manifest.json").read_text() == manifest
+
+
+def test_the_hard_classes_are_judged_on_more_instances():
+    config = TransferConfig()
+    assert [config.instances_on(c) for c in ("DownStairs", "Grass and Pebble", "Indoor Floor",
+                                             "Marble Slope Uphill")] == [10, 10, 5, 5]
 
 
 def test_a_motion_with_fewer_falls_must_keep_its_objective():

@@ -61,8 +61,17 @@ FITNESS_MARGIN = 0.10  # higher objective, a share of the skill's, that makes a 
 @dataclass(frozen=True)
 class TransferConfig:
     instances: int = 5
+    # The build's hard classes (stairs, pebbles, sand, the downhill slopes): their instances
+    # differ more than 5 episodes sample (DownStairs' Sidestep Left took a policy that fell in
+    # none of 5 and then in 1 of 3 held-out decision episodes)
+    hard_instances: int = 10
     episode_s: float = 6.0
     workers: int = 2
+
+    def instances_on(self, env_class: str) -> int:
+        """The instances a skill of ``env_class`` is judged on."""
+        return (self.hard_instances if env_class in BuildConfig().hard_classes
+                else self.instances)
 
 
 class Judged(BaseModel):
@@ -135,7 +144,7 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     tune = budget(meta.task, meta.env_class, True, BuildConfig()).tune
     rng = np.random.default_rng([TRANSFER_SEED, zlib.crc32(skill_id.encode())])
     cls = get_env_class(meta.env_class)
-    instances = [cls.sample(rng) for _ in range(config.instances)]
+    instances = [cls.sample(rng) for _ in range(config.instances_on(meta.env_class))]
     ids = candidate_ids(library, skill_id)
     skills = {sid: library.load(sid) for sid in ids}
     by_policy: dict[tuple[type, str], list[str]] = {}  # candidates that step as one batch
@@ -188,23 +197,27 @@ def read_verdicts(root: Path) -> dict[str, Verdict]:
 
 
 def _judged_skill(meta: SkillMeta) -> bool:
-    """A skill of the table's tasks, structured, that has not adopted a policy yet."""
-    return meta.task in TASKS and meta.family != "composite" and meta.adopted_from is None
+    """A skill of the table's tasks, structured (its own policy or an adopted one)."""
+    return meta.task in TASKS and meta.family != "composite"
 
 
 def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
              ids: list[str] | None = None, ray_address: str | None = None
              ) -> dict[str, Verdict]:
-    """Judge every skill not judged yet (or ``ids``, again: after a rebuild) against its
-    candidates, then let those with a clearly better candidate adopt it; the verdicts
+    """Judge every skill not judged yet (or ``ids``, again: after a rebuild, or an adopted
+    policy against the others on more instances) against its candidates, then let those
+    with a clearly better candidate adopt it (a verdict already applied is not applied
+    again); the verdicts
     (``transfer.json``) by skill id. The jobs run on ``config.workers`` local processes or
     the Ray cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
     root = Path(library.root)
     present = set(library.ids)
     verdicts = {sid: verdict(library.record(sid).meta, v.candidates)  # under today's rules
                 for sid, v in read_verdicts(root).items() if sid in present}
-    todo = [sid for sid in (ids or [i for i in library.ids if i not in verdicts])
-            if _judged_skill(library.record(sid).meta)]
+    todo = ([sid for sid in ids if _judged_skill(library.record(sid).meta)] if ids
+            else [sid for sid in library.ids if sid not in verdicts
+                  and _judged_skill(library.record(sid).meta)
+                  and library.record(sid).meta.adopted_from is None])
     with Progress() as bar, worker_pool(config.workers, ray_address) as pool:
         job = bar.add_task("transfer", total=len(todo))
         futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
@@ -215,7 +228,8 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
             bar.update(job, advance=1, description=f"transfer ({done.skill})")
         write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
         changes = [(v.skill, v.adopt) for v in verdicts.values() if v.adopt is not None
-                   and _judged_skill(library.record(v.skill).meta)]
+                   and _judged_skill(library.record(v.skill).meta)
+                   and library.record(v.skill).meta.adopted_from != v.adopt]
         job = bar.add_task("adopt", total=len(changes))
         adoptions = [pool.submit(adopted, str(root), sid, source) for sid, source in changes]
         for adoption in as_completed(adoptions):
