@@ -64,9 +64,16 @@ KEEP = Budget(TuneConfig(generations=0), 1, 4)
 CLIMB_TASKS = ("Forward Walking", "Forward Noise", "Forward Mass")
 PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
                ("Jump in Place", "Marble Slope Uphill"): JUMP_IN_PLACE_UPHILL_PARAMS}
+# Jump Forward on Marble Slope Uphill travelled in 14 of 20 report episodes (16 upright) on
+# the jump budget, in 19 (20) on this one. Tried on the sideways jumps off the anchor, the
+# uphill and downhill slopes' did no better (Jump Right on Marble Slope Uphill 0 of 20
+# travelled, 12 before; Jump Backward on Marble Slope Downhill 12, 15 before), nor on 5 s
+# episodes with 20 generations of 12 (Jump Right on Marble Slope Downhill travelled in 18
+# and ended upright in none, tipping after its fifth jump).
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS,
                 ("Jump Forward", "Marble Slope Downhill"): FOCUS,
+                ("Jump Forward", "Marble Slope Uphill"): FOCUS,
                 **{pair: KEEP for pair in PAIR_STARTS}}
 
 
