@@ -235,13 +235,23 @@ class TerrainMap:
     def height_at(self, xy: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Bilinear ground height at world points ``xy`` [2, ...] (x then y), shaped ``xy[0]``
         (written into ``out`` when given, a contiguous array of that shape); points off the
-        map get the height of the nearest edge."""
+        map get the height of the nearest edge; a level map (one height everywhere) answers
+        without interpolating."""
         xy = np.asarray(xy, dtype=np.float64)
         out = np.empty(xy.shape[1:]) if out is None else out
+        if self._level is not None:
+            out.fill(self._level)
+            return out
         rows_cols = (xy.reshape(2, -1)[::-1] - self._origin_yx) * (1.0 / self.res_m)
         map_coordinates(self.heights, rows_cols, output=out.reshape(-1), order=1,
                         mode="nearest")
         return out
+
+    @cached_property
+    def _level(self) -> float | None:
+        """The map's one height when it is level, else None."""
+        first = float(self.heights.flat[0])
+        return first if bool((self.heights == first).all()) else None
 
     @cached_property
     def _origin_yx(self) -> np.ndarray:

@@ -157,3 +157,19 @@ def test_every_random_course_builds(random_courses):
         world = build_world(course)
         assert world.model.ngeom > len(course.segments)
         assert world.instances == course.instances(0)
+
+
+def test_a_level_map_answers_its_height_everywhere_as_the_interpolation_does():
+    from sim.course import TerrainMap
+
+    edges, cols = np.array([0.0, 2.0]), ((0, 20),)
+    level = TerrainMap(np.full((11, 21), 0.25), 0.0, -0.5, 0.1, edges, cols)
+    bumpy = TerrainMap(np.full((11, 21), 0.25), 0.0, -0.5, 0.1, edges, cols)
+    bumpy.heights[3, 4] = 0.3  # one cell off level: interpolated
+    points = np.array([[0.05, 1.0, -3.0, 9.0], [0.0, 0.2, 0.0, -7.0]])  # two off the map
+    np.testing.assert_array_equal(level.height_at(points), np.full(4, 0.25))
+    out = np.empty((2, 2))
+    assert level.height_at(points.reshape(2, 2, 2), out=out) is out
+    np.testing.assert_array_equal(out, np.full((2, 2), 0.25))
+    np.testing.assert_allclose(bumpy.height_at(points), np.full(4, 0.25))  # far from (3, 4)
+    assert bumpy.height_at(np.array([0.4, -0.2]))[()] == pytest.approx(0.3)
