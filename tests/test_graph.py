@@ -236,7 +236,7 @@ def _brute_best(ranker, env, task, k, among):
     return rows, s_env[rows], s_task[rows]
 
 
-@pytest.mark.parametrize("n_skills", [340, 100_000])
+@pytest.mark.parametrize("n_skills", [340, 5000, 100_000])
 def test_the_float32_scan_finds_the_exact_best(n_skills):
     """``best`` (a float32 scan bounding the candidates, float64 on those) returns what
     ranking every skill's float64 scores returns: the same skills, scores within 1e-9."""

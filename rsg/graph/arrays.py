@@ -16,6 +16,9 @@ from rsg.graph.config import EmbeddingConfig
 from rsg.graph.topk import top_k
 
 Layers = tuple[tuple[np.ndarray, np.ndarray], ...]  # (weight [out, in], bias [out]) per layer
+# Skills from which one query's top k scans in float32 first (``EmbeddingArrays.best``): at
+# 340 the float64 scan took 0.19 ms a query, the bounded float32 one 0.25
+FLOAT32_SCAN_FROM = 4096
 
 
 def state_shapes(n_skills: int, config: EmbeddingConfig) -> dict[str, tuple[int, ...]]:
@@ -114,7 +117,12 @@ class EmbeddingArrays:
         of relation r, and ``|sqrt(a) - sqrt(b)| <= sqrt(|a - b|)``). Every one of the true k
         lies within ``2 delta`` of the float32 k-th smallest sum, and only those candidates
         are measured again in float64 from the differences (the definition). At 10^5 skills
-        this reads 19 MB once instead of 38."""
+        this reads 19 MB once instead of 38. Below ``FLOAT32_SCAN_FROM`` skills the float64
+        scan of ``scores`` is the quicker."""
+        if self.n_skills < FLOAT32_SCAN_FROM:
+            s_env, s_task = (s[0] for s in self.scores(env[None], task[None]))
+            rows = top_k(s_env * s_task, k, among)
+            return rows, s_env[rows], s_task[rows]
         scan = self._scan
         heads = self._heads(env[None], task[None])  # [2, D]
         q = -2.0 * (heads + scan.shifts)
@@ -186,7 +194,10 @@ def _forward(layers: Layers, x: np.ndarray) -> np.ndarray:
     """An MLP of ``rsg.graph.model.mlp``: Linear layers with ELU between them."""
     x = np.asarray(x, dtype=np.float64)
     for i, (weight, bias) in enumerate(layers):
-        x = x @ weight.T + bias
-        if i < len(layers) - 1:
-            x = np.where(x > 0, x, np.expm1(np.minimum(x, 0.0)))
+        x = x @ weight.T
+        x += bias
+        if i < len(layers) - 1:  # ELU: max(x, 0) + expm1(min(x, 0))
+            negative = np.expm1(np.minimum(x, 0.0))
+            x = np.maximum(x, 0.0, out=x)
+            x += negative
     return x
