@@ -40,5 +40,9 @@ def share_cores(processes: int) -> None:
 @cache
 def pool(threads: int) -> ThreadPoolExecutor:
     """The process's pool of ``threads`` threads (at least one; made on first use, shared
-    by its sims)."""
+    by its sims). A forked child makes its own: the parent's pool, copied without its
+    threads, would take work and never run it."""
     return ThreadPoolExecutor(max(1, threads), thread_name_prefix="sim")
+
+
+os.register_at_fork(after_in_child=pool.cache_clear)

@@ -293,3 +293,23 @@ def test_thread_counts_follow_the_cores_and_the_worker_processes(monkeypatch):
     monkeypatch.setenv(threads.THREADS_ENV, "0")
     with pytest.raises(ValueError, match="RSG_SIM_THREADS"):
         threads.sim_threads()
+
+
+def test_a_forked_worker_steps_a_threaded_batch_after_its_parent_did():
+    """The parent's thread pool does not cross a fork (a copy without its threads would
+    never run the child's robots)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    first = _threaded_positions()
+    with ProcessPoolExecutor(1, mp_context=get_context("fork")) as workers:
+        again = workers.submit(_threaded_positions).result(timeout=120)
+    np.testing.assert_array_equal(first, again)
+
+
+def _threaded_positions() -> np.ndarray:
+    venv = BatchedQuadrupedEnv(4, threads=2)
+    venv.reset()
+    for _ in range(5):
+        venv.step(torch.zeros(4, 12))
+    return venv.sim.state.base_pos.copy()
