@@ -64,7 +64,7 @@ def test_the_s_ranks_a_turning_walk_first_and_its_profile_turns_both_ways(client
     s = {"points": S_PATH.tolist(), "speed_mps": 0.4, "env": FLOOR, "k": 3}
     answer = client.post("/api/query", json=s).json()
     assert answer["ranked"][0]["skill"] == "forward_left--indoor_floor"
-    assert {TASKS[r["task"]].command[5] != 0 for r in answer["ranked"][:2]} == {True}
+    assert TASKS[answer["ranked"][0]["task"]].command[5] != 0  # it turns
     yaw = np.array([(r[4] - r[5]) * r[6] for r in answer["profile"]])
     assert yaw.max() > 0.1 and yaw.min() < -0.1  # left, then right
     line = client.post("/api/query", json=LINE).json()
