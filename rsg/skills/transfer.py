@@ -214,10 +214,10 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
     present = set(library.ids)
     verdicts = {sid: verdict(library.record(sid).meta, v.candidates)  # under today's rules
                 for sid, v in read_verdicts(root).items() if sid in present}
-    todo = ([sid for sid in ids if _judged_skill(library.record(sid).meta)] if ids
-            else [sid for sid in library.ids if sid not in verdicts
-                  and _judged_skill(library.record(sid).meta)
-                  and library.record(sid).meta.adopted_from is None])
+    metas = {sid: library.record(sid).meta for sid in library.ids}
+    todo = ([sid for sid in ids if _judged_skill(metas[sid])] if ids
+            else [sid for sid, meta in metas.items() if sid not in verdicts
+                  and _judged_skill(meta) and meta.adopted_from is None])
     with Progress() as bar, worker_pool(config.workers, ray_address) as pool:
         job = bar.add_task("transfer", total=len(todo))
         futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
@@ -228,8 +228,7 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
             bar.update(job, advance=1, description=f"transfer ({done.skill})")
         write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
         changes = [(v.skill, v.adopt) for v in verdicts.values() if v.adopt is not None
-                   and _judged_skill(library.record(v.skill).meta)
-                   and library.record(v.skill).meta.adopted_from != v.adopt]
+                   and _judged_skill(metas[v.skill]) and metas[v.skill].adopted_from != v.adopt]
         job = bar.add_task("adopt", total=len(changes))
         adoptions = [pool.submit(adopted, str(root), sid, source) for sid, source in changes]
         for adoption in as_completed(adoptions):
