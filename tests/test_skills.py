@@ -27,12 +27,10 @@ from sim.env import QuadrupedEnv
 from sim.robot import sensor_slices
 
 
-def walking_range_angles(n: int, seed: int = 0) -> torch.Tensor:
+def walking_range_angles(n: int, seed: int = 0) -> np.ndarray:
     """Joint angles [n, 4, 3] with the feet below the hips, knees behind."""
-    g = torch.Generator().manual_seed(seed)
-    lo = torch.tensor([-0.7, 0.2, -2.4], dtype=torch.float64)
-    hi = torch.tensor([0.7, 1.4, -0.95], dtype=torch.float64)
-    return lo + (hi - lo) * torch.rand(n, 4, 3, generator=g, dtype=torch.float64)
+    rng = np.random.default_rng(seed)
+    return rng.uniform([-0.7, 0.2, -2.4], [0.7, 1.4, -0.95], size=(n, 4, 3))
 
 
 def test_forward_kinematics_matches_mujoco():
@@ -44,25 +42,28 @@ def test_forward_kinematics_matches_mujoco():
         d = env.data
         mujoco.mj_forward(env.sim.models[0], d)
         feet = d.sensordata[sensor_slices()["foot_pos_body"]].reshape(4, 3)
-        q = torch.tensor(d.qpos[7:]).reshape(4, 3)
-        np.testing.assert_allclose(foot_positions(q).numpy(), feet, atol=1e-9)
+        q = d.qpos[7:].reshape(4, 3)
+        np.testing.assert_allclose(foot_positions(q), feet, atol=1e-9)
 
 
 def test_inverse_kinematics_inverts_forward_kinematics():
     q = walking_range_angles(2000)
-    torch.testing.assert_close(leg_angles(foot_positions(q)), q, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(leg_angles(foot_positions(q)), q, atol=1e-9, rtol=0)
 
 
 def test_unreachable_feet_give_finite_angles():
-    far = torch.tensor([[[0.0, 0.0, -1.0]] * 4], dtype=torch.float64)
-    assert torch.isfinite(leg_angles(far)).all()
+    far = np.array([[[0.0, 0.0, -1.0]] * 4])
+    assert np.isfinite(leg_angles(far)).all()
 
 
-def test_jacobian_matches_autograd():
-    q = walking_range_angles(3)[0]
-    full = torch.autograd.functional.jacobian(foot_positions, q)  # [4, 3, 4, 3]
-    expected = torch.stack([full[k, :, k, :] for k in range(4)])  # legs are independent
-    torch.testing.assert_close(foot_jacobians(q), expected, atol=1e-8, rtol=1e-6)
+def test_jacobian_matches_central_differences():
+    q, h = walking_range_angles(3), 1e-6
+    expected = np.empty((3, 4, 3, 3))  # d foot_k / d q_kj, the legs independent
+    for j in range(3):
+        dq = np.zeros(3)
+        dq[j] = h
+        expected[..., j] = (foot_positions(q + dq) - foot_positions(q - dq)) / (2 * h)
+    np.testing.assert_allclose(foot_jacobians(q), expected, atol=1e-8, rtol=0)
 
 
 def make_skill(**kwargs) -> GaitSkill:
@@ -72,8 +73,8 @@ def make_skill(**kwargs) -> GaitSkill:
 
 
 def test_decode_maps_unit_box_onto_ranges():
-    lo = decode(torch.zeros(1, len(PARAM_RANGES), dtype=torch.float64))
-    hi = decode(torch.ones(1, len(PARAM_RANGES), dtype=torch.float64))
+    lo = decode(np.zeros((1, len(PARAM_RANGES))))
+    hi = decode(np.ones((1, len(PARAM_RANGES))))
     for name, (a, b) in PARAM_RANGES.items():
         assert lo[name].item() == pytest.approx(a) and hi[name].item() == pytest.approx(b)
 
@@ -109,28 +110,26 @@ def test_stance_forces_share_the_weight_along_gravity():
     from rsg.skills.gait import WEIGHT_N, stance_forces
 
     slope = 0.3  # nose up on an incline: gravity has a backward component in the trunk frame
-    gravity = torch.tensor([[-math.sin(slope), 0.0, -math.cos(slope)]], dtype=torch.float64)
-    in_stance = torch.tensor([[True, False, False, True]])
-    forces = stance_forces(torch.tensor([1.0], dtype=torch.float64), in_stance, gravity)
+    gravity = np.array([[-math.sin(slope), 0.0, -math.cos(slope)]])
+    in_stance = np.array([[True, False, False, True]])
+    forces = stance_forces(np.array([1.0]), in_stance, gravity)
     half = WEIGHT_N / 2  # two legs carry the weight
-    torch.testing.assert_close(forces[0, 0], half * gravity[0])
-    torch.testing.assert_close(forces[0, 3], half * gravity[0])
-    assert forces[0, 1].abs().max() == 0 and forces[0, 2].abs().max() == 0
-    level = stance_forces(torch.tensor([0.5], dtype=torch.float64), in_stance.logical_not(),
-                          torch.tensor([[0.0, 0.0, -1.0]], dtype=torch.float64))
+    np.testing.assert_allclose(forces[0, 0], half * gravity[0])
+    np.testing.assert_allclose(forces[0, 3], half * gravity[0])
+    assert np.abs(forces[0, 1]).max() == 0 and np.abs(forces[0, 2]).max() == 0
+    level = stance_forces(np.array([0.5]), ~in_stance, np.array([[0.0, 0.0, -1.0]]))
     assert level[0, 1].tolist() == pytest.approx([0.0, 0.0, -0.5 * half])
 
 
 def test_planned_velocity_by_hand():
-    ones = torch.ones(1, dtype=torch.float64)
+    ones = np.ones(1)
     p = {"k_vel_x": ones, "k_vel_y": 0.5 * ones, "k_yaw": ones, "k_position": 2.0 * ones,
          "k_heading": 3.0 * ones}
-    cmd = torch.tensor([[0.6, 0.0, 4.0]], dtype=torch.float64)
-    velocity = torch.tensor([[0.4, 0.2, 3.0]], dtype=torch.float64)
-    lost = torch.tensor([[0.1, -0.05, 0.5]], dtype=torch.float64)
+    cmd = np.array([[0.6, 0.0, 4.0]])
+    velocity = np.array([[0.4, 0.2, 3.0]])
+    lost = np.array([[0.1, -0.05, 0.5]])
     # vx 0.6 + 1 * 0.2 + 2 * 0.1; vy 0 + 0.5 * -0.2 + 2 * -0.05; wz 4 + 1 + 3 * 0.5 -> 6 (bound)
-    expected = torch.tensor([[1.0, -0.2, 6.0]], dtype=torch.float64)
-    torch.testing.assert_close(planned_velocity(cmd, velocity, lost, p), expected)
+    np.testing.assert_allclose(planned_velocity(cmd, velocity, lost, p), [[1.0, -0.2, 6.0]])
 
 
 def test_travel_lost_integrates_the_velocity_error_within_its_bound():
@@ -144,7 +143,7 @@ def test_travel_lost_integrates_the_velocity_error_within_its_bound():
                                                         dtype=torch.float64))
     for _ in range(30):
         skill(obs)
-    assert skill.lost[0, 0].item() == pytest.approx(MAX_LOST[0].item())
+    assert skill.lost[0, 0].item() == pytest.approx(MAX_LOST[0])
     skill.reset(1)
     assert (skill.lost == 0).all()
 
@@ -165,8 +164,8 @@ def joint_obs(feet: torch.Tensor, gravity: tuple[float, float, float] = (0.0, 0.
     """An observation [1, 44] whose joint angles put the feet [4, 3] where given."""
     obs = torch.zeros(1, 44)
     obs[0, 0:3] = torch.tensor(gravity)
-    q = leg_angles(feet.double()).reshape(12) - torch.as_tensor(c.DEFAULT_JOINT_POS)
-    obs[0, 3:15] = q.float()
+    q = leg_angles(feet.double().numpy()).reshape(12) - np.asarray(c.DEFAULT_JOINT_POS)
+    obs[0, 3:15] = torch.from_numpy(q)
     return obs
 
 
@@ -208,12 +207,12 @@ def test_stumble_lifts_only_a_swing_foot_held_back_past_the_lag():
 def test_stall_lift_raises_every_swing_when_the_travel_lost_is_full():
     upright = joint_obs(torch.tensor([[0.18, -0.13, -0.25]]).repeat(4, 1))
     phase, arc, none = 0.125, QUARTER_SWING_ARC, torch.zeros(4, 3, dtype=torch.float64)
-    for lost_m, held in ((MAX_LOST[0].item(), 1.0), (0.75 * MAX_LOST[0].item(), 0.5),
-                         (0.4 * MAX_LOST[0].item(), 0.0)):
+    for lost_m, held in ((MAX_LOST[0], 1.0), (0.75 * MAX_LOST[0], 0.5),
+                         (0.4 * MAX_LOST[0], 0.0)):
         plain = feet_after(make_skill(), upright, none, phase, lost_m)
         reflex = feet_after(with_params(stall_lift_m=0.08), upright, none, phase, lost_m)
         # the step adds 0.6 m/s * 0.02 s of travel lost before it is read (bounded)
-        lost_now = min(lost_m + 0.6 * c.POLICY_DT_S, MAX_LOST[0].item()) / MAX_LOST[0].item()
+        lost_now = min(lost_m + 0.6 * c.POLICY_DT_S, MAX_LOST[0]) / MAX_LOST[0]
         share = min(max((lost_now - 0.5) / 0.5, 0.0), 1.0)
         assert share == pytest.approx(held, abs=0.09)
         torch.testing.assert_close(reflex[:, 2] - plain[:, 2], 0.08 * share * arc)
@@ -232,7 +231,7 @@ def test_sway_feedback_acts_on_the_roll_away_from_the_low_passed_ground():
     ground = torch.tensor([0.0, 0.0, -1.0]) + SLOPE_FILTER * (torch.tensor(rolled)
                                                               - torch.tensor([0.0, 0.0, -1.0]))
     ground_roll = math.atan2(-ground[1].item(), -ground[2].item())  # 0.005 rad: the slope so far
-    expected = 0.3 * (roll - ground_roll) * SIDE
+    expected = torch.from_numpy(0.3 * (roll - ground_roll) * SIDE)
     torch.testing.assert_close(sway[:, 2] - plain[:, 2], expected)
 
 

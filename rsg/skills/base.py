@@ -10,10 +10,12 @@ per episode; an optional residual MLP, zero at initialisation, lets PPO refine a
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
-from typing import ClassVar, Protocol
+from typing import ClassVar, Protocol, TypeVar
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -62,16 +64,30 @@ class Residual(nn.Module):
         return self.net(obs)
 
 
-def decode_params(ranges: dict[str, tuple[float, float]], params01: torch.Tensor
-                  ) -> dict[str, torch.Tensor]:
+# the skills' maths runs on numpy arrays (gaits) and torch tensors (motions) alike
+Array = TypeVar("Array", np.ndarray, torch.Tensor)
+
+
+def decode_params(ranges: dict[str, tuple[float, float]], params01: Array
+                  ) -> dict[str, Array]:
     """[..., P] parameters in [0, 1] -> {name: [...]} mapped linearly onto ``ranges``."""
-    lo = torch.tensor([a for a, _ in ranges.values()], dtype=params01.dtype)
-    hi = torch.tensor([b for _, b in ranges.values()], dtype=params01.dtype)
-    x = lo + params01.clamp(0.0, 1.0) * (hi - lo)
-    return dict(zip(ranges, x.unbind(-1), strict=True))
+    lo, span = _bounds(tuple(ranges.values()))
+    if isinstance(params01, torch.Tensor):
+        x = torch.from_numpy(lo) + params01.clip(0.0, 1.0) * torch.from_numpy(span)
+    else:
+        x = lo + params01.clip(0.0, 1.0) * span
+    return {name: x[..., i] for i, name in enumerate(ranges)}
 
 
-def smoothstep(s: torch.Tensor) -> torch.Tensor:
+@functools.cache
+def _bounds(ranges: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The lower bounds [P] and spans [P] of ``ranges``, made once per skill type (a policy
+    step decodes its parameters)."""
+    lo = np.array([a for a, _ in ranges])
+    return lo, np.array([b for _, b in ranges]) - lo
+
+
+def smoothstep(s: Array) -> Array:
     """3 s^2 - 2 s^3: from 0 to 1 on [0, 1] with zero slope at both ends."""
     return s * s * (3.0 - 2.0 * s)
 

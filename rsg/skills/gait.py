@@ -50,6 +50,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+import numpy as np
 import torch
 
 from rsg.skills.base import Skill, SkillMeta, decode_params, smoothstep
@@ -137,44 +138,46 @@ NOMINAL_FOOT_Y_M = c.HIP_OFFSET_Y_M + c.THIGH_OFFSET_Y_M
 VELOCITY_FILTER = 0.2  # weight of a new velocity reading in the low-pass (about 0.1 s)
 SLOPE_FILTER = 0.05  # weight of a new gravity reading in the slope's low-pass (about 0.4 s)
 # bounds of the travel and heading lost (no wind-up while pushed or fallen): m, m, rad
-MAX_LOST = torch.tensor([0.3, 0.3, 0.5], dtype=torch.float64)
+MAX_LOST = np.array([0.3, 0.3, 0.5])
 STUMBLE_LAG_M = 0.05  # a swing foot this far from its last target (x-z) is held back
 STALL_START = 0.5  # share of MAX_LOST's travel at which the stall lift begins
-MAX_PLANNED = torch.tensor([2.5, 2.5, 6.0], dtype=torch.float64)  # m/s, m/s, rad/s
+MAX_PLANNED = np.array([2.5, 2.5, 6.0])  # m/s, m/s, rad/s
+DEFAULT_Q = np.asarray(c.DEFAULT_JOINT_POS, dtype=np.float64)  # [12] rad
+FRONT = np.asarray(c.LEG_FRONT, dtype=np.float64)  # [4] +1 front legs, -1 rear
 
 
-def decode(params01: torch.Tensor) -> dict[str, torch.Tensor]:
-    """[N, P] parameters in [0, 1] -> {name: [N]} in physical units."""
+def decode(params01: np.ndarray) -> dict[str, np.ndarray]:
+    """[N, P] parameters in [0, 1] -> {name: [N]} in physical units (``PARAM_RANGES``)."""
     return decode_params(PARAM_RANGES, params01)
 
 
-def planned_velocity(command: torch.Tensor, velocity: torch.Tensor, lost: torch.Tensor,
-                     p: dict[str, torch.Tensor]) -> torch.Tensor:
+def planned_velocity(command: np.ndarray, velocity: np.ndarray, lost: np.ndarray,
+                     p: dict[str, np.ndarray]) -> np.ndarray:
     """The (vx, vy, wz) [N, 3] the stride is planned for, within ``MAX_PLANNED``:
 
         v_plan = v_cmd + k_vel (v_cmd - v) + k_int lost,
 
     ``k_vel = (k_vel_x, k_vel_y, k_yaw)``, ``k_int = (k_position, k_position, k_heading)``;
     command [N, 3], velocity [N, 3] low-passed, lost [N, 3] the integral of v_cmd - v."""
-    gains = torch.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], dim=1)
-    integral = torch.stack([p["k_position"], p["k_position"], p["k_heading"]], dim=1)
+    gains = np.stack([p["k_vel_x"], p["k_vel_y"], p["k_yaw"]], axis=1)
+    integral = np.stack([p["k_position"], p["k_position"], p["k_heading"]], axis=1)
     planned = command + gains * (command - velocity) + integral * lost
-    return planned.clamp(-MAX_PLANNED, MAX_PLANNED)
+    return np.clip(planned, -MAX_PLANNED, MAX_PLANNED)
 
 
-def _roll(gravity: torch.Tensor) -> torch.Tensor:
+def _roll(gravity: np.ndarray) -> np.ndarray:
     """Roll [N] (rad) of the trunk from the projected gravity [N, 3]."""
-    return torch.atan2(-gravity[:, 1], -gravity[:, 2])
+    return np.arctan2(-gravity[:, 1], -gravity[:, 2])
 
 
-def stance_forces(load_comp: torch.Tensor, in_stance: torch.Tensor,
-                  gravity: torch.Tensor) -> torch.Tensor:
+def stance_forces(load_comp: np.ndarray, in_stance: np.ndarray,
+                  gravity: np.ndarray) -> np.ndarray:
     """Force [N, 4, 3] (trunk frame, N) each stance foot pushes the ground with: its share of
     the weight along gravity, ``load_comp m g / (legs in stance) g_body``; 0 in swing.
 
     load_comp [N], in_stance [N, 4] bool, gravity [N, 3] the unit gravity in the trunk frame.
     """
-    n_stance = in_stance.sum(-1, keepdim=True).clamp(min=1)
+    n_stance = np.maximum(in_stance.sum(-1, keepdims=True), 1)
     share = load_comp[:, None] * WEIGHT_N / n_stance * in_stance
     return share[..., None] * gravity[:, None, :]
 
@@ -211,83 +214,83 @@ class GaitSkill(Skill):
         self.register_buffer("command", torch.tensor(command, dtype=torch.float64))  # vx vy wz
 
     def structured(self, obs: torch.Tensor) -> torch.Tensor:
-        obs = obs.to(torch.float64)
-        n = obs.shape[0]
-        p = decode(self.params01.expand(n, -1))
-        gravity, ang_vel, lin_vel = obs[:, 0:3], obs[:, 39:42], obs[:, 42:44]
-        roll, pitch = _roll(gravity), torch.asin(gravity[:, 0].clamp(-1.0, 1.0))
-        cmd = self.command.expand(n, -1)
-        measured = torch.cat([lin_vel, ang_vel[:, 2:3]], dim=1)
-        self.velocity = self.velocity + VELOCITY_FILTER * (measured - self.velocity)
-        self.slope_gravity = torch.where(
-            torch.isnan(self.slope_gravity), gravity,
-            self.slope_gravity + SLOPE_FILTER * (gravity - self.slope_gravity))
-        self.lost = (self.lost + (cmd - measured) * c.POLICY_DT_S).clamp(-MAX_LOST, MAX_LOST)
-        planned = planned_velocity(cmd, self.velocity, self.lost, p)
+        o = obs.detach().numpy().astype(np.float64)
+        n = o.shape[0]
+        p = decode(np.broadcast_to(self.params01.numpy(), (n, len(PARAM_RANGES))))
+        gravity, ang_vel, lin_vel = o[:, 0:3], o[:, 39:42], o[:, 42:44]
+        roll, pitch = _roll(gravity), np.arcsin(np.clip(gravity[:, 0], -1.0, 1.0))
+        cmd = np.broadcast_to(self.command.numpy(), (n, 3))
+        measured = np.concatenate([lin_vel, ang_vel[:, 2:3]], axis=1)
+        velocity = self.velocity.numpy()
+        velocity = velocity + VELOCITY_FILTER * (measured - velocity)
+        slope_gravity = self.slope_gravity.numpy()
+        slope_gravity = np.where(np.isnan(slope_gravity), gravity,
+                                 slope_gravity + SLOPE_FILTER * (gravity - slope_gravity))
+        lost = np.clip(self.lost.numpy() + (cmd - measured) * c.POLICY_DT_S, -MAX_LOST,
+                       MAX_LOST)
+        planned = planned_velocity(cmd, velocity, lost, p)
         wz = planned[:, 2]
 
-        hips = HIP_OFFSETS_M.to(obs)
-        side = SIDE.to(obs)
-        nominal = torch.zeros(n, 4, 3, dtype=obs.dtype)
-        lean = (p["gravity_align"] * p["body_height_m"])[:, None] / (-gravity[:, 2:3]).clamp(
-            min=0.5) * gravity[:, :2]  # [N, 2]
-        nominal[..., 0] = hips[:, 0] + p["foot_x_m"][:, None] + lean[:, 0:1]
-        nominal[..., 1] = side * (NOMINAL_FOOT_Y_M + p["foot_width_m"][:, None]) + lean[:, 1:2]
+        nominal = np.zeros((n, 4, 3))
+        lean = (p["gravity_align"] * p["body_height_m"])[:, None] / np.maximum(
+            -gravity[:, 2:3], 0.5) * gravity[:, :2]  # [N, 2]
+        nominal[..., 0] = HIP_OFFSETS_M[:, 0] + p["foot_x_m"][:, None] + lean[:, 0:1]
+        nominal[..., 1] = SIDE * (NOMINAL_FOOT_Y_M + p["foot_width_m"][:, None]) + lean[:, 1:2]
         stance_s = self.duty / p["freq_hz"]
-        ground_vel = torch.stack([planned[:, 0:1] - wz[:, None] * nominal[..., 1],
-                                  planned[:, 1:2] + wz[:, None] * nominal[..., 0]], dim=-1)
+        ground_vel = np.stack([planned[:, 0:1] - wz[:, None] * nominal[..., 1],
+                               planned[:, 1:2] + wz[:, None] * nominal[..., 0]], axis=-1)
         stride = (p["stride_gain"] * stance_s)[:, None, None] * ground_vel  # [N, 4, 2]
 
-        leg_phase = torch.remainder(self.phase[:, None] + self.offsets, 1.0)
+        leg_phase = np.remainder(self.phase.numpy()[:, None] + self.offsets.numpy(), 1.0)
         in_stance = leg_phase < self.duty
-        s_stance = (leg_phase / self.duty).clamp(0.0, 1.0)
-        s_swing = ((leg_phase - self.duty) / (1.0 - self.duty)).clamp(0.0, 1.0)
+        s_stance = np.clip(leg_phase / self.duty, 0.0, 1.0)
+        s_swing = np.clip((leg_phase - self.duty) / (1.0 - self.duty), 0.0, 1.0)
         stance_xy = stride * (0.5 - s_stance)[..., None]
         delay = p["lift_first"][:, None]  # the foot clears a step edge before it moves on
-        s_move = ((s_swing - delay) / (1.0 - delay)).clamp(0.0, 1.0)
+        s_move = np.clip((s_swing - delay) / (1.0 - delay), 0.0, 1.0)
         swing_xy = stride * (smoothstep(s_move) - 0.5)[..., None]
-        xy = torch.where(in_stance[..., None], stance_xy, swing_xy)
-        q_meas = (obs[:, 3:15] + torch.as_tensor(c.DEFAULT_JOINT_POS)).reshape(n, 4, 3)
-        lift = self._swing_lift(p, in_stance, s_swing, q_meas)
-        sign_x = torch.tensor(c.LEG_FRONT, dtype=obs.dtype)
-        ground_roll = _roll(self.slope_gravity)
-        attitude = (p["k_pitch"][:, None] * pitch[:, None] * sign_x
+        xy = np.where(in_stance[..., None], stance_xy, swing_xy)
+        q_meas = (o[:, 3:15] + DEFAULT_Q).reshape(n, 4, 3)
+        lift = self._swing_lift(p, lost, in_stance, s_swing, q_meas)
+        ground_roll = _roll(slope_gravity)
+        attitude = (p["k_pitch"][:, None] * pitch[:, None] * FRONT
                     + (p["k_roll"] * roll + p["k_roll_sway"] * (roll - ground_roll))[:, None]
-                    * side)
-        feet = nominal.clone()
+                    * SIDE)
+        feet = nominal.copy()
         feet[..., :2] = nominal[..., :2] + xy
         feet[..., 2] = -p["body_height_m"][:, None] + lift + attitude
-        self.last_feet = feet
         q = leg_angles(feet)
-        planned_qd = torch.nan_to_num((q - self.last_q) / c.POLICY_DT_S)  # 0 at the start
-        self.last_q = q
-        push = stance_forces(p["load_comp"], in_stance, self.slope_gravity)
-        torque = (foot_jacobians(q).transpose(-1, -2) @ push[..., None])[..., 0]
+        planned_qd = np.nan_to_num((q - self.last_q.numpy()) / c.POLICY_DT_S)  # 0 at the start
+        push = stance_forces(p["load_comp"], in_stance, slope_gravity)
+        torque = (np.swapaxes(foot_jacobians(q), -1, -2) @ push[..., None])[..., 0]
         damping = (c.KD + c.JOINT_DAMPING) * planned_qd * p["lead"][:, None, None]
-        q = q_meas + p["stiffness"][:, None, None] * (q - q_meas)
-        q = (q + (torque + damping) / c.KP).reshape(n, 12)
-        self.phase = torch.remainder(self.phase + p["freq_hz"] * c.POLICY_DT_S, 1.0)
-        action = (q - torch.as_tensor(c.DEFAULT_JOINT_POS)) / c.ACTION_SCALE
-        return action.to(torch.float32)
+        target = q_meas + p["stiffness"][:, None, None] * (q - q_meas)
+        target = (target + (torque + damping) / c.KP).reshape(n, 12)
+        self.velocity, self.slope_gravity, self.lost, self.last_feet, self.last_q = map(
+            torch.from_numpy, (velocity, slope_gravity, lost, feet, q))
+        self.phase = torch.from_numpy(np.remainder(
+            self.phase.numpy() + p["freq_hz"] * c.POLICY_DT_S, 1.0))
+        return torch.from_numpy((target - DEFAULT_Q) / c.ACTION_SCALE).to(torch.float32)
 
-    def _swing_lift(self, p: dict[str, torch.Tensor], in_stance: torch.Tensor,
-                    s_swing: torch.Tensor, q_meas: torch.Tensor) -> torch.Tensor:
+    def _swing_lift(self, p: dict[str, np.ndarray], lost: np.ndarray, in_stance: np.ndarray,
+                    s_swing: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
         """[N, 4] swing heights (m): a sine arc of ``swing_height_m``, raised by
-        ``stall_lift_m`` as the travel lost grows (held at a step) and by ``stumble_lift_m``
-        once a swing foot lags its target by ``STUMBLE_LAG_M`` (stopped by a riser); 0 in
-        stance."""
-        held = ((self.lost[:, :2].norm(dim=1) / MAX_LOST[0] - STALL_START)
-                / (1.0 - STALL_START)).clamp(0.0, 1.0)
-        arc = torch.sin(torch.pi * s_swing)
+        ``stall_lift_m`` as the travel ``lost`` grows (held at a step) and by
+        ``stumble_lift_m`` once a swing foot lags its target by ``STUMBLE_LAG_M`` (stopped by
+        a riser); 0 in stance."""
+        held = np.clip((np.linalg.norm(lost[:, :2], axis=1) / MAX_LOST[0] - STALL_START)
+                       / (1.0 - STALL_START), 0.0, 1.0)
+        arc = np.sin(np.pi * s_swing)
         height = (p["swing_height_m"] + p["stall_lift_m"] * held)[:, None]
-        lift = torch.where(in_stance, 0.0, height * arc)
+        lift = np.where(in_stance, 0.0, height * arc)
         if p["stumble_lift_m"].any():  # its forward kinematics cost 15 % of a step: only if on
-            lag = torch.nan_to_num((self.last_feet - foot_positions(q_meas))[..., [0, 2]]
-                                   .norm(dim=-1))
-            self.stumbled = torch.where(in_stance, 0.0, torch.maximum(
-                self.stumbled, (lag > STUMBLE_LAG_M).double()))
-            lift = lift + torch.where(in_stance, 0.0, p["stumble_lift_m"][:, None]
-                                      * self.stumbled * arc.clamp(min=0.5))
+            lag = np.nan_to_num(np.linalg.norm(
+                (self.last_feet.numpy() - foot_positions(q_meas))[..., [0, 2]], axis=-1))
+            stumbled = np.where(in_stance, 0.0, np.maximum(
+                self.stumbled.numpy(), (lag > STUMBLE_LAG_M).astype(np.float64)))
+            self.stumbled = torch.from_numpy(stumbled)
+            lift = lift + np.where(in_stance, 0.0, p["stumble_lift_m"][:, None]
+                                   * stumbled * np.maximum(arc, 0.5))
         return lift
 
 
