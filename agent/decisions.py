@@ -30,12 +30,12 @@ from __future__ import annotations
 import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 import torch
 
 from agent.decision_figures import pair_figures, summarise
+from rsg.adapt.composite import stack_policies
 from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
@@ -46,7 +46,6 @@ from rsg.skills.flight import (
     along_and_left,
     per_jump,
 )
-from rsg.skills.gait import GaitSkill, stack_gaits
 from rsg.skills.rollout import roll_change, standing, task_sim
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
@@ -108,13 +107,15 @@ def in_range_instances(per_class: int) -> list[Instance]:
 
 
 def out_of_range_instances(count: int) -> list[Instance]:
-    """``count`` instances outside every class's ranges, in four kinds taken in turn."""
+    """``count`` instances outside every class's ranges, in four kinds taken in turn (instance
+    ``k`` of kind ``k % 4``), listed kind by kind: a worker's chunk of them is mostly of one
+    kind, whose composites serve its other instances (``PolicyRealizer``'s cache)."""
     kinds = (("Marble Slope Uphill", {"slope_rad": (0.30, 0.45)}),
              ("Marble Slope Downhill", {"slope_rad": (-0.45, -0.31)}),
              ("Grassland", {"friction": (0.15, 0.28)}),  # between pebbles' 0.1 and sand's 0.3
              ("UpStairs", {"flatness": (11.0, 14.0), "slope_rad": (0.41, 0.45)}))
     out = []
-    for k in range(count):
+    for k in sorted(range(count), key=lambda k: k % len(kinds)):
         name, ranges = kinds[k % len(kinds)]
         rng = np.random.default_rng([DECISION_SEED + 500 + k, zlib.crc32(name.encode())])
         values = ENV_CLASSES[name].sample(rng).model_dump()
@@ -148,17 +149,31 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
     return np.where(outcome["fell"], 0.0, value)
 
 
+MAX_ROBOTS_PER_SIM = 128  # robots of one batched episode (each holds a 3 MB model copy)
+
+
 def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: int,
                  episode_s: float) -> dict[str, np.ndarray]:
     """One episode per policy, one robot each, on one instance with one seed (common random
-    numbers, pushes off); per robot [R]: fell, displacement [R, 2] (m, world x-y),
-    mean_yaw_rate (rad/s after the first second), jumps and airborne_s (``FlightCounter``),
-    roll_rad, upright_at_end,
-    standing_at_end, and the episode's duration_s."""
+    numbers, pushes off), in batches of at most ``MAX_ROBOTS_PER_SIM``; per robot [R]: fell,
+    displacement [R, 2] (m, world x-y), mean_yaw_rate (rad/s after the first second), jumps
+    and airborne_s (``FlightCounter``), roll_rad, upright_at_end, standing_at_end, and the
+    episode's duration_s. A robot's episode does not depend on the others of its batch (its
+    own model, data and random streams), nor on ``task`` beyond ``dynamics_key``."""
+    chunks = [_run_batch(policies[k: k + MAX_ROBOTS_PER_SIM], params, task, seed, episode_s)
+              for k in range(0, len(policies), MAX_ROBOTS_PER_SIM)]
+    return {key: np.concatenate([chunk[key] for chunk in chunks]) for key in chunks[0]}
+
+
+def _run_batch(policies: list[Policy], params: EnvParams, task: Task, seed: int,
+               episode_s: float) -> dict[str, np.ndarray]:
+    """``run_policies`` for one batched episode."""
     n = len(policies)
     sim = task_sim(params, task, n, seed, config=SimConfig(episode_length_s=episode_s,
                                                            pushes=False), common_seed=True)
-    groups = _act_groups(policies)
+    groups = [(torch.tensor(rows), policy) for rows, policy in stack_policies(policies)]
+    for rows, policy in groups:
+        policy.reset(len(rows))
     st = sim.state
     start = st.base_pos[:, :2].copy()
     alive = np.ones(n, dtype=bool)
@@ -191,22 +206,11 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
             "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}
 
 
-def _act_groups(policies: list[Policy]) -> list[tuple[torch.Tensor, Policy]]:
-    """(robot rows, policy) pairs acting for ``policies``, one robot each: plain gait skills
-    of one gait stacked into one (``stack_gaits``), every other policy alone; all reset."""
-    by_gait: dict[str, list[int]] = {}
-    groups: list[tuple[torch.Tensor, Policy]] = []
-    for i, policy in enumerate(policies):
-        if type(policy) is GaitSkill and policy.residual is None:
-            by_gait.setdefault(policy.meta.kind, []).append(i)
-        else:
-            groups.append((torch.tensor([i]), policy))
-    for rows in by_gait.values():
-        gaits = cast("list[GaitSkill]", [policies[i] for i in rows])  # GaitSkills only
-        groups.append((torch.tensor(rows), stack_gaits(gaits)))
-    for robots, policy in groups:
-        policy.reset(len(robots))
-    return groups
+def dynamics_key(task: Task) -> tuple:
+    """What of a task shapes its episodes (the rest, its command and rewards, only scores
+    them): tasks with one key share their candidates' episodes on an instance."""
+    return (task.kind, task.init_pose, task.noise_scale, task.mass_randomization_kg,
+            task.lying_allowed)
 
 
 def lookup_skill(ids: set[str], task: str, query: EnvQuery) -> str:
@@ -236,6 +240,7 @@ class _Worker:
         torch.set_num_threads(1)
         self.graph = load_graph(Path(library_root))
         self.library = SkillLibrary(library_root)
+        self.ids = frozenset(self.library.ids)
         self.rankers: dict[str, Ranker] = {"rsg": self.graph.ranker(),
                                            "sbm": SimilarityRanker(self.graph.contexts)}
         self.realizer = PolicyRealizer(self.library, RealizeConfig())
@@ -245,48 +250,82 @@ class _Worker:
     def evaluate(self, instance: Instance) -> list[dict]:
         """Rows (one per task on the instance) of candidates' and choices' figures."""
         from perception.evaluate import FRAME_SIZE
-        from rsg.graph.inference import infer, named_task_query
         from sim.cameras import render_ego
 
         frame = render_ego(instance.params, seed=instance.seed, width=FRAME_SIZE[0],
                            height=FRAME_SIZE[1])
         query = self.perception.perceive([frame])
-        ids = set(self.library.ids)
         look = instance.params.env_class
-        tasks = [s.task for s in self.graph.contexts.skills if s.env_class == look
-                 and (self.config.tasks is None or s.task in self.config.tasks)]
+        decisions = [self._decide(get_task(s.task), query)
+                     for s in self.graph.contexts.skills if s.env_class == look
+                     and (self.config.tasks is None or s.task in self.config.tasks)]
+        by_dynamics: dict[tuple, list[_Decision]] = {}
+        for decision in decisions:
+            by_dynamics.setdefault(dynamics_key(decision.task), []).append(decision)
         rows = []
-        for task in tasks:
-            table_task = get_task(task)
-            chosen: dict[str, tuple[str, str, Policy]] = {}
-            candidates = {s.id for s in self.graph.contexts.skills if s.task == task}
-            for name, ranker in self.rankers.items():
-                profile = named_task_query(ranker, self.graph.contexts, task, query)
-                inference = infer(ranker, query, profile, k=self.config.oracle_top,
-                                  kind=table_task.kind)
-                candidates |= {r.skill for r in inference.ranked}
-                realized = self.realizer.realize(inference, query, profile, task)
-                chosen[name] = (realized.name, realized.mode, realized.policy)
-            pick = lookup_skill(ids, task, query)
-            chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))
-            order = sorted(candidates | {pick})
-            extra = list({c[0]: c for c in chosen.values()
-                          if c[0] not in candidates | {pick}}.values())  # composites, once
-            policies = [self.realizer.skill(sid) for sid in order] + [c[2] for c in extra]
-            outcome = run_policies(policies, instance.params, table_task, instance.seed,
-                                   self.config.episode_s(table_task.kind))
-            perf = performance(table_task, outcome)
-            names = order + [c[0] for c in extra]
-            by_name = {nm: (float(p), bool(f)) for nm, p, f in
-                       zip(names, perf, outcome["fell"], strict=True)}
-            rows.append({"group": instance.group, "label": instance.label, "task": task,
-                         "seed": instance.seed, "perceived": query.env_class,
-                         "candidates": {sid: by_name[sid] for sid in order},
-                         "chosen": {r: {"policy": c[0], "mode": c[1],
-                                        "performance": by_name[c[0]][0],
-                                        "fell": by_name[c[0]][1]}
-                                    for r, c in chosen.items()}})
+        for group in by_dynamics.values():
+            rows += self._run(group, instance, query.env_class)
         return rows
+
+    def _decide(self, task: Task, query: EnvQuery) -> _Decision:
+        """Each ranker's choice for ``task`` on the perceived ``query``, and the candidates."""
+        from rsg.graph.inference import infer, named_task_query
+
+        chosen: dict[str, tuple[str, str, Policy]] = {}
+        candidates = {s.id for s in self.graph.contexts.skills if s.task == task.name}
+        for name, ranker in self.rankers.items():
+            profile = named_task_query(ranker, self.graph.contexts, task.name, query)
+            inference = infer(ranker, query, profile, k=self.config.oracle_top,
+                              kind=task.kind)
+            candidates |= {r.skill for r in inference.ranked}
+            realized = self.realizer.realize(inference, query, profile, task.name)
+            chosen[name] = (realized.name, realized.mode, realized.policy)
+        pick = lookup_skill(set(self.ids), task.name, query)
+        chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))
+        return _Decision(task, sorted(candidates | {pick}), chosen)
+
+    def _run(self, decisions: list[_Decision], instance: Instance, perceived: str | None
+             ) -> list[dict]:
+        """The rows of ``decisions`` (tasks of one ``dynamics_key``): every library skill
+        among their candidates and every composite chosen, each one episode on the instance,
+        each task's figures read off the episodes it needs."""
+        skills = sorted({sid for d in decisions for sid in d.candidates})
+        composites = list({id(c[2]): c[2] for d in decisions for c in d.chosen.values()
+                           if c[0] not in self.ids}.values())
+        robot = {sid: k for k, sid in enumerate(skills)}
+        robot_of_composite = {id(c): len(skills) + k for k, c in enumerate(composites)}
+        task = decisions[0].task
+        outcome = run_policies([self.realizer.skill(sid) for sid in skills] + composites,
+                               instance.params, task, instance.seed,
+                               self.config.episode_s(task.kind))
+        rows = []
+        for d in decisions:
+            perf = performance(d.task, outcome)
+
+            def figures(k: int, perf: np.ndarray = perf) -> tuple[float, bool]:
+                return float(perf[k]), bool(outcome["fell"][k])
+
+            chosen = {}
+            for ranker, (name, mode, policy) in d.chosen.items():
+                value, fell = figures(robot[name] if name in robot
+                                      else robot_of_composite[id(policy)])
+                chosen[ranker] = {"policy": name, "mode": mode, "performance": value,
+                                  "fell": fell}
+            rows.append({"group": instance.group, "label": instance.label, "task": d.task.name,
+                         "seed": instance.seed, "perceived": perceived,
+                         "candidates": {sid: figures(robot[sid]) for sid in d.candidates},
+                         "chosen": chosen})
+        return rows
+
+
+@dataclass(frozen=True)
+class _Decision:
+    """One task's candidates (library skill ids) and each ranker's choice: (name, mode,
+    policy), the name a skill id or ``composite(...)``."""
+
+    task: Task
+    candidates: list[str]
+    chosen: dict[str, tuple[str, str, Policy]]
 
 
 _WORKER: _Worker | None = None

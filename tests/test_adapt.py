@@ -161,6 +161,25 @@ def test_both_searches_climb_a_known_objective(method, budget):
     assert np.all(np.diff(result.best_so_far) >= 0)
 
 
+def test_batched_bo_evaluates_a_round_in_one_call_and_spreads_its_picks():
+    optimum = np.full(5, 0.7)
+    calls = []
+
+    def objective(xs):
+        calls.append(len(xs))
+        return -np.sum((xs - optimum) ** 2, axis=1)
+
+    result = compose(objective, np.full(5, 0.3), "bo", ComposeConfig(evaluations=30, batch=4))
+    assert calls == [1] + [4] * 7 + [1]  # the start, seven rounds of 4, the budget's last
+    assert len(result.returns) == 30
+    assert result.best_return > -0.1  # climbs as the sequential search does (its test above)
+    # believed at its predicted mean, a pick shrinks sigma where it lies: a round's picks
+    # are distinct points, not the same UCB maximum four times
+    assert len(set(np.round(result.returns[1:5], 12))) == 4
+    with pytest.raises(ValueError, match="batch"):
+        compose(objective, np.full(5, 0.3), "bo", ComposeConfig(batch=0))
+
+
 @pytest.mark.parametrize("method", ["bo", "cmaes"])
 def test_every_start_is_evaluated_first_and_a_better_one_is_kept(method):
     from rsg.adapt.composite import vertex_x

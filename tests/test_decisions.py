@@ -152,3 +152,37 @@ def test_quick_episodes_shorten_walks_and_jumps_but_not_poses():
     assert [quick.episode_s(k) for k in ("locomotion", "jump", "roll", "standup")] == [
         3.0, 2.25, 5.0, 5.0]
     assert DecisionConfig().episode_s("locomotion") == 4.0
+
+
+def test_an_episode_does_not_depend_on_the_batch_it_runs_in(monkeypatch):
+    """The benchmark runs every candidate of the tasks of one ``dynamics_key`` in shared
+    batches, gaits and composites stacked: each robot's episode must be what it is alone."""
+    import agent.decisions as decisions
+    from rsg.adapt.composite import CompositePolicy, stack_policies
+    from rsg.skills.collect import make_skill
+    from sim.terrain import get_env_class
+
+    def walk(task):
+        return make_skill(task, "Grassland")
+
+    policies = [walk("Forward Walking"), walk("Sidestep Left"),
+                CompositePolicy([walk("Forward Walking"), walk("Sidestep Left")], [0.7, 0.3]),
+                CompositePolicy([walk("Forward Walking"), walk("Sidestep Left")], [0.2, 0.8])]
+    assert [rows for rows, _ in stack_policies(policies)] == [[0, 1], [2, 3]]
+    params, task = get_env_class("Grassland").midpoint(), get_task("Forward Walking")
+    monkeypatch.setattr(decisions, "MAX_ROBOTS_PER_SIM", 3)  # two batches, of 3 and 1
+    together = decisions.run_policies(policies, params, task, seed=3, episode_s=1.0)
+    assert together["displacement"][0, 0] > 0.2 and together["displacement"][1, 1] > 0.1
+    for k, policy in enumerate(policies):
+        alone = decisions.run_policies([policy], params, task, seed=3, episode_s=1.0)
+        for key, values in alone.items():
+            np.testing.assert_allclose(together[key][k], values[0], atol=1e-6, err_msg=key)
+
+
+def test_tasks_share_episodes_only_where_their_dynamics_agree():
+    from agent.decisions import dynamics_key
+
+    assert dynamics_key(get_task("Forward Walking")) == dynamics_key(get_task("Spin Clockwise"))
+    assert dynamics_key(get_task("Forward Walking")) != dynamics_key(get_task("Forward Noise"))
+    assert dynamics_key(get_task("Jump Forward")) == dynamics_key(get_task("Jump in Place"))
+    assert dynamics_key(get_task("Roll")) != dynamics_key(get_task("Standup"))

@@ -561,18 +561,20 @@ def test_a_jump_leaning_its_feet_right_travels_left():
     assert abs(left_m[1]) < 0.05
 
 
-def test_stacked_gaits_act_as_each_skill_alone():
+@pytest.mark.parametrize(("tasks", "env_class"), [
+    (("Forward Walking", "Sidestep Left", "Spin Clockwise"), "Grassland"),
+    (("Jump Forward", "Jump Left", "Jump in Place"), "Indoor Floor"),
+])
+def test_stacked_skills_act_as_each_skill_alone(tasks, env_class):
+    from rsg.skills.base import stack_skills
     from rsg.skills.collect import make_skill
-    from rsg.skills.gait import stack_gaits
     from rsg.skills.rollout import skill_sim
     from sim.terrain import get_env_class
 
-    skills = [make_skill(t, "Grassland") for t in ("Forward Walking", "Sidestep Left",
-                                                   "Spin Clockwise")]
-    alone = [make_skill(t, "Grassland") for t in ("Forward Walking", "Sidestep Left",
-                                                  "Spin Clockwise")]
-    stacked = stack_gaits(skills)
-    sim = skill_sim(skills[0], get_env_class("Grassland").midpoint(), 3, seed=0)
+    skills = [make_skill(t, env_class) for t in tasks]
+    alone = [make_skill(t, env_class) for t in tasks]
+    stacked = stack_skills(skills)
+    sim = skill_sim(skills[0], get_env_class(env_class).midpoint(), 3, seed=0)
     sim.reset(np.arange(3), np.random.default_rng(0))
     stacked.reset(3)
     for skill in alone:
@@ -584,8 +586,17 @@ def test_stacked_gaits_act_as_each_skill_alone():
             each = torch.cat([s(obs[i: i + 1])[0] for i, s in enumerate(alone)])
         torch.testing.assert_close(together, each, atol=1e-5, rtol=0)
         sim.step(together.numpy())
-    with pytest.raises(ValueError, match="one gait"):
-        stack_gaits([skills[0], make_skill("Pace", "Grassland")])
+    assert skills[0].params01.ndim == 1  # the skills stacked are left as they were
+
+
+def test_only_skills_of_one_type_and_kind_stack():
+    from rsg.skills.base import stack_skills
+    from rsg.skills.collect import make_skill
+
+    walk = make_skill("Forward Walking", "Grassland")
+    for other in (make_skill("Pace", "Grassland"), make_skill("Jump Forward", "Grassland")):
+        with pytest.raises(ValueError, match="one type and kind"):
+            stack_skills([walk, other])
 
 
 def test_tilt_feedback_is_the_gains_times_the_measured_pitch_and_roll():

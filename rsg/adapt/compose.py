@@ -6,7 +6,10 @@ BO: a Gaussian process with constant mean 0 and a squared-exponential kernel
 deviation 1e-4, all fixed (scikit-learn's ``GaussianProcessRegressor`` with ``optimizer=None``);
 the returns are standardised before fitting (the zero mean and unit-scale kernel are stated
 for them). The next point maximises the upper confidence bound ``mu + beta sigma`` over random
-candidates: uniform ones and Gaussian steps around the best so far.
+candidates: uniform ones and Gaussian steps around the best so far. With ``batch`` > 1 a round
+picks that many points, evaluated in one batched episode: after each pick the GP is refitted
+with the pick's predicted mean as if observed (the "kriging believer" of Ginsbourger et al.,
+2010), which shrinks sigma there, so the next pick goes elsewhere.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ class ComposeConfig:
     beta: float = 2.0  # UCB exploration weight
     candidates: int = 2000  # acquisition samples per step
     local_sd: float = 0.1  # spread of the local candidates around the best
+    batch: int = 1  # BO points per round, evaluated in one call
     cmaes_sigma0: float = 0.15
     seed: int = 0
 
@@ -66,23 +70,40 @@ def _starts(x0: np.ndarray, objective: Objective) -> tuple[list[np.ndarray], lis
 def bayesian_optimisation(objective: Objective, x0: np.ndarray,
                           config: ComposeConfig = ComposeConfig()) -> ComposeResult:
     """BO from ``x0`` (a start [P] or starts [S, P], evaluated first) for
-    ``config.evaluations`` evaluations in [0, 1]^P."""
+    ``config.evaluations`` evaluations in [0, 1]^P, ``config.batch`` per call."""
+    if config.batch < 1:
+        raise ValueError(f"a BO round picks at least one point, not batch={config.batch}")
     rng = np.random.default_rng(config.seed)
     xs, ys = _starts(x0, objective)
-    gp = gaussian_process()
     while len(ys) < config.evaluations:
-        gp.fit(np.array(xs), np.array(ys))
-        best = xs[int(np.argmax(ys))]
-        half = config.candidates // 2
+        picks = _ucb_picks(xs, ys, min(config.batch, config.evaluations - len(ys)), rng,
+                           config)
+        xs += list(picks)
+        ys += [float(y) for y in objective(picks)]
+    k = int(np.argmax(ys))
+    return ComposeResult(xs[k], ys[k], ys)
+
+
+def _ucb_picks(xs: list[np.ndarray], ys: list[float], n: int, rng: np.random.Generator,
+               config: ComposeConfig) -> np.ndarray:
+    """[n, P] UCB maxima over random candidates, each refitting the GP with the picks before
+    it believed at their predicted mean (module docstring)."""
+    gp = gaussian_process()
+    seen_x, seen_y = list(xs), list(ys)
+    best = xs[int(np.argmax(ys))]
+    half = config.candidates // 2
+    picks = []
+    for _ in range(n):
+        gp.fit(np.array(seen_x), np.array(seen_y))
         pool = np.concatenate([
             rng.random((half, len(best))),
             np.clip(best + config.local_sd * rng.standard_normal((half, len(best))), 0, 1)])
         mean, sd = gp.predict(pool, return_std=True)
-        x = pool[int(np.argmax(mean + config.beta * sd))]
-        xs.append(x)
-        ys.append(float(objective(x[None])[0]))
-    k = int(np.argmax(ys))
-    return ComposeResult(xs[k], ys[k], ys)
+        k = int(np.argmax(mean + config.beta * sd))
+        picks.append(pool[k])
+        seen_x.append(pool[k])
+        seen_y.append(float(mean[k]))
+    return np.array(picks)
 
 
 def cmaes(objective: Objective, x0: np.ndarray, config: ComposeConfig = ComposeConfig()

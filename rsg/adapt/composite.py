@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rsg.skills.base import Skill, SkillMeta
+from rsg.skills.base import Policy, Skill, SkillMeta, stack_skills
 
 BIAS_MAX = 0.5  # action units: 0.125 rad of joint target with the 0.25 action scale
 LOGIT_RANGE = 3.0  # weights can differ by up to exp(6) = 403 times
@@ -136,3 +136,46 @@ def vertex_x(n_skills: int) -> np.ndarray:
     """[n, n + 12] starts with one skill alone each (weight near 1 within the logit range),
     no bias: averaging gaits that step out of phase can be worse than any one of them."""
     return np.stack([encode(np.eye(n_skills)[i]) for i in range(n_skills)])
+
+
+def stacking_key(policy: Policy) -> tuple | None:
+    """What policies must share to act as one batch (``stack_policies``): a plain skill's
+    type and kind (``stack_skills``), a composite's parts' keys; None for one that acts
+    alone (a residual, parameters already per robot, a composite of composites)."""
+    if isinstance(policy, CompositePolicy):
+        parts = tuple(stacking_key(s) if isinstance(s, Skill) else None
+                      for s in cast("Iterable[Skill | CompositePolicy]", policy.skills))
+        return None if None in parts or policy.x.ndim != 1 else ("composite", parts)
+    if isinstance(policy, Skill) and policy.residual is None and policy.params01.ndim == 1:
+        return (type(policy), policy.meta.kind)
+    return None
+
+
+def _stack(policies: Sequence[Policy]) -> Policy:
+    """One policy for ``policies`` of one ``stacking_key``, robot ``i`` as ``policies[i]``."""
+    first = policies[0]
+    if not isinstance(first, CompositePolicy):
+        return stack_skills(cast("list[Skill]", policies))
+    composites = cast("list[CompositePolicy]", policies)
+    parts = [_stack([cast("Policy", c.skills[j]) for c in composites])
+             for j in range(len(first.skills))]
+    stacked = CompositePolicy(cast("list[Skill]", parts), meta=first.meta)
+    stacked.set_params(torch.stack([c.x.detach() for c in composites]))
+    return stacked
+
+
+def stack_policies(policies: Sequence[Policy]) -> list[tuple[list[int], Policy]]:
+    """``policies`` as (robot rows, policy) groups acting for them, one robot each: the
+    policies of one ``stacking_key`` stacked into one (parameters [M, P] per robot), the
+    others alone, so a batch of M policies costs a policy call per group, not per policy;
+    the policies given are left as they were."""
+    keyed: dict[tuple, list[int]] = {}
+    groups: list[tuple[list[int], Policy]] = []
+    for i, policy in enumerate(policies):
+        key = stacking_key(policy)
+        if key is None:
+            groups.append(([i], policy))
+        else:
+            keyed.setdefault(key, []).append(i)
+    groups += [(rows, _stack([policies[i] for i in rows])) for rows in keyed.values()]
+    return groups

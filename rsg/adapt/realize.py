@@ -49,6 +49,7 @@ VALIDATION_EPISODES = 3
 class RealizeConfig:
     k: int = 3  # skills a composite combines
     compose_evaluations: int = 12
+    compose_batch: int = 4  # BO picks per batched episode: 4 starts, then 2 rounds of 4
     compose_episode_s: float = 2.0
     allow_finetune: bool = False
     thresholds: Thresholds = field(default_factory=Thresholds)
@@ -125,7 +126,8 @@ class PolicyRealizer:
         vertices = vertex_x(len(parts))
         result = tune_composite(policy, env, profile.array(),
                                 np.vstack([score_x(scores), vertices]),
-                                ComposeConfig(evaluations=self.config.compose_evaluations),
+                                ComposeConfig(evaluations=self.config.compose_evaluations,
+                                              batch=self.config.compose_batch),
                                 self.config.compose_episode_s)
         check = target_objective(policy, [env.instance()] * VALIDATION_EPISODES,
                                  profile.array(), self.config.compose_episode_s,

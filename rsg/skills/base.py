@@ -10,9 +10,11 @@ per episode; an optional residual MLP, zero at initialisation, lets PPO refine a
 
 from __future__ import annotations
 
+import copy
 import functools
 import itertools
 import math
+from collections.abc import Sequence
 from typing import ClassVar, Protocol, TypeVar
 
 import numpy as np
@@ -98,6 +100,7 @@ class Skill(nn.Module):
     (shape per robot, value at reset)}), which ``reset`` allocates and clears."""
 
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {}
+    per_robot_buffers: ClassVar[tuple[str, ...]] = ()  # buffers ``stack_skills`` stacks
     param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}  # what ``meta.params`` map to
     params01: torch.Tensor  # a buffer: [P], or [N, P] one row per robot (``set_params``)
 
@@ -138,3 +141,20 @@ class Skill(nn.Module):
         if self.residual is not None:
             mean = mean + self.residual(obs)
         return mean, self.log_std.exp().expand_as(mean)
+
+
+def stack_skills(skills: Sequence[Skill]) -> Skill:
+    """One skill acting for all ``skills`` at once, robot ``i`` as ``skills[i]``: skills of
+    one type and one ``meta.kind`` (a gait's phase offsets and duty factor), without a
+    residual, their parameters [M, P] and ``per_robot_buffers`` stacked, so M skills cost
+    one batched step instead of M (the same action means up to rounding; the standard
+    deviation is the first skill's)."""
+    first = skills[0]
+    if any(type(s) is not type(first) or s.meta.kind != first.meta.kind
+           or s.residual is not None for s in skills):
+        raise ValueError("only skills of one type and kind, without a residual, stack")
+    stacked = copy.deepcopy(first)
+    stacked.set_params(torch.stack([s.params01 for s in skills]))
+    for name in first.per_robot_buffers:
+        setattr(stacked, name, torch.stack([getattr(s, name) for s in skills]))
+    return stacked

@@ -186,6 +186,7 @@ class GaitSkill(Skill):
     """A locomotion skill: one gait, one command, parameters [N, P] (or [P] for all)."""
 
     param_ranges = PARAM_RANGES
+    per_robot_buffers = ("command",)
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "phase": ((), 0.0),  # gait clock in [0, 1)
         "velocity": ((3,), 0.0),  # low-passed (vx, vy, wz)
@@ -292,17 +293,3 @@ class GaitSkill(Skill):
             lift = lift + np.where(in_stance, 0.0, p["stumble_lift_m"][:, None]
                                    * stumbled * np.maximum(arc, 0.5))
         return lift
-
-
-def stack_gaits(skills: list[GaitSkill]) -> GaitSkill:
-    """One ``GaitSkill`` acting for all ``skills`` at once, robot ``i`` as ``skills[i]``: the
-    same gait (phase offsets and duty factor), parameters [M, P] and commands [M, 3]
-    stacked, so M skills cost one batched step instead of M (the same actions up to
-    rounding). Skills with a residual cannot be stacked."""
-    first = skills[0]
-    if any(s.meta.kind != first.meta.kind or s.residual is not None for s in skills):
-        raise ValueError("only gait skills of one gait and without a residual stack")
-    stacked = GaitSkill(first.meta, (0.0, 0.0, 0.0))
-    stacked.set_params(torch.stack([s.params01 for s in skills]))
-    stacked.command = torch.stack([s.command for s in skills])
-    return stacked
