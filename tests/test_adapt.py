@@ -494,3 +494,40 @@ def test_a_composed_skill_joins_the_graph_and_is_found_first_for_its_query(tmp_p
     # found first (a 5-skill graph trained for 1000 steps: the issue's 0.9 is measured on
     # the shipped graph)
     assert top.skill == "walk_blend--new" and top.score >= 0.8
+
+
+def test_a_composite_of_one_gait_acts_as_its_parts_mixed_one_by_one():
+    """Three trots fused into one stacked call (``CompositePolicy.reset``) give the mean and
+    std that mixing the three parts' own outputs gives, over steps (their clocks and filters
+    advance) and after a partial reset, with the gradient in x and the parts' log-stds."""
+    from rsg.skills.collect import make_skill
+    from rsg.skills.rollout import skill_sim
+    from sim.terrain import get_env_class
+
+    tasks = ("Forward Walking", "Sidestep Left", "Spin Clockwise")
+    composite = CompositePolicy([make_skill(t, "Grassland") for t in tasks], [0.5, 0.3, 0.2])
+    parts = [make_skill(t, "Grassland") for t in tasks]
+    parts[1].log_std.data.fill_(-1.0)
+    composite.skills[1].log_std.data.fill_(-1.0)
+    composite.set_params(np.stack([encode([0.5, 0.3, 0.2]), encode([0.1, 0.1, 0.8])]))
+    sim = skill_sim(composite, get_env_class("Grassland").midpoint(), 2, seed=0)
+    assert composite._fused is not None  # three trots: one call a step
+    for part in parts:
+        part.reset(2)
+    for step in range(40):
+        if step == 20:
+            composite.reset(2, torch.tensor([1]))
+            for part in parts:
+                part.reset(2, torch.tensor([1]))
+        obs = torch.from_numpy(sim.obs.astype(np.float32))
+        mean, std = composite(obs)
+        outputs = [part(obs) for part in parts]
+        w, b = weights_and_bias(composite.x, 3)
+        ref_mean, ref_std = mix(torch.stack([m.double() for m, _ in outputs]),
+                                torch.stack([s.double() for _, s in outputs]), w, b)
+        torch.testing.assert_close(mean, ref_mean.float(), atol=1e-5, rtol=0)
+        torch.testing.assert_close(std, ref_std.float(), atol=1e-6, rtol=0)
+        sim.step(mean.detach().numpy())
+    (std.sum() + mean.sum()).backward()
+    assert composite.x.grad is not None and composite.skills[1].log_std.grad is not None
+    assert composite.skills[1].log_std.grad.abs().sum() > 0

@@ -595,7 +595,7 @@ def test_only_skills_of_one_type_and_kind_stack():
 
     walk = make_skill("Forward Walking", "Grassland")
     for other in (make_skill("Pace", "Grassland"), make_skill("Jump Forward", "Grassland")):
-        with pytest.raises(ValueError, match="one type and kind"):
+        with pytest.raises(ValueError, match="stackable skills of one type and kind"):
             stack_skills([walk, other])
 
 

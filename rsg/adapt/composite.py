@@ -57,9 +57,14 @@ class CompositePolicy(nn.Module):
     from ``meta.params`` when a saved composite is rebuilt. It keeps the skills' contract
     (``meta``, ``params01``, ``set_params``, ``reset``, ``forward``), so it is tuned,
     recorded and stored in a library like any skill (family "composite", ``meta.parts``
-    naming its skills)."""
+    naming its skills).
+
+    Parts of one type and kind (three trots, say) act as one skill stacked over their
+    robots (``stack_skills``, made at ``reset`` from the parts' parameters then), one policy
+    call per step instead of one per part; the action and its gradients are the same."""
 
     meta: SkillMeta
+    _fused: tuple[Skill, int] | None = None  # (the parts stacked, robots), see ``reset``
 
     def __init__(self, skills: Sequence[Skill | CompositePolicy],
                  initial_weights: Sequence[float] | None = None, meta: SkillMeta | None = None):
@@ -109,16 +114,35 @@ class CompositePolicy(nn.Module):
         return weights_and_bias(self.x, len(self.skills))
 
     def reset(self, n: int, ids: torch.Tensor | None = None) -> None:
-        for skill in cast("Iterable[Skill | CompositePolicy]", self.skills):  # built in __init__
+        """New episodes for ``n`` robots (or robots ``ids``), the parts fused when they
+        can be (class docstring)."""
+        parts = list(cast("Iterable[Skill | CompositePolicy]", self.skills))
+        for skill in parts:
             skill.reset(n, ids)
+        keys = {_skill_key(s) if isinstance(s, Skill) else None for s in parts}
+        if len(parts) == 1 or None in keys or len(keys) > 1:
+            self._fused = None
+        elif ids is None or self._fused is None or self._fused[1] != n:
+            fused = stack_skills(cast("list[Skill]", parts), robots_each=n)
+            fused.reset(len(parts) * n)
+            self._fused = (fused, n)
+        else:
+            self._fused[0].reset(len(parts) * n, torch.cat([ids + j * n
+                                                            for j in range(len(parts))]))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, std) [N, 12] of the combined action."""
-        outputs = [skill(obs) for skill in self.skills]
-        means = torch.stack([m.to(torch.float64) for m, _ in outputs])
-        stds = torch.stack([s.to(torch.float64) for _, s in outputs])
+        if self._fused is not None:
+            fused, n = self._fused
+            parts = cast("list[Skill]", list(self.skills))  # fused: skills only
+            means = fused(obs.repeat(len(parts), 1))[0].to(torch.float64).view(-1, n, 12)
+            stds = torch.stack([s.log_std.exp().expand(n, 12) for s in parts])
+        else:
+            outputs = [skill(obs) for skill in self.skills]
+            means = torch.stack([m.to(torch.float64) for m, _ in outputs])
+            stds = torch.stack([s.to(torch.float64) for _, s in outputs])
         w, b = self.weights_and_bias()
-        mean, std = mix(means, stds, w, b)
+        mean, std = mix(means, stds.to(torch.float64), w, b)
         return mean.to(obs.dtype), std.to(obs.dtype)
 
 
@@ -146,9 +170,17 @@ def stacking_key(policy: Policy) -> tuple | None:
         parts = tuple(stacking_key(s) if isinstance(s, Skill) else None
                       for s in cast("Iterable[Skill | CompositePolicy]", policy.skills))
         return None if None in parts or policy.x.ndim != 1 else ("composite", parts)
-    if isinstance(policy, Skill) and policy.residual is None and policy.params01.ndim == 1:
-        return (type(policy), policy.meta.kind)
+    if isinstance(policy, Skill) and policy.params01.ndim == 1:
+        return _skill_key(policy)
     return None
+
+
+def _skill_key(skill: Skill) -> tuple | None:
+    """What skills must share to stack (``stack_skills``): type and kind; None for one that
+    cannot (not ``stackable``, or with a residual)."""
+    if not skill.stackable or skill.residual is not None:
+        return None
+    return (type(skill), skill.meta.kind)
 
 
 def _stack(policies: Sequence[Policy]) -> Policy:

@@ -100,7 +100,10 @@ class Skill(nn.Module):
     (shape per robot, value at reset)}), which ``reset`` allocates and clears."""
 
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {}
-    per_robot_buffers: ClassVar[tuple[str, ...]] = ()  # buffers ``stack_skills`` stacks
+    # A skill type whose actions its type, ``meta.kind``, ``params01`` and the buffers named
+    # in ``per_robot_buffers`` determine sets ``stackable``, and ``stack_skills`` may batch it
+    stackable: ClassVar[bool] = False
+    per_robot_buffers: ClassVar[tuple[str, ...]] = ()
     param_ranges: ClassVar[dict[str, tuple[float, float]]] = {}  # what ``meta.params`` map to
     params01: torch.Tensor  # a buffer: [P], or [N, P] one row per robot (``set_params``)
 
@@ -143,18 +146,24 @@ class Skill(nn.Module):
         return mean, self.log_std.exp().expand_as(mean)
 
 
-def stack_skills(skills: Sequence[Skill]) -> Skill:
-    """One skill acting for all ``skills`` at once, robot ``i`` as ``skills[i]``: skills of
-    one type and one ``meta.kind`` (a gait's phase offsets and duty factor), without a
-    residual, their parameters [M, P] and ``per_robot_buffers`` stacked, so M skills cost
-    one batched step instead of M (the same action means up to rounding; the standard
-    deviation is the first skill's)."""
+def stack_skills(skills: Sequence[Skill], robots_each: int = 1) -> Skill:
+    """One skill acting for all ``skills`` at once, the ``j``-th block of ``robots_each``
+    robots as ``skills[j]``: ``stackable`` skills of one type and one ``meta.kind`` (a
+    gait's phase offsets and duty factor), without a residual, their parameters ([P], or
+    [robots_each, P]) and ``per_robot_buffers`` stacked by rows, so M skills cost one
+    batched step instead of M (the same action means up to rounding; the standard deviation
+    is the first skill's)."""
     first = skills[0]
-    if any(type(s) is not type(first) or s.meta.kind != first.meta.kind
-           or s.residual is not None for s in skills):
-        raise ValueError("only skills of one type and kind, without a residual, stack")
+    if not first.stackable or any(type(s) is not type(first) or s.meta.kind != first.meta.kind
+                                  or s.residual is not None for s in skills):
+        raise ValueError("only stackable skills of one type and kind, without a residual, "
+                         "stack")
+
+    def rows(values: torch.Tensor) -> torch.Tensor:
+        return values.expand(robots_each, -1)
+
     stacked = copy.deepcopy(first)
-    stacked.set_params(torch.stack([s.params01 for s in skills]))
+    stacked.set_params(torch.cat([rows(s.params01) for s in skills]))
     for name in first.per_robot_buffers:
-        setattr(stacked, name, torch.stack([getattr(s, name) for s in skills]))
+        setattr(stacked, name, torch.cat([rows(getattr(s, name)) for s in skills]))
     return stacked

@@ -186,6 +186,7 @@ class GaitSkill(Skill):
     """A locomotion skill: one gait, one command, parameters [N, P] (or [P] for all)."""
 
     param_ranges = PARAM_RANGES
+    stackable = True
     per_robot_buffers = ("command",)
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "phase": ((), 0.0),  # gait clock in [0, 1)

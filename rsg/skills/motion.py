@@ -113,6 +113,7 @@ def tilt_feedback(obs: torch.Tensor, pitch_gain: torch.Tensor, roll_gain: torch.
 class JumpSkill(Skill):
     """Repeated jumps; the task (in place, forward, backward, left, right) is in the params."""
 
+    stackable = True
     param_ranges = JUMP_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "time_s": ((), 0.0), "yaw_rad": ((), 0.0)}
@@ -201,6 +202,7 @@ def _roll_direction(direction: torch.Tensor, roll: torch.Tensor) -> torch.Tensor
 class RollSkill(Skill):
     """Roll over and over about the long axis (see ``roll_targets``)."""
 
+    stackable = True
     param_ranges = ROLL_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "direction": ((), 0.0)}
@@ -250,6 +252,7 @@ class StandupSkill(Skill):
     the roll stalls (``stall_reversal``). Feedback from the measured roll switches between
     rising and righting, so a robot knocked back over starts again."""
 
+    stackable = True
     param_ranges = STANDUP_RANGES
     episode_state: ClassVar[dict[str, tuple[tuple[int, ...], float]]] = {
         "rise": ((), 0.0),  # seconds spent rising while level
