@@ -16,8 +16,10 @@ pair group, with the tasks of the class whose look it has.
 Every candidate (every skill of the task, the top ``oracle_top`` of RSG and of SBM, and the
 chosen policies) runs on the same instance with the same seed (common random numbers), one
 robot each, for ``EPISODE_S`` of the task's kind. The performance of an episode
-(``performance``) is the task's measure: the share of the commanded distance walked (or of
-the commanded yaw turned, spins), capped at 1; a directional jump's travel per jump along its
+(``performance``) is the task's measure: a gait's ``1 - tracking error`` (floored at 0),
+the skill report's relative error of the mean velocity and yaw rate after the first second
+against the command (``rollout.tracking_error``: a walk that turns is judged on its turn, one
+faster than asked on its excess); a directional jump's travel per jump along its
 direction as a share of ``flight.JUMP_TRAVEL_M`` (capped at 1), Jump in Place's longest
 flight (s), each when the robot lands upright; a roll's share of a full turn; 1 for a stand-up
 that ends standing; 0 for any episode that ends in a fall. The oracle of a pair is the library
@@ -27,6 +29,7 @@ oracle`` (0 when the oracle scores 0).
 
 from __future__ import annotations
 
+import time
 import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -46,7 +49,7 @@ from rsg.skills.flight import (
     along_and_left,
     per_jump,
 )
-from rsg.skills.rollout import roll_change, standing, task_sim
+from rsg.skills.rollout import roll_change, standing, task_sim, tracking_error
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.state import roll_pitch
@@ -139,13 +142,9 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
         value = np.clip(travel / JUMP_TRAVEL_M, 0.0, 1.0) * outcome["upright_at_end"]
     elif task.kind == "jump":
         value = outcome["airborne_s"] * outcome["upright_at_end"]
-    elif vx or vy:
-        planar = np.array([vx, vy])
-        commanded = np.linalg.norm(planar) * outcome["duration_s"]
-        value = np.clip(outcome["displacement"] @ planar / np.linalg.norm(planar) / commanded,
-                        0.0, 1.0)
     else:
-        value = np.clip(outcome["mean_yaw_rate"] * np.sign(wz) / abs(wz), 0.0, 1.0)
+        velocity = np.c_[outcome["mean_velocity"], outcome["mean_yaw_rate"]]
+        value = np.clip(1.0 - tracking_error(velocity, np.array([vx, vy, wz])), 0.0, 1.0)
     return np.where(outcome["fell"], 0.0, value)
 
 
@@ -156,10 +155,11 @@ def run_policies(policies: list[Policy], params: EnvParams, task: Task, seed: in
                  episode_s: float) -> dict[str, np.ndarray]:
     """One episode per policy, one robot each, on one instance with one seed (common random
     numbers, pushes off), in batches of at most ``MAX_ROBOTS_PER_SIM``; per robot [R]: fell,
-    displacement [R, 2] (m, world x-y), mean_yaw_rate (rad/s after the first second), jumps
-    and airborne_s (``FlightCounter``), roll_rad, upright_at_end, standing_at_end, and the
-    episode's duration_s. A robot's episode does not depend on the others of its batch (its
-    own model, data and random streams), nor on ``task`` beyond ``dynamics_key``."""
+    displacement [R, 2] (m, world x-y), mean_velocity [R, 2] (m/s, trunk x-y) and
+    mean_yaw_rate (rad/s), both after the first second, jumps and airborne_s
+    (``FlightCounter``), roll_rad, upright_at_end and standing_at_end. A robot's episode
+    does not depend on the others of its batch (its own model, data and random streams),
+    nor on ``task`` beyond ``dynamics_key``."""
     chunks = [_run_batch(policies[k: k + MAX_ROBOTS_PER_SIM], params, task, seed, episode_s)
               for k in range(0, len(policies), MAX_ROBOTS_PER_SIM)]
     return {key: np.concatenate([chunk[key] for chunk in chunks]) for key in chunks[0]}
@@ -179,7 +179,7 @@ def _run_batch(policies: list[Policy], params: EnvParams, task: Task, seed: int,
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     flights = FlightCounter(n, POLICY_DT_S)
-    roll, yaw_sum = np.zeros(n), np.zeros(n)
+    roll, yaw_sum, velocity_sum = np.zeros(n), np.zeros(n), np.zeros((n, 2))
     judged = 0
     prev_roll = roll_pitch(st.projected_gravity)[:, 0]
     for step in range(sim.config.max_steps):
@@ -197,13 +197,14 @@ def _run_batch(policies: list[Policy], params: EnvParams, task: Task, seed: int,
         prev_roll = now
         if step >= round(1.0 / POLICY_DT_S):
             yaw_sum += st.base_ang_vel[:, 2] * alive
+            velocity_sum += st.base_lin_vel[:, :2] * alive[:, None]
             judged += 1
     return {"fell": fell, "displacement": st.base_pos[:, :2] - start,
+            "mean_velocity": velocity_sum / max(judged, 1),
             "mean_yaw_rate": yaw_sum / max(judged, 1), "jumps": flights.jumps,
             "airborne_s": flights.longest_s,
             "roll_rad": roll, "upright_at_end": st.projected_gravity[:, 2] < UPRIGHT_GRAVITY_Z,
-            "standing_at_end": standing(st) & alive,
-            "duration_s": np.full(n, sim.config.max_steps * POLICY_DT_S)}
+            "standing_at_end": standing(st) & alive}
 
 
 def dynamics_key(task: Task) -> tuple:
@@ -247,8 +248,9 @@ class _Worker:
         self.perception = OfflineTerrainModel()
         self.config = config
 
-    def evaluate(self, instance: Instance) -> list[dict]:
-        """Rows (one per task on the instance) of candidates' and choices' figures."""
+    def evaluate(self, instance: Instance) -> dict:
+        """``rows`` (one per task on the instance) of candidates' and choices' figures, and
+        the seconds spent deciding (composing included) and running the episodes."""
         from perception.evaluate import FRAME_SIZE
         from sim.cameras import render_ego
 
@@ -256,16 +258,19 @@ class _Worker:
                            height=FRAME_SIZE[1])
         query = self.perception.perceive([frame])
         look = instance.params.env_class
+        started = time.perf_counter()
         decisions = [self._decide(get_task(s.task), query)
                      for s in self.graph.contexts.skills if s.env_class == look
                      and (self.config.tasks is None or s.task in self.config.tasks)]
+        decided = time.perf_counter()
         by_dynamics: dict[tuple, list[_Decision]] = {}
         for decision in decisions:
             by_dynamics.setdefault(dynamics_key(decision.task), []).append(decision)
         rows = []
         for group in by_dynamics.values():
             rows += self._run(group, instance, query.env_class)
-        return rows
+        return {"rows": rows, "decide_s": decided - started,
+                "episodes_s": time.perf_counter() - decided}
 
     def _decide(self, task: Task, query: EnvQuery) -> _Decision:
         """Each ranker's choice for ``task`` on the perceived ``query``, and the candidates."""
@@ -336,7 +341,7 @@ def _start_worker(library_root: str, config: DecisionConfig) -> None:
     _WORKER = _Worker(library_root, config)
 
 
-def _evaluate(instance: Instance) -> list[dict]:
+def _evaluate(instance: Instance) -> dict:
     assert _WORKER is not None, "the worker was not started"
     return _WORKER.evaluate(instance)
 
@@ -344,10 +349,13 @@ def _evaluate(instance: Instance) -> list[dict]:
 def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
                        progress: bool = True, ray_address: str | None = None) -> dict:
     """The benchmark's JSON (module docstring): per ranker in range, RSG and lookup out of
-    range, and the per-pair rows; on ``config.workers`` processes or the Ray cluster at
-    ``ray_address`` (``rsg.cluster.worker_pool``)."""
+    range, the per-pair rows and where the time went (``worker_seconds``: deciding, composing
+    included, and the episodes, summed over the workers; the run's wall time); on
+    ``config.workers`` processes or the Ray cluster at ``ray_address``
+    (``rsg.cluster.worker_pool``)."""
     from rich.progress import track
 
+    started = time.perf_counter()
     instances = (in_range_instances(config.instances_per_class)
                  + out_of_range_instances(config.out_of_range))
     # spawned, not forked: a fork of a process that has rendered inherits its OpenGL context
@@ -356,12 +364,17 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
                      spawn=True) as pool:
         # a class's instances in one chunk: one worker, whose composites of the class serve
         # all of them (``PolicyRealizer``'s cache)
-        chunks = pool.map(_evaluate, instances, chunksize=config.instances_per_class)
-        rows = [row for rows in track(chunks, total=len(instances),
-                                      description="decisions", disable=not progress)
-                for row in rows]
+        results = list(track(pool.map(_evaluate, instances,
+                                      chunksize=config.instances_per_class),
+                             total=len(instances), description="decisions",
+                             disable=not progress))
+    rows = [row for result in results for row in result["rows"]]
+    seconds = {key: round(sum(r[key] for r in results), 1)
+               for key in ("decide_s", "episodes_s")}
     pairs = pair_figures(rows)
     inside = [p for p in pairs if not p["group"].startswith("out of range")]
     outside = [p for p in pairs if p["group"].startswith("out of range")]
     return {**summarise(inside), "out_of_range": summarise(outside, ("rsg", "sbm", "lookup")),
-            "config": asdict(config), "pairs": pairs}
+            "config": asdict(config),
+            "worker_seconds": {**seconds, "wall_s": round(time.perf_counter() - started, 1)},
+            "pairs": pairs}

@@ -15,23 +15,27 @@ from sim.terrain import ENV_CLASSES
 def _outcome(**values):
     n = len(next(iter(values.values())))
     base = {"fell": np.zeros(n, bool), "displacement": np.zeros((n, 2)),
-            "mean_yaw_rate": np.zeros(n), "jumps": np.zeros(n, int), "airborne_s": np.zeros(n),
+            "mean_velocity": np.zeros((n, 2)), "mean_yaw_rate": np.zeros(n),
+            "jumps": np.zeros(n, int), "airborne_s": np.zeros(n),
             "roll_rad": np.zeros(n),
-            "upright_at_end": np.ones(n, bool), "standing_at_end": np.zeros(n, bool),
-            "duration_s": np.full(n, 4.0)}
+            "upright_at_end": np.ones(n, bool), "standing_at_end": np.zeros(n, bool)}
     return {**base, **{k: np.asarray(v) for k, v in values.items()}}
 
 
 def test_each_task_kind_is_measured_by_its_own_figure():
-    # Forward Walking commands 0.6 m/s: 2.4 m in 4 s; 1.2 m is half, 3 m is capped at 1,
-    # walking backwards is 0, a fall is 0 whatever it walked
-    walk = _outcome(displacement=[[1.2, 0.3], [3.0, 0.0], [-1.0, 0.0], [2.4, 0.0]],
+    # a gait: 1 - the report's tracking error of the mean velocity after the first second.
+    # Forward Walking commands 0.6 m/s: 0.3 is half, 0.9 as far off, (0.6, 0.6) off by the
+    # whole command, and a fall is 0 whatever it walked
+    walk = _outcome(mean_velocity=[[0.3, 0.0], [0.9, 0.0], [0.6, 0.6], [0.6, 0.0]],
                     fell=[False, False, False, True])
     np.testing.assert_allclose(performance(get_task("Forward Walking"), walk),
-                               [0.5, 1.0, 0.0, 0.0])
-    # Sidestep Left (vy = 0.6): only the leftward part counts
-    side = _outcome(displacement=[[1.0, 1.2]])
-    np.testing.assert_allclose(performance(get_task("Sidestep Left"), side), [0.5])
+                               [0.5, 0.5, 0.0, 0.0])
+    # Forward Right (0.4 m/s, -0.4 rad/s): judged on its turn too, the larger error counts:
+    # turning at -0.2 is 0.5 off; 0.3 m/s at the commanded turn is 0.25 off; walking straight
+    # at 0.4 m/s, which a share of the distance walked along x would have scored best, is 0
+    turn = _outcome(mean_velocity=[[0.4, 0.0], [0.3, 0.0], [0.4, 0.0]],
+                    mean_yaw_rate=[-0.2, -0.4, 0.0])
+    np.testing.assert_allclose(performance(get_task("Forward Right"), turn), [0.5, 0.75, 0.0])
     # Spin Clockwise Slow (-0.8 rad/s): -0.4 is half, turning the other way is 0
     spin = _outcome(mean_yaw_rate=[-0.4, 0.5])
     np.testing.assert_allclose(performance(get_task("Spin Clockwise Slow"), spin), [0.5, 0.0])
@@ -135,12 +139,15 @@ def test_the_benchmark_runs_the_agents_decision_path_end_to_end(tmp_path):
     assert groups == [("Indoor Floor", "Forward Walking"),
                       ("Marble Slope Uphill", "Forward Walking")]
     floor = result["pairs"][0]
-    assert floor["oracle_performance"] > 0.3  # the floor walk walks (2 s at 0.6 m/s)
+    assert floor["oracle_performance"] > 0.5  # the floor walk tracks 0.6 m/s within half
     assert floor["lookup"]["policies"] == ["forward_walking--indoor_floor"]
     for ranker in ("rsg", "sbm", "lookup"):
         assert result[ranker]["pairs"] == 2
         assert all(p[ranker]["regret"] <= 1.0 for p in result["pairs"])
     assert result["out_of_range"]["rsg"]["pairs"] == 0
+    seconds = result["worker_seconds"]
+    assert seconds["episodes_s"] > 0 and seconds["decide_s"] + seconds["episodes_s"] < (
+        seconds["wall_s"] * config.workers)
 
 
 def test_quick_episodes_shorten_walks_and_jumps_but_not_poses():
