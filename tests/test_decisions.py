@@ -4,8 +4,9 @@ choice evaluation's verdict; the label lookup."""
 import numpy as np
 import pytest
 
+from agent.decision_episodes import performance
 from agent.decision_figures import pair_figures, summarise
-from agent.decisions import lookup_skill, out_of_range_instances, performance
+from agent.decisions import lookup_skill, out_of_range_instances
 from rsg.contexts import EnvQuery
 from rsg.graph.choice import _row
 from sim.tasks import get_task
@@ -164,7 +165,7 @@ def test_quick_episodes_shorten_walks_and_jumps_but_not_poses():
 def test_an_episode_does_not_depend_on_the_batch_it_runs_in(monkeypatch):
     """The benchmark runs every candidate of the tasks of one ``dynamics_key`` in shared
     batches, gaits and composites stacked: each robot's episode must be what it is alone."""
-    import agent.decisions as decisions
+    import agent.decision_episodes as episodes
     from rsg.adapt.composite import CompositePolicy, stack_policies
     from rsg.skills.collect import make_skill
     from sim.terrain import get_env_class
@@ -177,17 +178,17 @@ def test_an_episode_does_not_depend_on_the_batch_it_runs_in(monkeypatch):
                 CompositePolicy([walk("Forward Walking"), walk("Sidestep Left")], [0.2, 0.8])]
     assert [rows for rows, _ in stack_policies(policies)] == [[0, 1], [2, 3]]
     params, task = get_env_class("Grassland").midpoint(), get_task("Forward Walking")
-    monkeypatch.setattr(decisions, "MAX_ROBOTS_PER_SIM", 3)  # two batches, of 3 and 1
-    together = decisions.run_policies(policies, params, task, seed=3, episode_s=1.0)
+    monkeypatch.setattr(episodes, "MAX_ROBOTS_PER_SIM", 3)  # two batches, of 3 and 1
+    together = episodes.run_policies(policies, params, task, seed=3, episode_s=1.0)
     assert together["displacement"][0, 0] > 0.2 and together["displacement"][1, 1] > 0.1
     for k, policy in enumerate(policies):
-        alone = decisions.run_policies([policy], params, task, seed=3, episode_s=1.0)
+        alone = episodes.run_policies([policy], params, task, seed=3, episode_s=1.0)
         for key, values in alone.items():
             np.testing.assert_allclose(together[key][k], values[0], atol=1e-6, err_msg=key)
 
 
 def test_tasks_share_episodes_only_where_their_dynamics_agree():
-    from agent.decisions import dynamics_key
+    from agent.decision_episodes import dynamics_key
 
     assert dynamics_key(get_task("Forward Walking")) == dynamics_key(get_task("Spin Clockwise"))
     assert dynamics_key(get_task("Forward Walking")) != dynamics_key(get_task("Forward Noise"))
