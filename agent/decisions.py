@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import time
 import zlib
+from collections.abc import Set as AbstractSet
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -119,13 +120,13 @@ def out_of_range_instances(count: int) -> list[Instance]:
     return out
 
 
-def lookup_skill(ids: set[str], task: str, query: EnvQuery) -> str:
+def lookup_skill(ids: AbstractSet[str], task: str, query: EnvQuery) -> str:
     """The skill of the perceived class and the task, else of the class nearest the
     perceived values among those that have the task."""
     from rsg.skills.collect import skill_id
 
     own = skill_id(task, query.env_class) if query.env_class else None
-    if own in ids:
+    if own is not None and own in ids:
         return own
     having = [c for c in ENV_CLASSES.values() if skill_id(task, c.name) in ids]
     if not having:
@@ -190,7 +191,7 @@ class _Worker:
             candidates |= {r.skill for r in inference.ranked}
             realized = self.realizer.realize(inference, query, profile, task.name)
             chosen[name] = (realized.name, realized.mode, realized.policy)
-        pick = lookup_skill(set(self.ids), task.name, query)
+        pick = lookup_skill(self.ids, task.name, query)
         chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))
         return _Decision(task, sorted(candidates | {pick}), chosen)
 

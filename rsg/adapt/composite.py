@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rsg.skills.base import Policy, Skill, SkillMeta, stack_skills
+from rsg.skills.base import Policy, Skill, SkillMeta, stack_key, stack_skills
 
 BIAS_MAX = 0.5  # action units: 0.125 rad of joint target with the 0.25 action scale
 LOGIT_RANGE = 3.0  # weights can differ by up to exp(6) = 403 times
@@ -119,7 +119,7 @@ class CompositePolicy(nn.Module):
         parts = list(cast("Iterable[Skill | CompositePolicy]", self.skills))
         for skill in parts:
             skill.reset(n, ids)
-        keys = {_skill_key(s) if isinstance(s, Skill) else None for s in parts}
+        keys = {stack_key(s) if isinstance(s, Skill) else None for s in parts}
         if len(parts) == 1 or None in keys or len(keys) > 1:
             self._fused = None
         elif ids is None or self._fused is None or self._fused[1] != n:
@@ -136,13 +136,13 @@ class CompositePolicy(nn.Module):
             fused, n = self._fused
             parts = cast("list[Skill]", list(self.skills))  # fused: skills only
             means = fused(obs.repeat(len(parts), 1))[0].to(torch.float64).view(-1, n, 12)
-            stds = torch.stack([s.log_std.exp().expand(n, 12) for s in parts])
+            stds = torch.stack([s.log_std.exp().expand(n, 12) for s in parts]).to(torch.float64)
         else:
             outputs = [skill(obs) for skill in self.skills]
             means = torch.stack([m.to(torch.float64) for m, _ in outputs])
             stds = torch.stack([s.to(torch.float64) for _, s in outputs])
         w, b = self.weights_and_bias()
-        mean, std = mix(means, stds.to(torch.float64), w, b)
+        mean, std = mix(means, stds, w, b)
         return mean.to(obs.dtype), std.to(obs.dtype)
 
 
@@ -171,16 +171,8 @@ def stacking_key(policy: Policy) -> tuple | None:
                       for s in cast("Iterable[Skill | CompositePolicy]", policy.skills))
         return None if None in parts or policy.x.ndim != 1 else ("composite", parts)
     if isinstance(policy, Skill) and policy.params01.ndim == 1:
-        return _skill_key(policy)
+        return stack_key(policy)
     return None
-
-
-def _skill_key(skill: Skill) -> tuple | None:
-    """What skills must share to stack (``stack_skills``): type and kind; None for one that
-    cannot (not ``stackable``, or with a residual)."""
-    if not skill.stackable or skill.residual is not None:
-        return None
-    return (type(skill), skill.meta.kind)
 
 
 def _stack(policies: Sequence[Policy]) -> Policy:

@@ -146,18 +146,26 @@ class Skill(nn.Module):
         return mean, self.log_std.exp().expand_as(mean)
 
 
+def stack_key(skill: Skill) -> tuple | None:
+    """What skills must share to stack (``stack_skills``): their type and ``meta.kind`` (a
+    gait's phase offsets and duty factor); None for one that cannot (not ``stackable``, or
+    with a residual)."""
+    if not skill.stackable or skill.residual is not None:
+        return None
+    return (type(skill), skill.meta.kind)
+
+
 def stack_skills(skills: Sequence[Skill], robots_each: int = 1) -> Skill:
     """One skill acting for all ``skills`` at once, the ``j``-th block of ``robots_each``
-    robots as ``skills[j]``: ``stackable`` skills of one type and one ``meta.kind`` (a
-    gait's phase offsets and duty factor), without a residual, their parameters ([P], or
+    robots as ``skills[j]``: skills of one ``stack_key``, their parameters ([P], or
     [robots_each, P]) and ``per_robot_buffers`` stacked by rows, so M skills cost one
     batched step instead of M (the same action means up to rounding; the standard deviation
     is the first skill's)."""
-    first = skills[0]
-    if not first.stackable or any(type(s) is not type(first) or s.meta.kind != first.meta.kind
-                                  or s.residual is not None for s in skills):
+    keys = {stack_key(s) for s in skills}
+    if None in keys or len(keys) > 1:
         raise ValueError("only stackable skills of one type and kind, without a residual, "
                          "stack")
+    first = skills[0]
 
     def rows(values: torch.Tensor) -> torch.Tensor:
         return values.expand(robots_each, -1)

@@ -142,8 +142,6 @@ MAX_LOST = np.array([0.3, 0.3, 0.5])
 STUMBLE_LAG_M = 0.05  # a swing foot this far from its last target (x-z) is held back
 STALL_START = 0.5  # share of MAX_LOST's travel at which the stall lift begins
 MAX_PLANNED = np.array([2.5, 2.5, 6.0])  # m/s, m/s, rad/s
-DEFAULT_Q = np.asarray(c.DEFAULT_JOINT_POS, dtype=np.float64)  # [12] rad
-FRONT = np.asarray(c.LEG_FRONT, dtype=np.float64)  # [4] +1 front legs, -1 rear
 
 
 def decode(params01: np.ndarray) -> dict[str, np.ndarray]:
@@ -252,10 +250,10 @@ class GaitSkill(Skill):
         s_move = np.clip((s_swing - delay) / (1.0 - delay), 0.0, 1.0)
         swing_xy = stride * (smoothstep(s_move) - 0.5)[..., None]
         xy = np.where(in_stance[..., None], stance_xy, swing_xy)
-        q_meas = (o[:, 3:15] + DEFAULT_Q).reshape(n, 4, 3)
+        q_meas = (o[:, 3:15] + c.DEFAULT_JOINT_POS).reshape(n, 4, 3)
         lift = self._swing_lift(p, lost, in_stance, s_swing, q_meas)
         ground_roll = _roll(slope_gravity)
-        attitude = (p["k_pitch"][:, None] * pitch[:, None] * FRONT
+        attitude = (p["k_pitch"][:, None] * pitch[:, None] * c.LEG_FRONT
                     + (p["k_roll"] * roll + p["k_roll_sway"] * (roll - ground_roll))[:, None]
                     * SIDE)
         feet = nominal.copy()
@@ -272,7 +270,7 @@ class GaitSkill(Skill):
             torch.from_numpy, (velocity, slope_gravity, lost, feet, q))
         self.phase = torch.from_numpy(np.remainder(
             self.phase.numpy() + p["freq_hz"] * c.POLICY_DT_S, 1.0))
-        return torch.from_numpy((target - DEFAULT_Q) / c.ACTION_SCALE).to(torch.float32)
+        return torch.from_numpy((target - c.DEFAULT_JOINT_POS) / c.ACTION_SCALE).to(torch.float32)
 
     def _swing_lift(self, p: dict[str, np.ndarray], lost: np.ndarray, in_stance: np.ndarray,
                     s_swing: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
