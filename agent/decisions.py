@@ -45,6 +45,7 @@ from agent.decision_figures import pair_figures, summarise
 from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
+from sim.course import is_staircase
 from sim.tasks import Task, get_task
 from sim.terrain import ENV_CLASSES, EnvParams, nearest_class
 
@@ -91,12 +92,24 @@ class Instance:
     seed: int
 
 
+# A stair instance is redrawn until it has two risers within a 0.6 m/s walk's 4 s
+# (``sim.course.is_staircase``, as the random courses draw theirs): the table's stair slopes
+# reach 0, and a DownStairs draw at -0.0498 rad (6.7 cm risers 1.3 m apart) was level ground
+# to the camera, read as Grass and Sand.
+STAIRS_REACH_M = 2.4
+
+
 def in_range_instances(per_class: int) -> list[Instance]:
+    """``per_class`` held-out instances of every class (seeds ``DECISION_SEED + k``), stair
+    instances staircases within ``STAIRS_REACH_M``."""
     out = []
     for name, cls in ENV_CLASSES.items():
         for k in range(per_class):
             seed = DECISION_SEED + k
-            params = cls.sample(np.random.default_rng([seed, zlib.crc32(name.encode())]))
+            rng = np.random.default_rng([seed, zlib.crc32(name.encode())])
+            params = cls.sample(rng)
+            while cls.surface == "stairs" and not is_staircase(params, STAIRS_REACH_M):
+                params = cls.sample(rng)
             out.append(Instance(params, name, name, seed))
     return out
 
@@ -189,7 +202,7 @@ class _Worker:
             inference = infer(ranker, query, profile, k=self.config.oracle_top,
                               kind=task.kind)
             candidates |= {r.skill for r in inference.ranked}
-            realized = self.realizer.realize(inference, query, profile, task.name)
+            realized = self.realizer.realize(inference, query, profile, task.name, task=task)
             chosen[name] = (realized.name, realized.mode, realized.policy)
         pick = lookup_skill(self.ids, task.name, query)
         chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))

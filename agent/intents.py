@@ -34,7 +34,7 @@ import re
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from sim.tasks import TASKS, TaskKind, get_task
+from sim.tasks import TASKS, Task, TaskKind, get_task
 from sim.terrain import ENV_CLASSES
 
 DEFAULT_TURN_RAD = math.pi / 2  # "turn left": a quarter turn
@@ -108,6 +108,11 @@ class TaskIntent(BaseModel):
         if self.until_env is not None and self.until_env not in ENV_CLASSES:
             raise ValueError(f"unknown environment class {self.until_env!r}")
         return self
+
+    @property
+    def table_task(self) -> Task | None:
+        """The table task the intent names, if any."""
+        return None if self.task is None else TASKS[self.task]
 
     @property
     def command(self) -> tuple[float, float, float]:

@@ -144,7 +144,7 @@ class Agent:
                 profile: TaskQuery, skip: set[str]) -> ActiveSkill:
         """The skill (or composite) to act for an inference, skipping stalled skills."""
         purpose = json.dumps([intent.task, intent.command])
-        chosen = self.realizer.realize(inference, env, profile, purpose, skip)
+        chosen = self.realizer.realize(inference, env, profile, purpose, skip, intent.table_task)
         return ActiveSkill(chosen.policy, chosen.name, chosen.mode, chosen.score, chosen.parts)
 
     def run(self, intents: list[TaskIntent], course: Course, seed: int = 0,

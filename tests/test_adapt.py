@@ -325,11 +325,12 @@ def test_a_tuned_composite_acts_only_when_it_beats_the_first_skill_on_unseen_epi
             return np.array(returns)
         return score
 
-    np.testing.assert_array_equal(keep_if_better(objective([0.2, 0.5]), tuned, first), first)
-    np.testing.assert_array_equal(keep_if_better(objective([0.6, 0.5]), tuned, first), tuned)
+    assert not keep_if_better(objective([0.2, 0.5]), tuned, first)
+    assert keep_if_better(objective([0.6, 0.5]), tuned, first)
     np.testing.assert_array_equal(asked[0], np.vstack([tuned, first]))  # both, one batch
-    assert keep_if_better(objective([0.0, 0.0]), first.copy(), first) is first
-    assert len(asked) == 2  # BO's best already the skill alone: nothing to check
+    assert not keep_if_better(objective([0.5, 0.5]), tuned, first)  # a tie: the skill alone
+    assert not keep_if_better(objective([0.0, 0.0]), first.copy(), first)
+    assert len(asked) == 3  # BO's best already the skill alone: nothing to check
 
 
 def tiny_graph(root, skills=TINY_SKILLS):

@@ -3,6 +3,7 @@ fake Gemini intents and a fake terrain model driving the skills chosen per segme
 switch and a recovery; stalls, steering, fall causes and the perception hand-over."""
 
 import json
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -16,6 +17,7 @@ from agent.steering import steered_command
 from perception.errors import ModelUnavailable
 from perception.fake import ScriptedTerrainModel
 from perception.offline import OfflineTerrainModel
+from rsg.adapt.realize import PolicyRealizer
 from rsg.cli import main
 from rsg.contexts import EnvQuery
 from rsg.graph.inference import Thresholds, env_scores
@@ -89,11 +91,26 @@ def test_compose_mode_builds_and_caches_a_composite(small):
     config = AgentConfig(max_sim_s=1.0, video=False, pushes=False, compose_evaluations=2,
                          compose_episode_s=0.3, thresholds=Thresholds(execute=1.0,
                                                                       compose=0.0))
-    agent = Agent(graph, library, OfflineTerrainModel(), config)
+    agent = unchecked(Agent(graph, library, OfflineTerrainModel(), config))
     summary = agent.run(parse_command("walk forward").intents, COURSE, seed=1)
     assert summary["modes_used"] == ["compose"]
     assert summary["skills_used"][0].startswith("composite(")
     assert agent.realizer.n_composed == 1 and np.isfinite(summary["distance_m"])
+    # checked on the task's measure against the first skill alone: 0.3 s episodes end
+    # before the first second a gait's tracking is judged after, both score 0, and the
+    # first skill acts alone
+    agent = Agent(graph, library, OfflineTerrainModel(), config)
+    summary = agent.run(parse_command("walk forward").intents, COURSE, seed=1)
+    assert summary["modes_used"] == ["compose"] and agent.realizer.n_composed == 1
+    assert summary["skills_used"][0] == "forward_walking--indoor_floor"
+
+
+def unchecked(agent: Agent) -> Agent:
+    """``agent`` with composites acting as BO left them, not checked against their first
+    skill (``RealizeConfig.check_episodes`` 0)."""
+    agent.realizer = PolicyRealizer(agent.library, replace(agent.realizer.config,
+                                                           check_episodes=0))
+    return agent
 
 
 def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_path):
@@ -101,7 +118,7 @@ def test_a_stalled_composite_hands_over_to_the_next_ranked_skills(small, tmp_pat
     config = AgentConfig(max_sim_s=2.5, video=False, pushes=False, compose_evaluations=2,
                          compose_episode_s=0.3, stall_s=1.0, stall_progress_m=100.0,
                          thresholds=Thresholds(execute=1.0, compose=0.0), k=2)
-    Agent(graph, library, OfflineTerrainModel(), config).run(
+    unchecked(Agent(graph, library, OfflineTerrainModel(), config)).run(
         parse_command("walk forward").intents, COURSE, seed=1, out=tmp_path)
     log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
     stall = next(k for k, r in enumerate(log) if r.get("event") == "stall")

@@ -522,8 +522,23 @@ def test_episode_stats_of_a_walk_on_the_floor():
     stats = episode_stats(skill, params, floor, 3.0, seed=3)
     assert stats.velocity.shape == (2, 3) and stats.falls.tolist() == [0, 0]
     np.testing.assert_allclose(stats.velocity[0], stats.velocity[1])  # common random numbers
-    assert tracking_error(stats.velocity[0], np.array([0.6, 0.0, 0.0])) < 0.25
+    error = tracking_error(stats.velocity, np.array([0.6, 0.0, 0.0]))
+    assert error[0] < 0.25
+    np.testing.assert_allclose(stats.tracking, 1.0 - error)  # no fall: 1 - the error
     np.testing.assert_allclose(stats.returns, episode_returns(skill, params, floor, 3.0, 3))
+
+
+def test_a_task_is_measured_as_the_report_judges_it():
+    from rsg.skills.tune import task_measure
+    from sim.tasks import get_task
+
+    measures = {name: task_measure(get_task(name)) for name in (
+        "Forward Walking", "Spin Clockwise", "Jump Forward", "Jump Left", "Jump in Place",
+        "Roll", "Standup")}
+    assert measures == {"Forward Walking": "tracking", "Spin Clockwise": "tracking",
+                        "Jump Forward": "jump_travel", "Jump Left": "jump_travel",
+                        "Jump in Place": "returns", "Roll": "roll_turns",
+                        "Standup": "standing_s"}
 
 
 def test_episode_stats_count_the_roll_made_and_the_time_stood():

@@ -6,7 +6,11 @@ becomes the policy that acts.
 * compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
   from the scores' weights and from each skill alone, and kept only when it beats the
-  first-ranked skill alone on episodes BO did not see (``keep_if_better``);
+  first-ranked skill alone on episodes BO did not see (``keep_if_better``), judged on the
+  intent's task's own measure where it names one (``tune.task_measure``: R_target pays
+  for height and contact terms a jump composite of jumps in place earns without travelling,
+  and on the decision benchmark 38 of the 50 pairs that composed on it were above 0.10
+  regret) and on R_target for a free description;
 * fine-tune (below): PPO is minutes of work and is not run inside this step: the policy is
   the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
   (``rsg bench adapt sketch`` runs the fine-tuning itself).
@@ -36,13 +40,14 @@ from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.inference import Inference, Mode, Thresholds
 from rsg.skills.base import Policy
 from rsg.skills.library import SkillLibrary
-from sim.tasks import TaskKind
+from rsg.skills.tune import episode_stats, task_measure
+from sim.tasks import Task, TaskKind
+from sim.terrain import EnvParams
 
-# A tuned composite is checked on VALIDATION_EPISODES episodes seeded VALIDATION_SEED + k (BO
-# tunes on seed 0): checked on one, composites that beat their first skill there lost to it
-# on the decision benchmark's held-out instances in 5 of 56 pairs.
+# A tuned composite is checked on ``RealizeConfig.check_episodes`` episodes seeded
+# VALIDATION_SEED + k (BO tunes on seed 0): checked on one, composites that beat their first
+# skill there lost to it on the decision benchmark's held-out instances in 5 of 56 pairs.
 VALIDATION_SEED = 1
-VALIDATION_EPISODES = 3
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,7 @@ class RealizeConfig:
     compose_evaluations: int = 12
     compose_batch: int = 4  # BO picks per batched episode: 4 starts, then 2 rounds of 4
     compose_episode_s: float = 2.0
+    check_episodes: int = 3  # 0: BO's best acts unchecked, as in the paper
     allow_finetune: bool = False
     thresholds: Thresholds = field(default_factory=Thresholds)
 
@@ -58,7 +64,8 @@ class RealizeConfig:
 @dataclass(frozen=True)
 class Realized:
     """The policy for one inference: ``name`` (a skill id, or ``composite(a+b+c)``), the
-    ``mode`` used, the top ``score`` and the library skills acting (``parts``)."""
+    ``mode`` used (compose with a skill id: the composite lost to its first skill, which
+    acts), the top ``score`` and the library skills acting (``parts``)."""
 
     policy: Policy
     name: str
@@ -73,7 +80,7 @@ class PolicyRealizer:
     def __init__(self, library: SkillLibrary, config: RealizeConfig = RealizeConfig()) -> None:
         self.library, self.config = library, config
         self._skills: dict[str, Policy] = {}
-        self._composed: dict[str, CompositePolicy] = {}
+        self._composed: dict[str, CompositePolicy | None] = {}  # None: the first skill won
         self.compose_wall_s = 0.0  # wall time spent composing so far
 
     @property
@@ -100,9 +107,12 @@ class PolicyRealizer:
         return "compose" if mode == "finetune" and not self.config.allow_finetune else mode
 
     def realize(self, inference: Inference, env: EnvQuery, profile: TaskQuery,
-                purpose: str = "", skip: frozenset[str] | set[str] = frozenset()) -> Realized:
+                purpose: str = "", skip: frozenset[str] | set[str] = frozenset(),
+                task: Task | None = None) -> Realized:
         """The policy for ``inference`` on ``env`` doing ``profile`` (``purpose`` names the
-        intent in the composite cache), skipping the skills in ``skip`` while any is left."""
+        intent in the composite cache; ``task``, the table task it names, if any, judges a
+        composite against its first skill), skipping the skills in ``skip`` while any is
+        left."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         top = ranked[0]
         mode = self.mode(top.score, inference.kind)
@@ -114,14 +124,19 @@ class PolicyRealizer:
         key = json.dumps([env.env_class, purpose, parts])
         if key not in self._composed:
             started = time.perf_counter()
-            self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile)
+            self._composed[key] = self._compose(parts, [r.score for r in top_k], env, profile,
+                                                task)
             self.compose_wall_s += time.perf_counter() - started
+        composite = self._composed[key]
+        if composite is None:
+            return Realized(self.skill(top.skill), top.skill, mode, top.score, (top.skill,))
         name = "+".join(sid.split("--")[0] for sid in parts)
-        return Realized(self._composed[key], f"composite({name})", mode, top.score, parts)
+        return Realized(composite, f"composite({name})", mode, top.score, parts)
 
     def _compose(self, parts: tuple[str, ...], scores: list[float], env: EnvQuery,
-                 profile: TaskQuery) -> CompositePolicy:
-        """BO from the scores' weights and each skill alone, then ``keep_if_better``."""
+                 profile: TaskQuery, task: Task | None) -> CompositePolicy | None:
+        """BO from the scores' weights and each skill alone, then ``keep_if_better`` on
+        ``task``'s measure (R_target without one): None when the first skill alone wins."""
         policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
         vertices = vertex_x(len(parts))
         result = tune_composite(policy, env, profile.array(),
@@ -129,23 +144,40 @@ class PolicyRealizer:
                                 ComposeConfig(evaluations=self.config.compose_evaluations,
                                               batch=self.config.compose_batch),
                                 self.config.compose_episode_s)
-        check = target_objective(policy, [env.instance()] * VALIDATION_EPISODES,
-                                 profile.array(), self.config.compose_episode_s,
-                                 seed=VALIDATION_SEED)
-        policy.set_params(keep_if_better(check, result.best_x, vertices[0]))
+        unseen = [env.instance()] * self.config.check_episodes
+        check = (target_objective(policy, unseen, profile.array(),
+                                  self.config.compose_episode_s, seed=VALIDATION_SEED)
+                 if task is None else
+                 task_objective(policy, unseen, task, self.config.compose_episode_s,
+                                seed=VALIDATION_SEED))
+        if unseen and not keep_if_better(check, result.best_x, vertices[0]):
+            return None
+        policy.set_params(result.best_x)
         return policy
 
 
 def keep_if_better(objective: Callable[[np.ndarray], np.ndarray], tuned_x: np.ndarray,
-                   first_x: np.ndarray) -> np.ndarray:
-    """``tuned_x`` when ``objective`` (mean over episodes BO did not see) scores it above
-    ``first_x``, the first-ranked skill alone, else ``first_x``: twelve 2 s evaluations on
-    one seed can tune a composite to that seed's episode, and the composite must beat the
-    skill it would replace on other ones to act."""
+                   first_x: np.ndarray) -> bool:
+    """Whether ``tuned_x`` acts: ``objective`` (mean over episodes BO did not see) scores it
+    above ``first_x``, the first-ranked skill alone (False, unchecked, when they are one):
+    twelve 2 s evaluations on one seed can tune a composite to that seed's episode, and the
+    composite must beat the skill it would replace on other ones to act."""
     if np.array_equal(tuned_x, first_x):
-        return first_x
+        return False
     tuned, first = objective(np.vstack([tuned_x, first_x]))
-    return tuned_x if tuned > first else first_x
+    return bool(tuned > first)
+
+
+def task_objective(policy: Policy, instances: list[EnvParams], task: Task, episode_s: float,
+                   seed: int) -> Callable[[np.ndarray], np.ndarray]:
+    """Candidates ``x`` [C, P] of ``policy`` -> their mean ``tune.task_measure`` of ``task``
+    [C] over one episode per instance (seeded ``seed + k``) under the task's own command."""
+
+    def objective(xs: np.ndarray) -> np.ndarray:
+        stats = episode_stats(policy, np.atleast_2d(xs), instances, episode_s, seed, task=task)
+        return getattr(stats, task_measure(task))
+
+    return objective
 
 
 def tune_composite(policy: CompositePolicy, env: EnvQuery, profile: np.ndarray,

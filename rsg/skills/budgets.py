@@ -6,7 +6,7 @@ rate and smoothness, joint acceleration and power) are left out of the objective
 the reported return. With the table's weights a standing A1 out-scores any gait under the
 soft PD (torques squared at -0.01: a tuned 0.6 m/s trot returns -33 per 10 s episode, standing
 +4.6), so optimising them would optimise the gait away. Roll and stand-up skills are tuned
-on the roll made and the time stood instead (``MOTION_FITNESS``): Standup's terms score lying
+on the roll made and the time stood instead (``tune.task_measure``): Standup's terms score lying
 folded on the belly almost as high as standing. The directional jumps are tuned on their
 travel per jump (``flight.travel_score``): the table's jump reward pays for height, and
 tuned on it Jump Forward and Backward travelled -0.24 to +0.52 m a jump and the sideways
@@ -24,13 +24,12 @@ from typing import NamedTuple
 
 from rsg.skills.gait import CLIMB_PARAMS
 from rsg.skills.motion import JUMP_IN_PLACE_UPHILL_PARAMS
-from rsg.skills.tune import Fitness, TuneConfig
+from rsg.skills.tune import Fitness, TuneConfig, task_measure
 from sim.tasks import Task, get_task
 
 REGULARISERS = frozenset({"torques", "action_rate", "action_smoothness", "joint_acc",
                           "joint_power", "joint_power_distribution"})
-# what tunes the roll and stand-up skills (a task kind -> its fitness)
-MOTION_FITNESS: dict[str, Fitness] = {"roll": "roll_turns", "standup": "standing_s"}
+MOTION_KINDS = frozenset({"roll", "standup"})  # tuned on ``config.motion``
 
 
 class Budget(NamedTuple):
@@ -143,11 +142,12 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
            seed: int = 0) -> Budget:
     """The ``Budget`` of a (task, class) skill, tuned from a warm start or the defaults."""
     task = get_task(task_name)
-    if task.kind in MOTION_FITNESS:
-        return Budget(replace(config.motion, fitness=MOTION_FITNESS[task.kind], seed=seed),
+    # gaits on their reward, every other kind on its measure
+    fitness: Fitness = "returns" if task.kind == "locomotion" else task_measure(task)
+    if task.kind in MOTION_KINDS:
+        return Budget(replace(config.motion, fitness=fitness, seed=seed),
                       config.instances, config.held_out)
-    directional_jump = task.kind == "jump" and any(task.command[:2])
-    fitness: Fitness = "jump_travel" if directional_jump else "returns"
+    directional_jump = fitness == "jump_travel"
     own = config.pair_budgets.get((task.name, env_class)) if warm_started else None
     if own is not None:
         return own._replace(tune=replace(own.tune, terms=objective(task), seed=seed,

@@ -22,7 +22,7 @@ from rich.progress import Progress
 
 from rsg.skills.base import Policy, Skill
 from rsg.skills.flight import UPRIGHT_GRAVITY_Z, FlightCounter, along_and_left, travel_score
-from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing
+from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing, tracking_error
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.state import roll_pitch
@@ -32,7 +32,7 @@ from sim.vec_env import BatchedQuadrupedEnv
 
 ROLL_TURNS_CAP = 2.0  # turns an episode counts at most: rolling on and on earns nothing more
 # What CMA-ES can maximise (``TuneConfig.fitness``): an ``EpisodeStats`` field
-Fitness = Literal["returns", "roll_turns", "standing_s", "jump_travel"]
+Fitness = Literal["returns", "roll_turns", "standing_s", "jump_travel", "tracking"]
 
 
 @dataclass(frozen=True)
@@ -57,8 +57,10 @@ class EpisodeStats:
     """Per candidate [C], over the instances: mean episode ``returns``, ``falls`` (episodes
     ended by a fall, summed), ``velocity`` [C, 3] (vx, vy, wz in the trunk frame, mean after
     ``SETTLE_STEPS`` while the robot is in its first episode), ``roll_turns``,
-    ``standing_s`` and ``jump_travel`` (``flight.travel_score`` of the first episode along
-    the task's planar command; means over instances)."""
+    ``standing_s``, ``jump_travel`` (``flight.travel_score`` of the first episode along
+    the task's planar command) and ``tracking`` (``1 - rollout.tracking_error`` of the first
+    episode's mean velocity against the task's command, floored at 0, and 0 for an episode
+    that fell; means over instances)."""
 
     returns: np.ndarray
     falls: np.ndarray
@@ -66,6 +68,21 @@ class EpisodeStats:
     roll_turns: np.ndarray  # full turns about the long axis, capped at ROLL_TURNS_CAP
     standing_s: np.ndarray  # time at the standing height, upright (``rollout.standing``)
     jump_travel: np.ndarray
+    tracking: np.ndarray
+
+
+def task_measure(task: Task) -> Fitness:
+    """The ``EpisodeStats`` field that says how well an episode did ``task``, as the skill
+    report judges it: a gait's ``tracking``, a directional jump's ``jump_travel``, Jump in
+    Place's return (the table's reward pays for height), a roll's turns, a stand-up's time
+    stood."""
+    if task.kind == "roll":
+        return "roll_turns"
+    if task.kind == "standup":
+        return "standing_s"
+    if task.kind == "jump":
+        return "jump_travel" if any(task.command[:2]) else "returns"
+    return "tracking"
 
 
 def episode_stats(skill: Policy, params01: np.ndarray, instances: list[EnvParams],
@@ -92,10 +109,10 @@ def episode_stats(skill: Policy, params01: np.ndarray, instances: list[EnvParams
                 for k, params in enumerate(instances)]
     finally:
         skill.set_params(own_params)  # evaluating does not change the skill
-    returns, falls, velocity, turns, standing_s, travel = (
+    returns, falls, velocity, turns, standing_s, travel, tracking = (
         np.stack([getattr(r, f) for r in rows]) for f in EpisodeStats.__dataclass_fields__)
     return EpisodeStats(returns.mean(0), falls.sum(0), velocity.mean(0), turns.mean(0),
-                        standing_s.mean(0), travel.mean(0))
+                        standing_s.mean(0), travel.mean(0), tracking.mean(0))
 
 
 def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
@@ -142,10 +159,13 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
         if not alive.any():
             break
     along, left = along_and_left(last - start, np.asarray(task.command[:2]))
-    return EpisodeStats(returns, falls, velocity / np.maximum(judged, 1)[:, None],
+    velocity /= np.maximum(judged, 1)[:, None]
+    vx, vy, _, _, _, wz = task.command
+    tracking = np.clip(1.0 - tracking_error(velocity, np.array([vx, vy, wz])), 0.0, 1.0)
+    return EpisodeStats(returns, falls, velocity,
                         np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP), standing_s,
                         travel_score(along, left, flights.jumps, flights.longest_s, falls,
-                                     upright))
+                                     upright), np.where(falls > 0, 0.0, tracking))
 
 
 def episode_returns(skill: Policy, params01: np.ndarray, instances: list[EnvParams],
