@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from typing import Literal
 
 import numpy as np
@@ -197,31 +197,41 @@ def height_map(params: EnvParams, xs_m: np.ndarray, ys_m: np.ndarray, seed: int)
 def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: EnvParams,
                seed: int) -> np.ndarray:
     """Roughness pattern of peak-to-peak 1 (locally as well as over the map) on a grid of
-    spacing ``res_m``.
+    spacing ``res_m`` (``_pattern``, of the class's feature size in cells)."""
+    cells = max(params.resolved_class.feature_size_m / res_m, 1.0)
+    return _pattern(surface, shape, cells, seed)
+
+
+@lru_cache(maxsize=32)
+def _pattern(surface: Surface, shape: tuple[int, int], cells: float, seed: int) -> np.ndarray:
+    """``_roughness``'s pattern, read-only and kept for the next world of the same instance
+    and seed (BO and the composite check rebuild one per batched episode):
 
     * noise: Gaussian-filtered white noise scaled to +-2 standard deviations and clipped
       there (the clipped 5 % are flat tops), in [-0.5, 0.5] about the slope line;
-    * pebbles: domes of height U[0.5, 1] and radius up to ``feature_size_m`` lying on the
-      slope line, in [0, 1];
-    * blocks: square blocks of side ``feature_size_m`` with heights in [-0.5, 0.5].
+    * pebbles: domes of height U[0.5, 1] and radius up to ``cells`` lying on the slope
+      line, in [0, 1];
+    * blocks: square blocks of side ``cells`` with heights in [-0.5, 0.5].
     """
     import cv2
     from scipy.ndimage import grey_dilation
 
     rng = np.random.default_rng(seed)
-    cells = max(params.resolved_class.feature_size_m / res_m, 1.0)
     if surface == "blocks":
         n = round(cells)
         coarse = rng.uniform(size=(shape[0] // n + 1, shape[1] // n + 1))
-        return np.kron(coarse, np.ones((n, n)))[: shape[0], : shape[1]] - 0.5
-    if surface == "pebbles":
+        pattern = np.kron(coarse, np.ones((n, n)))[: shape[0], : shape[1]] - 0.5
+    elif surface == "pebbles":
         tops = np.where(rng.uniform(size=shape) < 0.25 / cells**2,
                         rng.uniform(0.5, 1.0, size=shape), 0.0)
         r = np.arange(-round(cells), round(cells) + 1)
         dome = -np.add.outer(r**2, r**2) / cells**2  # 0 at the centre, -1 at the radius
-        return np.maximum(grey_dilation(tops, structure=dome), 0.0)
-    noise = cv2.GaussianBlur(rng.standard_normal(shape), (0, 0), sigmaX=cells)
-    return np.clip((noise - noise.mean()) / (4.0 * noise.std()), -0.5, 0.5)
+        pattern = np.maximum(grey_dilation(tops, structure=dome), 0.0)
+    else:
+        noise = cv2.GaussianBlur(rng.standard_normal(shape), (0, 0), sigmaX=cells)
+        pattern = np.clip((noise - noise.mean()) / (4.0 * noise.std()), -0.5, 0.5)
+    pattern.flags.writeable = False
+    return pattern
 
 
 @cache

@@ -440,6 +440,15 @@ def test_sbm_scores_one_at_a_skills_centroid():
     assert s_env.max() <= 1.0 and s_env.min() >= math.exp(-3.0)
 
 
+def test_sbm_normalises_by_the_largest_context_to_centroid_distance():
+    from rsg.graph.inference import _largest_distance
+
+    # contexts of two skills, centroids (0, 0) and (1, 1): the farthest pair is the context
+    # (4, 5) of the second skill and the first's centroid, sqrt(16 + 25)
+    values = np.array([[[-1.0, 0.0], [1.0, 0.0]], [[-2.0, -3.0], [4.0, 5.0]]])
+    assert _largest_distance(values, values.mean(axis=1)) == pytest.approx(math.sqrt(41.0))
+
+
 def test_context_scale_and_task_query_validation():
     scale = ContextScale.fit(np.array([[0.5, 10.0, -0.2], [1.0, 5.0, 0.1]]),
                              constant_profile(0.6, 0.0, 2.0)[None])
