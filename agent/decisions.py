@@ -116,8 +116,7 @@ def in_range_instances(per_class: int) -> list[Instance]:
 
 def out_of_range_instances(count: int) -> list[Instance]:
     """``count`` instances outside every class's ranges, in four kinds taken in turn (instance
-    ``k`` of kind ``k % 4``), listed kind by kind: a worker's chunk of them is mostly of one
-    kind, whose composites serve its other instances (``PolicyRealizer``'s cache)."""
+    ``k`` of kind ``k % 4``), listed kind by kind."""
     kinds = (("Marble Slope Uphill", {"slope_rad": (0.30, 0.45)}),
              ("Marble Slope Downhill", {"slope_rad": (-0.45, -0.31)}),
              ("Grassland", {"friction": (0.15, 0.28)}),  # between pebbles' 0.1 and sand's 0.3
@@ -260,9 +259,9 @@ def _start_worker(library_root: str, config: DecisionConfig) -> None:
     _WORKER = _Worker(library_root, config)
 
 
-def _evaluate(instance: Instance) -> dict:
+def _evaluate(instances: list[Instance]) -> list[dict]:
     assert _WORKER is not None, "the worker was not started"
-    return _WORKER.evaluate(instance)
+    return [_WORKER.evaluate(instance) for instance in instances]
 
 
 def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
@@ -275,18 +274,23 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
     from rich.progress import track
 
     started = time.perf_counter()
-    instances = (in_range_instances(config.instances_per_class)
-                 + out_of_range_instances(config.out_of_range))
+    # A class's instances (out of range: a kind's) go to one worker, whose composites of the
+    # class serve all of them (``PolicyRealizer``'s cache); the costliest first, so that the
+    # cheapest end the run: out of range every query composes, while Indoor Floor and Ice
+    # Surface, first in the table, compose in 1 of their 52 pairs (full run).
+    groups: dict[str, list[Instance]] = {}
+    for instance in (out_of_range_instances(config.out_of_range)
+                     + in_range_instances(config.instances_per_class)[::-1]):
+        look = instance.label or f"out of range, {instance.params.env_class}"
+        groups.setdefault(look, []).append(instance)
     # spawned, not forked: a fork of a process that has rendered inherits its OpenGL context
     # and hangs in the next one it makes
     with worker_pool(config.workers, ray_address, _start_worker, (str(library_root), config),
                      spawn=True) as pool:
-        # a class's instances in one chunk: one worker, whose composites of the class serve
-        # all of them (``PolicyRealizer``'s cache)
-        results = list(track(pool.map(_evaluate, instances,
-                                      chunksize=config.instances_per_class),
-                             total=len(instances), description="decisions",
-                             disable=not progress))
+        results = [result for chunk in track(pool.map(_evaluate, list(groups.values())),
+                                             total=len(groups), description="decisions",
+                                             disable=not progress)
+                   for result in chunk]
     rows = [row for result in results for row in result["rows"]]
     seconds = {key: round(sum(r[key] for r in results), 1)
                for key in ("decide_s", "episodes_s")}

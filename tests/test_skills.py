@@ -537,8 +537,8 @@ def test_a_task_is_measured_as_the_report_judges_it():
         "Roll", "Standup")}
     assert measures == {"Forward Walking": "tracking", "Spin Clockwise": "tracking",
                         "Jump Forward": "jump_travel", "Jump Left": "jump_travel",
-                        "Jump in Place": "returns", "Roll": "roll_turns",
-                        "Standup": "standing_s"}
+                        "Jump in Place": "airborne_s", "Roll": "roll_turns",
+                        "Standup": "standing_at_end"}
 
 
 def test_episode_stats_count_the_roll_made_and_the_time_stood():
@@ -555,6 +555,8 @@ def test_episode_stats_count_the_roll_made_and_the_time_stood():
     config = TuneConfig(episode_s=3.0, seed=3, fitness="standing_s")
     stood = fitness(rise, rise.params01.numpy()[None], floor, config)
     assert 1.0 < stood[0] < 3.0  # up within 2 s, and it stays up
+    stats = episode_stats(rise, rise.params01.numpy()[None], floor, 3.0, seed=3)
+    assert stats.standing_at_end.tolist() == [1.0] and rolled.standing_at_end.tolist() == [0.0]
 
 
 def test_a_jump_leaning_its_feet_right_travels_left():

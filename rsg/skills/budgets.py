@@ -138,12 +138,21 @@ def objective(task: Task) -> tuple[str, ...]:
     return tuple(k for k in task.reward_scales if k not in REGULARISERS)
 
 
+def tuning_fitness(task: Task) -> Fitness:
+    """What CMA-ES maximises for ``task``: a gait's and Jump in Place's reward (the table's
+    jump reward pays for height), a stand-up's time stood (standing at the end, its measure,
+    is 0 or 1 an episode: too coarse a signal), every other kind its measure
+    (``tune.task_measure``: the roll made, a directional jump's travel)."""
+    if task.kind == "locomotion" or task_measure(task) == "airborne_s":
+        return "returns"
+    return "standing_s" if task.kind == "standup" else task_measure(task)
+
+
 def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConfig,
            seed: int = 0) -> Budget:
     """The ``Budget`` of a (task, class) skill, tuned from a warm start or the defaults."""
     task = get_task(task_name)
-    # gaits on their reward, every other kind on its measure
-    fitness: Fitness = "returns" if task.kind == "locomotion" else task_measure(task)
+    fitness = tuning_fitness(task)
     if task.kind in MOTION_KINDS:
         return Budget(replace(config.motion, fitness=fitness, seed=seed),
                       config.instances, config.held_out)

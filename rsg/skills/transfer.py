@@ -14,9 +14,12 @@ For every skill the candidates are its own policy and every other class's skill 
 ``TransferConfig.instances`` instances of the skill's class, seeds ``TRANSFER_SEED + k`` (apart
 from the build's, the reports' and the decision benchmark's), pushes as in its tuning, and is
 judged as the build's held-out choice judges (``collect.held_out_choice``): falls, tracking
-error, the tuning objective. A candidate replaces the skill only when it is clearly better
-(``clearly_better``), except the pairs that keep a start searched for them
-(``budgets.PAIR_STARTS``: the stair climbs, which no episode objective of the build judges).
+error, the tuning objective (for a motion its measure, ``tune.task_measure``: a stand-up by
+standing at the end, which on the decision benchmark six classes' own stand-ups did in 1 to
+4 of 5 held-out episodes where other classes' did in 5). A candidate replaces the skill
+only when it is clearly better (``clearly_better``), except the pairs that keep a start
+searched for them (``budgets.PAIR_STARTS``: the stair climbs, which no episode objective of
+the build judges).
 The skill then keeps its id, task, class and environment contexts,
 takes the candidate's gait and parameters (``SkillMeta.adopted_from`` names it) and records its
 task contexts anew; then its graph vector is refit, or the graph retrained when many changed.
@@ -46,7 +49,7 @@ from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choic
 from rsg.skills.library import SkillLibrary
 from rsg.skills.meta import SkillMeta
 from rsg.skills.rollout import tracking_error
-from rsg.skills.tune import episode_stats
+from rsg.skills.tune import episode_stats, task_measure
 from sim.files import write_json
 from sim.tasks import TASKS, get_task
 from sim.terrain import get_env_class
@@ -80,7 +83,7 @@ class Judged(BaseModel):
     source: str  # the skill whose policy it is
     falls: int
     error: float  # relative tracking error (0 for motions)
-    fitness: float  # the tuning objective (``TuneConfig.fitness``)
+    fitness: float  # a gait's tuning objective (``TuneConfig.fitness``), a motion's measure
 
 
 class Verdict(BaseModel):
@@ -160,7 +163,8 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
                               TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes)
         error = (tracking_error(stats.velocity, command) if meta.family == "locomotion"
                  else np.zeros(len(group)))
-        fitness = getattr(stats, tune.fitness)
+        fitness = getattr(stats, tune.fitness if task.kind == "locomotion"
+                          else task_measure(task))
         judged |= {sid: Judged(source=sid, falls=int(stats.falls[i]), error=float(error[i]),
                                fitness=float(fitness[i])) for i, sid in enumerate(group)}
     return verdict(meta, [judged[sid] for sid in ids])

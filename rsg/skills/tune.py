@@ -32,7 +32,8 @@ from sim.vec_env import BatchedQuadrupedEnv
 
 ROLL_TURNS_CAP = 2.0  # turns an episode counts at most: rolling on and on earns nothing more
 # What CMA-ES can maximise (``TuneConfig.fitness``): an ``EpisodeStats`` field
-Fitness = Literal["returns", "roll_turns", "standing_s", "jump_travel", "tracking"]
+Fitness = Literal["returns", "roll_turns", "standing_s", "jump_travel", "tracking",
+                  "standing_at_end", "airborne_s"]
 
 
 @dataclass(frozen=True)
@@ -58,9 +59,11 @@ class EpisodeStats:
     ended by a fall, summed), ``velocity`` [C, 3] (vx, vy, wz in the trunk frame, mean after
     ``SETTLE_STEPS`` while the robot is in its first episode), ``roll_turns``,
     ``standing_s``, ``jump_travel`` (``flight.travel_score`` of the first episode along
-    the task's planar command) and ``tracking`` (``1 - rollout.tracking_error`` of the first
+    the task's planar command), ``tracking`` (``1 - rollout.tracking_error`` of the first
     episode's mean velocity against the task's command, floored at 0, and 0 for an episode
-    that fell; means over instances)."""
+    that fell), ``standing_at_end`` (1 for an episode that did not fall and was standing,
+    ``rollout.standing``, at its last step) and ``airborne_s`` (the longest flight of an
+    episode that did not fall and ended upright, else 0; means over instances)."""
 
     returns: np.ndarray
     falls: np.ndarray
@@ -69,19 +72,20 @@ class EpisodeStats:
     standing_s: np.ndarray  # time at the standing height, upright (``rollout.standing``)
     jump_travel: np.ndarray
     tracking: np.ndarray
+    standing_at_end: np.ndarray
+    airborne_s: np.ndarray
 
 
 def task_measure(task: Task) -> Fitness:
     """The ``EpisodeStats`` field that says how well an episode did ``task``, as the skill
     report judges it: a gait's ``tracking``, a directional jump's ``jump_travel``, Jump in
-    Place's return (the table's reward pays for height), a roll's turns, a stand-up's time
-    stood."""
+    Place's ``airborne_s``, a roll's turns, a stand-up's standing at the end."""
     if task.kind == "roll":
         return "roll_turns"
     if task.kind == "standup":
-        return "standing_s"
+        return "standing_at_end"
     if task.kind == "jump":
-        return "jump_travel" if any(task.command[:2]) else "returns"
+        return "jump_travel" if any(task.command[:2]) else "airborne_s"
     return "tracking"
 
 
@@ -109,10 +113,10 @@ def episode_stats(skill: Policy, params01: np.ndarray, instances: list[EnvParams
                 for k, params in enumerate(instances)]
     finally:
         skill.set_params(own_params)  # evaluating does not change the skill
-    returns, falls, velocity, turns, standing_s, travel, tracking = (
-        np.stack([getattr(r, f) for r in rows]) for f in EpisodeStats.__dataclass_fields__)
-    return EpisodeStats(returns.mean(0), falls.sum(0), velocity.mean(0), turns.mean(0),
-                        standing_s.mean(0), travel.mean(0), tracking.mean(0))
+    stacked = {f: np.stack([getattr(r, f) for r in rows])
+               for f in EpisodeStats.__dataclass_fields__}
+    return EpisodeStats(**{f: v.sum(0) if f == "falls" else v.mean(0)
+                           for f, v in stacked.items()})
 
 
 def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
@@ -131,6 +135,7 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
     start = last = state.base_pos[:, :2].copy()
     flights = FlightCounter(n_cand, POLICY_DT_S)
     upright = np.ones(n_cand, dtype=bool)  # at the last live step
+    stood = np.zeros(n_cand, dtype=bool)  # at the last live step
     for step in range(venv.max_episode_length):
         if command is not None:
             venv.sim.set_command(np.arange(n_cand), command(step * POLICY_DT_S))
@@ -152,6 +157,7 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
         flights.update(state.foot_contact, live)
         last = np.where(live[:, None], state.base_pos[:, :2], last)
         upright = np.where(live, state.projected_gravity[:, 2] < UPRIGHT_GRAVITY_Z, upright)
+        stood = np.where(live, standing(state), stood)
         if step >= SETTLE_STEPS:
             velocity[live] += np.c_[state.base_lin_vel[live, :2], state.base_ang_vel[live, 2]]
             judged += live
@@ -162,10 +168,14 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
     velocity /= np.maximum(judged, 1)[:, None]
     vx, vy, _, _, _, wz = task.command
     tracking = np.clip(1.0 - tracking_error(velocity, np.array([vx, vy, wz])), 0.0, 1.0)
-    return EpisodeStats(returns, falls, velocity,
-                        np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP), standing_s,
-                        travel_score(along, left, flights.jumps, flights.longest_s, falls,
-                                     upright), np.where(falls > 0, 0.0, tracking))
+    return EpisodeStats(
+        returns=returns, falls=falls, velocity=velocity,
+        roll_turns=np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP),
+        standing_s=standing_s,
+        jump_travel=travel_score(along, left, flights.jumps, flights.longest_s, falls, upright),
+        tracking=np.where(falls > 0, 0.0, tracking),
+        standing_at_end=(stood & (falls == 0)).astype(float),
+        airborne_s=np.where((falls == 0) & upright, flights.longest_s, 0.0))
 
 
 def episode_returns(skill: Policy, params01: np.ndarray, instances: list[EnvParams],
