@@ -168,10 +168,12 @@ class _Worker:
 
     def evaluate(self, instance: Instance) -> dict:
         """``rows`` (one per task on the instance) of candidates' and choices' figures, and
-        the seconds spent deciding (composing included) and running the episodes."""
+        the seconds spent rendering and perceiving the frame, deciding (composing included)
+        and running the episodes."""
         from perception.evaluate import FRAME_SIZE
         from sim.cameras import render_ego
 
+        perceiving = time.perf_counter()
         frame = render_ego(instance.params, seed=instance.seed, width=FRAME_SIZE[0],
                            height=FRAME_SIZE[1])
         query = self.perception.perceive([frame])
@@ -187,8 +189,8 @@ class _Worker:
         rows = []
         for group in by_dynamics.values():
             rows += self._run(group, instance, query.env_class)
-        return {"rows": rows, "decide_s": decided - started,
-                "episodes_s": time.perf_counter() - decided}
+        return {"rows": rows, "perceive_s": started - perceiving,
+                "decide_s": decided - started, "episodes_s": time.perf_counter() - decided}
 
     def _decide(self, task: Task, query: EnvQuery) -> _Decision:
         """Each ranker's choice for ``task`` on the perceived ``query``, and the candidates."""
@@ -267,8 +269,9 @@ def _evaluate(instances: list[Instance]) -> list[dict]:
 def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
                        progress: bool = True, ray_address: str | None = None) -> dict:
     """The benchmark's JSON (module docstring): per ranker in range, RSG and lookup out of
-    range, the per-pair rows and where the time went (``worker_seconds``: deciding, composing
-    included, and the episodes, summed over the workers; the run's wall time); on
+    range, the per-pair rows and where the time went (``worker_seconds``: rendering and
+    perceiving the frames, deciding, composing included, and the episodes, summed over the
+    workers; the run's wall time); on
     ``config.workers`` processes or the Ray cluster at ``ray_address``
     (``rsg.cluster.worker_pool``)."""
     from rich.progress import track
@@ -293,7 +296,7 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
                    for result in chunk]
     rows = [row for result in results for row in result["rows"]]
     seconds = {key: round(sum(r[key] for r in results), 1)
-               for key in ("decide_s", "episodes_s")}
+               for key in ("perceive_s", "decide_s", "episodes_s")}
     pairs = pair_figures(rows)
     inside = [p for p in pairs if not p["group"].startswith("out of range")]
     outside = [p for p in pairs if p["group"].startswith("out of range")]

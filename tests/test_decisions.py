@@ -147,8 +147,9 @@ def test_the_benchmark_runs_the_agents_decision_path_end_to_end(tmp_path):
         assert all(p[ranker]["regret"] <= 1.0 for p in result["pairs"])
     assert result["out_of_range"]["rsg"]["pairs"] == 0
     seconds = result["worker_seconds"]
-    assert seconds["episodes_s"] > 0 and seconds["decide_s"] + seconds["episodes_s"] < (
-        seconds["wall_s"] * config.workers)
+    spent = seconds["perceive_s"] + seconds["decide_s"] + seconds["episodes_s"]
+    assert seconds["episodes_s"] > 0 and seconds["perceive_s"] > 0
+    assert spent < seconds["wall_s"] * config.workers
 
 
 def test_quick_episodes_shorten_walks_and_jumps_but_not_poses():
