@@ -6,7 +6,7 @@ rate and smoothness, joint acceleration and power) are left out of the objective
 the reported return. With the table's weights a standing A1 out-scores any gait under the
 soft PD (torques squared at -0.01: a tuned 0.6 m/s trot returns -33 per 10 s episode, standing
 +4.6), so optimising them would optimise the gait away. Roll and stand-up skills are tuned
-on the roll made and the time stood instead (``tune.task_measure``): Standup's terms score lying
+on the roll made and the time stood instead (``tuning_fitness``): Standup's terms score lying
 folded on the belly almost as high as standing. The directional jumps are tuned on their
 travel per jump (``flight.travel_score``): the table's jump reward pays for height, and
 tuned on it Jump Forward and Backward travelled -0.24 to +0.52 m a jump and the sideways
