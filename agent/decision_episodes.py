@@ -22,7 +22,7 @@ from rsg.skills.flight import (
     along_and_left,
     per_jump,
 )
-from rsg.skills.rollout import roll_change, standing, task_sim, tracking_error
+from rsg.skills.rollout import roll_change, standing, task_sim, tracking_score
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.state import roll_pitch
@@ -46,7 +46,7 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
         value = outcome["airborne_s"] * outcome["upright_at_end"]
     else:
         velocity = np.c_[outcome["mean_velocity"], outcome["mean_yaw_rate"]]
-        value = np.clip(1.0 - tracking_error(velocity, np.array([vx, vy, wz])), 0.0, 1.0)
+        value = tracking_score(velocity, np.array([vx, vy, wz]))
     return np.where(outcome["fell"], 0.0, value)
 
 

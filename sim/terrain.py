@@ -202,7 +202,7 @@ def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: E
     return _pattern(surface, shape, cells, seed)
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=8)  # an instance's worlds use a few seeds (BO's, the check's, its own)
 def _pattern(surface: Surface, shape: tuple[int, int], cells: float, seed: int) -> np.ndarray:
     """``_roughness``'s pattern, read-only and kept for the next world of the same instance
     and seed (BO and the composite check rebuild one per batched episode):

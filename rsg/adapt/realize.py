@@ -144,16 +144,15 @@ class PolicyRealizer:
                                 ComposeConfig(evaluations=self.config.compose_evaluations,
                                               batch=self.config.compose_batch),
                                 self.config.compose_episode_s)
+        if not self.config.check_episodes:
+            return policy  # it keeps BO's best
         unseen = [env.instance()] * self.config.check_episodes
         check = (target_objective(policy, unseen, profile.array(),
                                   self.config.compose_episode_s, seed=VALIDATION_SEED)
                  if task is None else
                  task_objective(policy, unseen, task, self.config.compose_episode_s,
                                 seed=VALIDATION_SEED))
-        if unseen and not keep_if_better(check, result.best_x, vertices[0]):
-            return None
-        policy.set_params(result.best_x)
-        return policy
+        return policy if keep_if_better(check, result.best_x, vertices[0]) else None
 
 
 def keep_if_better(objective: Callable[[np.ndarray], np.ndarray], tuned_x: np.ndarray,

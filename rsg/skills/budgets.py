@@ -138,14 +138,18 @@ def objective(task: Task) -> tuple[str, ...]:
     return tuple(k for k in task.reward_scales if k not in REGULARISERS)
 
 
+# Measures (``tune.task_measure``) CMA-ES climbs by a denser signal: a gait's and Jump in
+# Place's reward (the table's jump reward pays for height), a stand-up's time stood
+# (standing at the end is 0 or 1 an episode)
+DENSER_FITNESS: dict[Fitness, Fitness] = {"tracking": "returns", "airborne_s": "returns",
+                                         "standing_at_end": "standing_s"}
+
+
 def tuning_fitness(task: Task) -> Fitness:
-    """What CMA-ES maximises for ``task``: a gait's and Jump in Place's reward (the table's
-    jump reward pays for height), a stand-up's time stood (standing at the end, its measure,
-    is 0 or 1 an episode: too coarse a signal), every other kind its measure
-    (``tune.task_measure``: the roll made, a directional jump's travel)."""
-    if task.kind == "locomotion" or task_measure(task) == "airborne_s":
-        return "returns"
-    return "standing_s" if task.kind == "standup" else task_measure(task)
+    """What CMA-ES maximises for ``task``: its measure, or the denser signal standing for it
+    (``DENSER_FITNESS``); the roll made, a directional jump's travel."""
+    measure = task_measure(task)
+    return DENSER_FITNESS.get(measure, measure)
 
 
 def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConfig,

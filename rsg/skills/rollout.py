@@ -47,6 +47,12 @@ def tracking_error(velocity: np.ndarray, command: np.ndarray) -> np.ndarray:
     return np.max(errors, axis=0)
 
 
+def tracking_score(velocity: np.ndarray, command: np.ndarray) -> np.ndarray:
+    """How well mean velocities ``velocity`` [..., 3] follow ``command`` [3] (vx, vy, wz):
+    ``1 - tracking_error``, floored at 0 [...]."""
+    return np.clip(1.0 - tracking_error(velocity, command), 0.0, 1.0)
+
+
 def course_sim(course: Course, task: Task, n: int, seed: int, pushes: bool = False,
                config: SimConfig | None = None, common_seed: bool = False) -> QuadrupedSim:
     """``n`` robots doing ``task`` on ``course`` (terrain and robots seeded with ``seed``),

@@ -22,7 +22,7 @@ from rich.progress import Progress
 
 from rsg.skills.base import Policy, Skill
 from rsg.skills.flight import UPRIGHT_GRAVITY_Z, FlightCounter, along_and_left, travel_score
-from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing, tracking_error
+from rsg.skills.rollout import SETTLE_STEPS, roll_change, standing, tracking_score
 from sim.constants import POLICY_DT_S
 from sim.core import SimConfig
 from sim.state import roll_pitch
@@ -153,11 +153,12 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
         roll_now = roll_pitch(state.projected_gravity)[:, 0]
         roll_rad += roll_change(roll_before, roll_now) * live
         roll_before = roll_now
-        standing_s += standing(state) * live * POLICY_DT_S
+        stands = standing(state)
+        standing_s += stands * live * POLICY_DT_S
         flights.update(state.foot_contact, live)
         last = np.where(live[:, None], state.base_pos[:, :2], last)
         upright = np.where(live, state.projected_gravity[:, 2] < UPRIGHT_GRAVITY_Z, upright)
-        stood = np.where(live, standing(state), stood)
+        stood = np.where(live, stands, stood)
         if step >= SETTLE_STEPS:
             velocity[live] += np.c_[state.base_lin_vel[live, :2], state.base_ang_vel[live, 2]]
             judged += live
@@ -167,7 +168,7 @@ def _instance_stats(skill: Policy, venv: BatchedQuadrupedEnv, seed: int,
     along, left = along_and_left(last - start, np.asarray(task.command[:2]))
     velocity /= np.maximum(judged, 1)[:, None]
     vx, vy, _, _, _, wz = task.command
-    tracking = np.clip(1.0 - tracking_error(velocity, np.array([vx, vy, wz])), 0.0, 1.0)
+    tracking = tracking_score(velocity, np.array([vx, vy, wz]))
     return EpisodeStats(
         returns=returns, falls=falls, velocity=velocity,
         roll_turns=np.minimum(np.abs(roll_rad) / (2 * np.pi), ROLL_TURNS_CAP),
