@@ -9,7 +9,7 @@ import torch
 
 from rsg.adapt.compose import ComposeConfig, compose, gaussian_process
 from rsg.adapt.composite import BIAS_MAX, CompositePolicy, encode, mix, weights_and_bias
-from rsg.adapt.realize import keep_if_better
+from rsg.adapt.realize import best_alone
 from rsg.adapt.target import (
     COMMAND_OBS_DIM,
     PROFILE_PERIOD_S,
@@ -315,8 +315,9 @@ TINY_SKILLS = (("Jump Forward", "Indoor Floor"), ("Jump in Place", "Indoor Floor
                ("Spin Counter-clockwise", "Indoor Floor"))
 
 
-def test_a_tuned_composite_acts_only_when_it_beats_the_first_skill_on_unseen_episodes():
-    tuned, first = np.array([0.3, -0.2]), np.array([2.0, -2.0])
+def test_a_tuned_composite_acts_only_when_it_beats_each_of_its_skills_on_unseen_episodes():
+    tuned = np.array([0.3, -0.2])
+    parts = np.array([[2.0, -2.0], [-2.0, 2.0], [-2.0, -2.0]])  # each skill alone
     asked = []
 
     def objective(returns):
@@ -325,12 +326,14 @@ def test_a_tuned_composite_acts_only_when_it_beats_the_first_skill_on_unseen_epi
             return np.array(returns)
         return score
 
-    assert not keep_if_better(objective([0.2, 0.5]), tuned, first)
-    assert keep_if_better(objective([0.6, 0.5]), tuned, first)
-    np.testing.assert_array_equal(asked[0], np.vstack([tuned, first]))  # both, one batch
-    assert not keep_if_better(objective([0.5, 0.5]), tuned, first)  # a tie: the skill alone
-    assert not keep_if_better(objective([0.0, 0.0]), first.copy(), first)
-    assert len(asked) == 3  # BO's best already the skill alone: nothing to check
+    assert best_alone(objective([0.6, 0.5, 0.1, 0.2]), tuned, parts) is None
+    np.testing.assert_array_equal(asked[0], np.vstack([tuned, parts]))  # all, one batch
+    assert best_alone(objective([0.2, 0.5, 0.1, 0.0]), tuned, parts) == 0
+    # it beats the first-ranked skill but not the second: the second acts alone
+    assert best_alone(objective([0.6, 0.5, 0.9, 0.2]), tuned, parts) == 1
+    assert best_alone(objective([0.5, 0.5, 0.5, 0.1]), tuned, parts) == 0  # ties: higher-ranked
+    assert best_alone(objective([0.0] * 4), parts[2].copy(), parts) == 2
+    assert len(asked) == 4  # BO's best already one skill alone: nothing to check
 
 
 def tiny_graph(root, skills=TINY_SKILLS):

@@ -5,12 +5,15 @@ becomes the policy that acts.
   skill;
 * compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
-  from the scores' weights and from each skill alone, and kept only when it beats the
-  first-ranked skill alone on episodes BO did not see (``keep_if_better``), judged on the
+  from the scores' weights and from each skill alone, and kept only when it beats each of
+  its skills alone on episodes BO did not see (``best_alone``; else the best of them acts
+  alone), judged on the
   intent's task's own measure where it names one (``tune.task_measure``: R_target pays
   for height and contact terms a jump composite of jumps in place earns without travelling,
   and on the decision benchmark 38 of the 50 pairs that composed on it were above 0.10
-  regret) and on R_target for a free description;
+  regret; checked against its first skill only, a composite of two jumps in place and
+  Jump Left beat the jump in place ranked first and acted where Jump Left alone did better)
+  and on R_target for a free description;
 * fine-tune (below): PPO is minutes of work and is not run inside this step: the policy is
   the composite, labelled "finetune" when ``allow_finetune`` is set and "compose" otherwise
   (``rsg bench adapt sketch`` runs the fine-tuning itself).
@@ -64,8 +67,8 @@ class RealizeConfig:
 @dataclass(frozen=True)
 class Realized:
     """The policy for one inference: ``name`` (a skill id, or ``composite(a+b+c)``), the
-    ``mode`` used (compose with a skill id: the composite lost to its first skill, which
-    acts), the top ``score`` and the library skills acting (``parts``)."""
+    ``mode`` used (compose with a skill id: the composite lost to that skill of its
+    parts, which acts alone), the top ``score`` and the library skills acting (``parts``)."""
 
     policy: Policy
     name: str
@@ -80,7 +83,7 @@ class PolicyRealizer:
     def __init__(self, library: SkillLibrary, config: RealizeConfig = RealizeConfig()) -> None:
         self.library, self.config = library, config
         self._skills: dict[str, Policy] = {}
-        self._composed: dict[str, CompositePolicy | None] = {}  # None: the first skill won
+        self._composed: dict[str, CompositePolicy | str] = {}  # str: the part that won
         self.compose_wall_s = 0.0  # wall time spent composing so far
 
     @property
@@ -111,7 +114,7 @@ class PolicyRealizer:
                 task: Task | None = None) -> Realized:
         """The policy for ``inference`` on ``env`` doing ``profile`` (``purpose`` names the
         intent in the composite cache; ``task``, the table task it names, if any, judges a
-        composite against its first skill), skipping the skills in ``skip`` while any is
+        composite against its parts), skipping the skills in ``skip`` while any is
         left."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         top = ranked[0]
@@ -128,15 +131,16 @@ class PolicyRealizer:
                                                 task)
             self.compose_wall_s += time.perf_counter() - started
         composite = self._composed[key]
-        if composite is None:
-            return Realized(self.skill(top.skill), top.skill, mode, top.score, (top.skill,))
+        if isinstance(composite, str):
+            return Realized(self.skill(composite), composite, mode, top.score, (composite,))
         name = "+".join(sid.split("--")[0] for sid in parts)
         return Realized(composite, f"composite({name})", mode, top.score, parts)
 
     def _compose(self, parts: tuple[str, ...], scores: list[float], env: EnvQuery,
-                 profile: TaskQuery, task: Task | None) -> CompositePolicy | None:
-        """BO from the scores' weights and each skill alone, then ``keep_if_better`` on
-        ``task``'s measure (R_target without one): None when the first skill alone wins."""
+                 profile: TaskQuery, task: Task | None) -> CompositePolicy | str:
+        """BO from the scores' weights and each skill alone, then ``best_alone`` on
+        ``task``'s measure (R_target without one): the composite, or the id of the part that
+        acts alone instead."""
         policy = CompositePolicy([self.library.load(sid) for sid in parts], scores)
         vertices = vertex_x(len(parts))
         result = tune_composite(policy, env, profile.array(),
@@ -152,19 +156,25 @@ class PolicyRealizer:
                  if task is None else
                  task_objective(policy, unseen, task, self.config.compose_episode_s,
                                 seed=VALIDATION_SEED))
-        return policy if keep_if_better(check, result.best_x, vertices[0]) else None
+        alone = best_alone(check, result.best_x, vertices)
+        return policy if alone is None else parts[alone]
 
 
-def keep_if_better(objective: Callable[[np.ndarray], np.ndarray], tuned_x: np.ndarray,
-                   first_x: np.ndarray) -> bool:
-    """Whether ``tuned_x`` acts: ``objective`` (mean over episodes BO did not see) scores it
-    above ``first_x``, the first-ranked skill alone (False, unchecked, when they are one):
-    twelve 2 s evaluations on one seed can tune a composite to that seed's episode, and the
-    composite must beat the skill it would replace on other ones to act."""
-    if np.array_equal(tuned_x, first_x):
-        return False
-    tuned, first = objective(np.vstack([tuned_x, first_x]))
-    return bool(tuned > first)
+def best_alone(objective: Callable[[np.ndarray], np.ndarray], tuned_x: np.ndarray,
+               parts_x: np.ndarray) -> int | None:
+    """Which of the parts ``parts_x`` [K, P] (each skill alone, the first-ranked first) acts
+    instead of the tuned composite ``tuned_x`` [P]: None when ``objective`` (the mean over
+    episodes BO did not see, all candidates in one batch) scores the composite above every
+    part, else the best-scoring part (ties to the higher-ranked). Twelve 2 s evaluations on
+    one seed can tune a composite to that seed's episode; it must beat every skill it is
+    made of on other ones to act. A composite that is one part alone is that part,
+    unchecked."""
+    same = [k for k, x in enumerate(parts_x) if np.array_equal(tuned_x, x)]
+    if same:
+        return same[0]
+    tuned, *alone = objective(np.vstack([tuned_x, parts_x]))
+    best = int(np.argmax(alone))
+    return None if tuned > alone[best] else best
 
 
 def task_objective(policy: Policy, instances: list[EnvParams], task: Task, episode_s: float,
