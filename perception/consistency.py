@@ -58,7 +58,7 @@ def _rank(cls: EnvClass, query: EnvQuery) -> tuple[float, float]:
 def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
                ) -> EnvQuery:
     """The query with its class and values made to agree: the class follows the slope, the
-    other values follow the class.
+    other values follow the class, and the slope stays as measured.
 
     * The slope fits a class when it lies within 0.05 rad of the class's range and on the
       class's side of level ground (``slope_window``): |slope| <= 0.05 for the six level
@@ -81,23 +81,29 @@ def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
       parser), and the depth fit reads flatness 12 to 40 wherever one plane spans a change of
       slope (every segment change of the default course), which would rank UpStairs, the
       inclined class with the largest flatness range, first at the crest of a slope.
-    * Every value is then clamped into the chosen class's ranges (the slope into
-      ``slope_range``).
+    * Friction and flatness are then clamped into the chosen class's ranges. The slope is
+      not: it is the one value the rule trusts, and it already fits the chosen class (within
+      0.05 rad of its range) unless it fits none. Clamped, a 0.42 rad descent on marble
+      reached the graph as Marble Slope Downhill's -0.3, so RSG ranked the class's own
+      skills as lookup does; as measured, on the decision benchmark's eight steep slope and
+      stair instances (234 pairs) RSG's median regret went from 0.094 to 0.066 and its pairs
+      that fall more than the oracle from 77 to 59 (lookup's: 0.129, 77).
 
-    Each change is one line appended to ``corrections``. A query with nothing to change is
-    returned as it is; one with no class passes through (its class is the nearest already).
+    Each change is one line appended to ``corrections``, once (a slope that fits no class is
+    noted at the first pass only). A query with nothing to change is returned as it is; one
+    with no class passes through (its class is the nearest already).
     """
     if query.env_class is None:
         return query
     chosen, notes = _class_for_slope(ENV_CLASSES[query.env_class], query, probabilities)
     values = {}
-    ranges = (chosen.friction, chosen.flatness, slope_range(chosen))
-    for field, (lo, hi) in zip(_FIELDS, ranges, strict=True):
+    for field, (lo, hi) in (("friction", chosen.friction), ("flatness", chosen.flatness)):
         value = getattr(query, field)
         values[field] = min(max(value, lo), hi)
         if values[field] != value:
             notes.append(f"{field} {value:.4g} clamped to {values[field]:g} "
                          f"(range {lo:g} to {hi:g})")
+    notes = [n for n in notes if n not in query.corrections]  # a slope no class fits, again
     if not notes:
         return query
     return query.model_copy(update={"env_class": chosen.name, **values,

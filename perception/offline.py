@@ -10,9 +10,9 @@
 
 The measured values meet the class in ``perception.consistency.consistent`` before anything
 is clamped: a measured slope that contradicts the classifier's class changes the class (to
-the most probable one the slope fits), and the values are then clamped into its ranges
-(``clamp=False`` keeps the classifier's class and the measured slope and flatness, for
-scenes outside the table).
+the most probable one the slope fits), friction and flatness are then clamped into its
+ranges and the slope stays as measured (``clamp=False`` keeps the classifier's class and the
+measured slope and flatness unclamped).
 """
 
 from __future__ import annotations
