@@ -106,8 +106,8 @@ def test_compose_mode_builds_and_caches_a_composite(small):
 
 
 def unchecked(agent: Agent) -> Agent:
-    """``agent`` with composites acting as BO left them, not checked against their first
-    skill (``RealizeConfig.check_episodes`` 0)."""
+    """``agent`` with composites acting as BO left them, not checked against their skills
+    alone (``RealizeConfig.check_episodes`` 0)."""
     agent.realizer = PolicyRealizer(agent.library, replace(agent.realizer.config,
                                                            check_episodes=0))
     return agent
@@ -352,7 +352,9 @@ def test_fake_llms_drive_the_loop_over_two_segments_with_a_mode_switch_and_a_rec
                          compose_episode_s=0.3, perception_hz=4.0,
                          thresholds=Thresholds(execute=(top["floor"] + top["marble"]) / 2,
                                                compose=0.0))
-    summary = Agent(graph, library, ColourTerrain(), config).run(
+    # unchecked: with 2 BO evaluations of 0.3 s the check's verdict is noise, and a part
+    # that beat the composite may be the floor walk already acting (no switch to compose)
+    summary = unchecked(Agent(graph, library, ColourTerrain(), config)).run(
         parsed.intents, COURSE, seed=0, out=tmp_path, knock_at_s=3.0, until_end=True)
     log = [json.loads(line) for line in (tmp_path / "decisions.jsonl").read_text().splitlines()]
     queries = [r for r in log if r["event"] == "query"]
@@ -360,7 +362,7 @@ def test_fake_llms_drive_the_loop_over_two_segments_with_a_mode_switch_and_a_rec
     assert queries[0]["parts"] == ["forward_walking--indoor_floor"]
     on_marble = next(r for r in queries if r["query"]["env_class"] == "Marble Slope Uphill")
     assert on_marble["mode"] == "compose" and on_marble["x_m"] > 2.0  # seen ahead of x 3.5
-    assert on_marble["parts"][0] == on_marble["top3"][0]["skill"]
+    assert on_marble["parts"] == [r["skill"] for r in on_marble["top3"]]  # unchecked
     assert summary["modes_used"] == ["compose", "execute"]
     events = [r["event"] for r in log]
     knock = next(r for r in log if r["event"] == "knock")
