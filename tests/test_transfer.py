@@ -103,7 +103,7 @@ def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path)
 def test_the_hard_classes_are_judged_on_more_instances():
     config = TransferConfig()
     assert [config.instances_on(c) for c in ("DownStairs", "Grass and Pebble", "Indoor Floor",
-                                             "Marble Slope Uphill")] == [10, 10, 5, 5]
+                                             "Marble Slope Uphill")] == [20, 20, 5, 5]
 
 
 def test_a_motion_with_fewer_falls_must_keep_its_objective():

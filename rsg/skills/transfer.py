@@ -66,8 +66,10 @@ class TransferConfig:
     instances: int = 5
     # The build's hard classes (stairs, pebbles, sand, the downhill slopes): their instances
     # differ more than 5 episodes sample (DownStairs' Sidestep Left took a policy that fell in
-    # none of 5 and then in 1 of 3 held-out decision episodes)
-    hard_instances: int = 10
+    # none of 5 and then in 1 of 3 held-out decision episodes), and 10 more than chance lets
+    # pass: on Marble Slope Downhill's 0.27-0.29 rad slopes a spin falls in 0 to 4 of 5
+    # episodes with the seed alone
+    hard_instances: int = 20
     episode_s: float = 6.0
     workers: int = 2
 
@@ -150,23 +152,27 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     instances = [cls.sample(rng) for _ in range(config.instances_on(meta.env_class))]
     ids = candidate_ids(library, skill_id)
     skills = {sid: library.load(sid) for sid in ids}
-    by_policy: dict[tuple[type, str], list[str]] = {}  # candidates that step as one batch
+    # candidates that step as one batch; one robot per distinct policy (adopted ones repeat)
+    by_policy: dict[tuple[type, str], dict[bytes, list[str]]] = {}
     for sid, skill in skills.items():
-        by_policy.setdefault((type(skill), skill.meta.kind), []).append(sid)
+        group = by_policy.setdefault((type(skill), skill.meta.kind), {})
+        group.setdefault(skill.params01.numpy().tobytes(), []).append(sid)
     command = np.asarray(task.command)[[0, 1, 5]]
     judged: dict[str, Judged] = {}
     for group in by_policy.values():
-        skill = skills[group[0]]
-        assert isinstance(skill, Skill), f"{group[0]} is not a structured skill"
-        params = np.stack([skills[sid].params01.numpy() for sid in group])
+        same = list(group.values())  # [robot] -> the candidates it stands for
+        skill = skills[same[0][0]]
+        assert isinstance(skill, Skill), f"{same[0][0]} is not a structured skill"
+        params = np.stack([skills[sids[0]].params01.numpy() for sids in same])
         stats = episode_stats(skill, params, instances, min(config.episode_s, tune.episode_s),
                               TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes)
         error = (tracking_error(stats.velocity, command) if meta.family == "locomotion"
-                 else np.zeros(len(group)))
+                 else np.zeros(len(same)))
         fitness = getattr(stats, tune.fitness if task.kind == "locomotion"
                           else task_measure(task))
         judged |= {sid: Judged(source=sid, falls=int(stats.falls[i]), error=float(error[i]),
-                               fitness=float(fitness[i])) for i, sid in enumerate(group)}
+                               fitness=float(fitness[i]))
+                   for i, sids in enumerate(same) for sid in sids}
     return verdict(meta, [judged[sid] for sid in ids])
 
 
