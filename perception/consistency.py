@@ -58,7 +58,7 @@ def _rank(cls: EnvClass, query: EnvQuery) -> tuple[float, float]:
 def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
                ) -> EnvQuery:
     """The query with its class and values made to agree: the class follows the slope, the
-    other values follow the class, and the slope stays as measured.
+    values follow the class, except a slope beyond every class, which stays as measured.
 
     * The slope fits a class when it lies within 0.05 rad of the class's range and on the
       class's side of level ground (``slope_window``): |slope| <= 0.05 for the six level
@@ -81,13 +81,14 @@ def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
       parser), and the depth fit reads flatness 12 to 40 wherever one plane spans a change of
       slope (every segment change of the default course), which would rank UpStairs, the
       inclined class with the largest flatness range, first at the crest of a slope.
-    * Friction and flatness are then clamped into the chosen class's ranges. The slope is
-      not: it is the one value the rule trusts, and it already fits the chosen class (within
-      0.05 rad of its range) unless it fits none. Clamped, a 0.42 rad descent on marble
-      reached the graph as Marble Slope Downhill's -0.3, so RSG ranked the class's own
-      skills as lookup does; as measured, on the decision benchmark's eight steep slope and
-      stair instances (234 pairs) RSG's median regret went from 0.094 to 0.066 and its pairs
-      that fall more than the oracle from 77 to 59 (lookup's: 0.129, 77).
+    * Every value is then clamped into the chosen class's ranges (the slope into
+      ``slope_range``), except a slope that fits no class: the graph then sees the slope the
+      robot stands on. Within a class's window the difference is the depth fit's noise
+      (0.05 rad), and kept it cost RSG on the decision benchmark's in-range pairs (median
+      regret 0.006 -> 0.019: level ground read 0.03 rad off its skills' contexts composes);
+      beyond every class it is the terrain: clamped, a 0.42 rad descent on marble reached
+      the graph as Marble Slope Downhill's -0.3, and RSG ranked that class's own skills as
+      lookup does (docs/design.md, "Perception consistency").
 
     Each change is one line appended to ``corrections``, once (a slope that fits no class is
     noted at the first pass only). A query with nothing to change is returned as it is; one
@@ -97,7 +98,10 @@ def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
         return query
     chosen, notes = _class_for_slope(ENV_CLASSES[query.env_class], query, probabilities)
     values = {}
-    for field, (lo, hi) in (("friction", chosen.friction), ("flatness", chosen.flatness)):
+    ranges = {"friction": chosen.friction, "flatness": chosen.flatness}
+    if slope_fits(chosen, query.slope_rad):
+        ranges["slope_rad"] = slope_range(chosen)
+    for field, (lo, hi) in ranges.items():
         value = getattr(query, field)
         values[field] = min(max(value, lo), hi)
         if values[field] != value:

@@ -74,11 +74,15 @@ def test_an_answer_in_range_is_returned_as_it_is(name):
     assert consistent(query(None, 0.9, 2.4, 0.0)).env_class is None  # no class: passes through
 
 
-def test_a_slope_just_inside_the_tolerance_keeps_the_class_and_stays_as_measured():
-    for answer in (query("Marble Slope Uphill", 0.9, 2.4, 0.11),  # 0.04 below the range
-                   query("Grassland", 0.6, 3.0, 0.04),  # level within 0.05
-                   query("UpStairs", 1.3, 8.0, 0.06)):
-        assert consistent(answer) is answer
+def test_a_slope_just_inside_the_tolerance_keeps_the_class_and_is_clamped():
+    q = consistent(query("Marble Slope Uphill", 0.9, 2.4, 0.11))  # 0.04 below the range
+    assert values(q) == ("Marble Slope Uphill", 0.9, 2.4, 0.15)
+    assert q.corrections == ("slope_rad 0.11 clamped to 0.15 (range 0.15 to 0.25)",)
+    q = consistent(query("Grassland", 0.6, 3.0, 0.04))  # level within 0.05
+    assert values(q) == ("Grassland", 0.6, 3.0, 0.0)
+    assert q.corrections == ("slope_rad 0.04 clamped to 0 (range 0 to 0)",)
+    steep_enough = query("UpStairs", 1.3, 8.0, 0.06)
+    assert consistent(steep_enough) is steep_enough
 
 
 def test_a_slope_just_outside_the_tolerance_changes_the_class():
@@ -119,15 +123,15 @@ def test_a_slope_that_fits_no_class_keeps_the_named_one_and_its_value():
     ("UpStairs", 1.3, 8.0, 0.0), ("Marble Slope Uphill", 0.9, 2.4, 0.0),
     ("Marble Slope Uphill", 0.9, 2.4, 0.09), ("Ice Surface", 0.05, 0.0, 0.3),
     ("UpStairs", 1.5, 30, -0.6)])
-def test_the_rule_is_idempotent_and_ends_with_values_the_chosen_class_holds(answer):
+def test_the_rule_is_idempotent_and_ends_inside_the_chosen_class(answer):
     once = consistent(query(*answer))
     assert consistent(once) is once
     chosen = ENV_CLASSES[once.env_class]
-    assert chosen.friction[0] <= once.friction <= chosen.friction[1]
-    assert chosen.flatness[0] <= once.flatness <= chosen.flatness[1]
-    assert once.slope_rad == answer[3]  # as measured
-    assert slope_fits(chosen, once.slope_rad) or not any(
-        slope_fits(c, once.slope_rad) for c in ENV_CLASSES.values())
+    if any(slope_fits(c, answer[3]) for c in ENV_CLASSES.values()):
+        assert chosen.contains(once)
+    else:  # beyond every class: the slope as measured, the rest inside
+        assert once.slope_rad == answer[3]
+        assert chosen.contains(once.model_copy(update={"slope_rad": chosen.slope_rad[0]}))
 
 
 def test_flatness_only_breaks_ties_between_the_classes_the_slope_fits():
@@ -174,10 +178,10 @@ def test_a_measured_slope_is_judged_before_it_is_clamped():
     # contradiction hidden
     marble = ENV_CLASSES["Marble Slope Uphill"]
     q = query_from_ground(marble, GroundFit(0.003, 0.0181, 500), "offline")
-    assert values(q) == ("Uneven Terrains", 0.9, pytest.approx(4.525), 0.003)
+    assert values(q) == ("Uneven Terrains", 0.9, pytest.approx(4.525), 0.0)
     assert q.corrections == (
         "Marble Slope Uphill contradicted by slope_rad 0.003 (fits 0.1 to 0.3): read as Uneven "
-        "Terrains, the nearest class it fits",)
+        "Terrains, the nearest class it fits", "slope_rad 0.003 clamped to 0 (range 0 to 0)")
     kept = query_from_ground(marble, GroundFit(0.003, 0.0181, 500), "offline", clamp=False)
     assert values(kept) == ("Marble Slope Uphill", 0.9, pytest.approx(4.525), 0.003)
 
@@ -185,8 +189,7 @@ def test_a_measured_slope_is_judged_before_it_is_clamped():
 def test_fusion_of_an_llm_class_with_level_depth_follows_the_depth():
     llm = ScriptedTerrainModel(["[UpStairs, 1.3, 8, 0.3]"])
     q = FusedTerrainModel(llm).perceive([plane_frame(0.3, 0.0)])  # level ground, 30 cm below
-    assert values(q) == ("Uneven Terrains", 1.2, pytest.approx(0.0, abs=1e-6),
-                         pytest.approx(0.0, abs=1e-6))
+    assert values(q) == ("Uneven Terrains", 1.2, pytest.approx(0.0, abs=1e-6), 0.0)
     assert q.source == "fused" and q.corrections[0].startswith("UpStairs contradicted by")
 
 
