@@ -85,7 +85,8 @@ def consistent(query: EnvQuery, probabilities: Mapping[str, float] | None = None
       ``slope_range``), except a slope that fits no class: the graph then sees the slope the
       robot stands on. Within a class's window the difference is the depth fit's noise
       (0.05 rad), and kept it cost RSG on the decision benchmark's in-range pairs (median
-      regret 0.006 -> 0.019: level ground read 0.03 rad off its skills' contexts composes);
+      regret 0.006 -> 0.019: level ground read off its skills' slope 0 scored below the
+      execute threshold, and RSG composed in 128 pairs instead of 26);
       beyond every class it is the terrain: clamped, a 0.42 rad descent on marble reached
       the graph as Marble Slope Downhill's -0.3, and RSG ranked that class's own skills as
       lookup does (docs/design.md, "Perception consistency").
