@@ -1,5 +1,6 @@
-"""Cross-class selection: the margins a candidate must clear, and a skill that adopts a
-clearly better policy of another class, keeping its identity and environment contexts."""
+"""Cross-class selection: the margins a candidate must clear, a skill that adopts a
+clearly better policy of another class, keeping its identity and environment contexts, and
+verdicts that go stale when a policy they judged changes."""
 
 import json
 
@@ -12,8 +13,12 @@ from rsg.skills.transfer import (
     TRANSFER_FILE,
     Judged,
     TransferConfig,
+    Verdict,
+    adoptions_due,
     choose,
     clearly_better,
+    is_stale,
+    policy_fingerprint,
     transfer,
 )
 from sim.terrain import get_env_class
@@ -86,7 +91,13 @@ def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path)
     assert len(json.loads((tmp_path / TRANSFER_FILE).read_text())) == 2
 
     manifest = (tmp_path / "manifest.json").read_text()
-    transfer(library, config)  # every skill judged: nothing to do
+    # the adoption changed a policy both verdicts judged: both stale, so judged again, and
+    # now the two skills hold one policy, neither clearly better than the other
+    assert all(is_stale(v, library) for v in verdicts.values())
+    again = transfer(library, config)
+    assert {sid: v.adopt for sid, v in again.items()} == {
+        "forward_walking--grassland": None, "forward_walking--indoor_floor": None}
+    assert not any(is_stale(v, library) for v in again.values())
     assert (tmp_path / "manifest.json").read_text() == manifest
     # named, a skill is judged again (after a rebuild), an adopted one too: its policy is
     # now the floor's, which is not clearly better than itself, so it keeps it
@@ -111,3 +122,29 @@ def test_a_motion_with_fewer_falls_must_keep_its_objective():
     own = judged("own", falls=1, fitness=0.49)
     assert not clearly_better(own, judged("a", 0, fitness=0.24), locomotion=False)
     assert clearly_better(own, judged("b", 0, fitness=0.49), locomotion=False)
+
+
+def test_a_policy_is_adopted_as_judged_and_not_from_a_candidate_adopting_another(tmp_path):
+    library = SkillLibrary(tmp_path)
+    for env_class, value in (("Indoor Floor", 0.5), ("Grassland", 0.0), ("Ice Surface", 1.0)):
+        _skill_with_contexts(library, env_class, [value] * len(DEFAULT_PARAMS))
+    floor, grass, ice = (f"forward_walking--{c}" for c in ("indoor_floor", "grassland",
+                                                            "ice_surface"))
+
+    def fresh(sid: str, adopt: str | None) -> Verdict:
+        candidates = [sid, *sorted({floor, grass, ice} - {sid})]
+        return Verdict(skill=sid, adopt=adopt, candidates=[
+            Judged(source=c, policy=policy_fingerprint(library.record(c).meta), falls=0,
+                   error=0.0, fitness=0.0) for c in candidates])
+
+    # grassland would take the floor's policy, but the floor takes the ice's in this run:
+    # only the floor adopts; grassland's verdict is then stale and judged again next run
+    verdicts = {floor: fresh(floor, ice), grass: fresh(grass, floor), ice: fresh(ice, None)}
+    assert adoptions_due(verdicts, library) == [(floor, ice)]
+    # a verdict judged on other policies (no fingerprint: a file from before them) is stale
+    # and adopts nothing; one that adopts what the skill holds already has nothing to do
+    legacy = fresh(grass, floor).model_copy(update={"candidates": [
+        c.model_copy(update={"policy": ""}) for c in fresh(grass, floor).candidates]})
+    assert is_stale(legacy, library) and not is_stale(fresh(grass, floor), library)
+    assert adoptions_due({grass: legacy, ice: fresh(ice, None)}, library) == []
+    assert adoptions_due({grass: fresh(grass, grass)}, library) == []

@@ -26,11 +26,16 @@ task contexts anew; then its graph vector is refit, or the graph retrained when 
 
 The verdicts are kept in ``transfer.json`` in the library, written after every skill, so
 an interrupted run resumes where it stopped; adoption starts once every skill is judged.
-Skills named explicitly (a rebuilt one) are judged again.
+Each candidate's figures carry its policy's fingerprint (``policy_fingerprint``): a verdict
+whose candidates' policies are no longer those it judged (one of them adopted another since)
+is stale and judged again by the next run, and a skill adopts a policy only as it was judged
+(not from a candidate that adopts another in the same run). Skills named explicitly (a
+rebuilt one) are judged again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import zlib
 from concurrent.futures import as_completed
@@ -83,6 +88,7 @@ class Judged(BaseModel):
     """One candidate's figures on a skill's transfer instances."""
 
     source: str  # the skill whose policy it is
+    policy: str = ""  # its ``policy_fingerprint`` when judged ("": not recorded, stale)
     falls: int
     error: float  # relative tracking error (0 for motions)
     fitness: float  # a gait's tuning objective (``TuneConfig.fitness``), a motion's measure
@@ -125,6 +131,23 @@ def choose(candidates: list[Judged], locomotion: bool) -> str | None:
     return better[best].source if better[best].source != own.source else None
 
 
+def policy_fingerprint(meta: SkillMeta) -> str:
+    """What decides a structured skill's actions, its family, kind and parameters, hashed:
+    skills of one fingerprint act alike (adopted policies repeat)."""
+    digest = hashlib.sha256(f"{meta.family}/{meta.kind}/".encode())
+    digest.update(np.asarray(meta.params, dtype=np.float64).tobytes())
+    return digest.hexdigest()[:16]
+
+
+def is_stale(verdict: Verdict, library: SkillLibrary) -> bool:
+    """Whether ``verdict`` judged other candidates or other policies than ``library``'s
+    (``candidate_ids`` and their ``policy_fingerprint``)."""
+    now = candidate_ids(library, verdict.skill)
+    return ([c.source for c in verdict.candidates] != now
+            or any(c.policy != policy_fingerprint(library.record(c.source).meta)
+                   for c in verdict.candidates))
+
+
 def keeps_its_start(meta: SkillMeta) -> bool:
     """Whether a skill keeps the start searched for its pair (``budgets.PAIR_STARTS``)."""
     return (meta.task, meta.env_class) in PAIR_STARTS
@@ -153,10 +176,11 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     ids = candidate_ids(library, skill_id)
     skills = {sid: library.load(sid) for sid in ids}
     # candidates that step as one batch; one robot per distinct policy (adopted ones repeat)
-    by_policy: dict[tuple[type, str], dict[bytes, list[str]]] = {}
+    fingerprints = {sid: policy_fingerprint(skill.meta) for sid, skill in skills.items()}
+    by_policy: dict[tuple[type, str], dict[str, list[str]]] = {}
     for sid, skill in skills.items():
         group = by_policy.setdefault((type(skill), skill.meta.kind), {})
-        group.setdefault(skill.params01.numpy().tobytes(), []).append(sid)
+        group.setdefault(fingerprints[sid], []).append(sid)
     command = np.asarray(task.command)[[0, 1, 5]]
     judged: dict[str, Judged] = {}
     for group in by_policy.values():
@@ -170,8 +194,8 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
                  else np.zeros(len(same)))
         fitness = getattr(stats, tune.fitness if task.kind == "locomotion"
                           else task_measure(task))
-        judged |= {sid: Judged(source=sid, falls=int(stats.falls[i]), error=float(error[i]),
-                               fitness=float(fitness[i]))
+        judged |= {sid: Judged(source=sid, policy=fingerprints[sid], falls=int(stats.falls[i]),
+                               error=float(error[i]), fitness=float(fitness[i]))
                    for i, sids in enumerate(same) for sid in sids}
     return verdict(meta, [judged[sid] for sid in ids])
 
@@ -214,20 +238,22 @@ def _judged_skill(meta: SkillMeta) -> bool:
 def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
              ids: list[str] | None = None, ray_address: str | None = None
              ) -> dict[str, Verdict]:
-    """Judge every skill not judged yet (or ``ids``, again: after a rebuild, or an adopted
-    policy against the others on more instances) against its candidates, then let those
-    with a clearly better candidate adopt it (a verdict already applied is not applied
-    again); the verdicts
-    (``transfer.json``) by skill id. The jobs run on ``config.workers`` local processes or
-    the Ray cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
+    """Judge every skill not judged yet or judged on policies since changed (``is_stale``),
+    or ``ids`` again (after a rebuild, or an adopted policy against the others on more
+    instances), against its candidates; then let those with a clearly better candidate
+    adopt its policy as judged, unless they hold it already or the candidate adopts another
+    in the same run (that verdict is stale then, and the next run judges it again); the
+    verdicts (``transfer.json``) by skill id. The jobs run on ``config.workers`` local
+    processes or the Ray cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
     root = Path(library.root)
     present = set(library.ids)
     verdicts = {sid: verdict(library.record(sid).meta, v.candidates)  # under today's rules
                 for sid, v in read_verdicts(root).items() if sid in present}
     metas = {sid: library.record(sid).meta for sid in library.ids}
     todo = ([sid for sid in ids if _judged_skill(metas[sid])] if ids
-            else [sid for sid, meta in metas.items() if sid not in verdicts
-                  and _judged_skill(meta) and meta.adopted_from is None])
+            else [sid for sid, meta in metas.items() if _judged_skill(meta) and (
+                is_stale(verdicts[sid], library) if sid in verdicts
+                else meta.adopted_from is None)])
     with Progress() as bar, worker_pool(config.workers, ray_address) as pool:
         job = bar.add_task("transfer", total=len(todo))
         futures = [pool.submit(judge, str(root), sid, config) for sid in todo]
@@ -237,8 +263,7 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
             write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
             bar.update(job, advance=1, description=f"transfer ({done.skill})")
         write_json(root / TRANSFER_FILE, [v.model_dump() for v in verdicts.values()])
-        changes = [(v.skill, v.adopt) for v in verdicts.values() if v.adopt is not None
-                   and _judged_skill(metas[v.skill]) and metas[v.skill].adopted_from != v.adopt]
+        changes = adoptions_due(verdicts, library)
         job = bar.add_task("adopt", total=len(changes))
         adoptions = [pool.submit(adopted, str(root), sid, source) for sid, source in changes]
         for adoption in as_completed(adoptions):
@@ -246,3 +271,15 @@ def transfer(library: SkillLibrary, config: TransferConfig = TransferConfig(),
             library.add(skill, extra)
             bar.update(job, advance=1, description=f"adopt ({skill.meta.id})")
     return verdicts
+
+
+def adoptions_due(verdicts: dict[str, Verdict], library: SkillLibrary) -> list[tuple[str, str]]:
+    """(skill, source) for each fresh verdict (not ``is_stale``) that adopts a policy the
+    skill does not hold, unless the source itself adopts another in the same run."""
+    def policy(sid: str) -> str:
+        return policy_fingerprint(library.record(sid).meta)
+
+    due = {v.skill: v.adopt for v in verdicts.values()
+           if v.adopt is not None and _judged_skill(library.record(v.skill).meta)
+           and policy(v.skill) != policy(v.adopt) and not is_stale(v, library)}
+    return sorted((sid, source) for sid, source in due.items() if source not in due)
