@@ -15,6 +15,7 @@ from rsg.skills.transfer import (
     TransferConfig,
     Verdict,
     adoptions_due,
+    candidate_ids,
     choose,
     clearly_better,
     is_stale,
@@ -24,8 +25,9 @@ from rsg.skills.transfer import (
 from sim.terrain import get_env_class
 
 
-def judged(source: str, falls: int, error: float = 0.0, fitness: float = 0.0) -> Judged:
-    return Judged(source=source, falls=falls, error=error, fitness=fitness)
+def judged(source: str, falls: int, error: float = 0.0, fitness: float = 0.0,
+           task: str = "") -> Judged:
+    return Judged(source=source, falls=falls, error=error, fitness=fitness, task=task)
 
 
 def test_a_candidate_must_clear_a_margin():
@@ -54,8 +56,34 @@ def test_choose_keeps_its_own_unless_one_is_clearly_better():
     assert pick == "b"
 
 
-def _skill_with_contexts(library: SkillLibrary, env_class: str, params: list[float]) -> None:
-    skill = make_skill("Forward Walking", env_class, params)
+def test_a_policy_of_another_task_must_keep_the_skills_style():
+    """Crawl's objective pays for its low trunk: a Forward Walking Slow policy that falls
+    less but scores below it does not replace it; one that scores as much does."""
+    own = judged("crawl", falls=2, error=0.10, fitness=20.0, task="Crawl")
+    assert not clearly_better(own, judged("fws", 0, error=0.10, fitness=19.0,
+                                          task="Forward Walking Slow"), locomotion=True)
+    assert clearly_better(own, judged("fws", 0, error=0.10, fitness=20.0,
+                                      task="Forward Walking Slow"), locomotion=True)
+    # of its own task, the objective only breaks ties of falls
+    assert clearly_better(own, judged("c", 0, error=0.10, fitness=1.0, task="Crawl"),
+                          locomotion=True)
+
+
+def test_the_candidates_are_the_task_everywhere_and_the_commands_tasks_on_the_class(tmp_path):
+    library = SkillLibrary(tmp_path)
+    for task, env_class in (("Forward Walking", "Grassland"), ("Forward Walking", "Ice Surface"),
+                            ("Forward Mass", "Grassland"), ("Forward Mass", "Ice Surface"),
+                            ("Forward Walking Fast", "Grassland"), ("Crawl", "Grassland")):
+        _skill_with_contexts(library, env_class, list(DEFAULT_PARAMS), task)
+    # Forward Mass of Ice Surface: another task of the command, but another class too
+    assert candidate_ids(library, "forward_walking--grassland") == [
+        "forward_walking--grassland", "forward_mass--grassland", "forward_walking--ice_surface"]
+    assert candidate_ids(library, "crawl--grassland") == ["crawl--grassland"]
+
+
+def _skill_with_contexts(library: SkillLibrary, env_class: str, params: list[float],
+                         task: str = "Forward Walking") -> None:
+    skill = make_skill(task, env_class, params)
     rng = np.random.default_rng(0)
     env = np.array([[p.friction, p.flatness, p.slope_rad]
                     for p in (get_env_class(env_class).sample(rng) for _ in range(4))])
@@ -134,7 +162,7 @@ def test_a_policy_is_adopted_as_judged_and_not_from_a_candidate_adopting_another
     def fresh(sid: str, adopt: str | None) -> Verdict:
         candidates = [sid, *sorted({floor, grass, ice} - {sid})]
         return Verdict(skill=sid, adopt=adopt, candidates=[
-            Judged(source=c, policy=policy_fingerprint(library.record(c).meta), falls=0,
+            Judged(source=c, policy=policy_fingerprint(library.record(c)), falls=0,
                    error=0.0, fitness=0.0) for c in candidates])
 
     # grassland would take the floor's policy, but the floor takes the ice's in this run:

@@ -68,7 +68,8 @@ def _library_build(args: argparse.Namespace) -> int:
 
 
 def _library_transfer(library: SkillLibrary, args: argparse.Namespace) -> int:
-    """Judge skills against the other classes' of their task; adopt the clearly better."""
+    """Judge skills against the other classes' of their task and their class's of its command;
+    adopt the clearly better."""
     from rsg.skills.transfer import TransferConfig, transfer
 
     verdicts = transfer(library, TransferConfig(workers=args.workers), args.skill or None,
@@ -77,7 +78,7 @@ def _library_transfer(library: SkillLibrary, args: argparse.Namespace) -> int:
     for v in verdicts.values():
         if v.adopt is not None:
             print(f"  {v.skill} adopts {v.adopt}")
-    print(f"{len(changed)} of {len(verdicts)} skills judged adopted another class's policy "
+    print(f"{len(changed)} of {len(verdicts)} skills judged adopted another skill's policy "
           f"in {args.path}")
     if len(changed) > REFIT_AT_MOST:
         print(f"retrain the graph: rsg train graph --path {args.path}")

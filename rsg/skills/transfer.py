@@ -8,16 +8,25 @@ DownStairs' own walked 0.33, and DownStairs' stand-up stood the robot up in 3 of
 the classes whose own did in 2. No ranker of contexts can find that: a skill's environment
 contexts are its own class's.
 
-For every skill the candidates are its own policy and every other class's skill of its task
-(their gait too: a walk may replace a trot). Each runs one seeded episode of
+For every skill the candidates are its own policy, every other class's skill of its task
+(their gait too: a walk may replace a trot) and its own class's skills of the tasks of its
+command (``sim.tasks.task_group``: Forward Walking, Mass and Noise; the 0.3 m/s forward
+tasks), which differ from it in disturbances or style, not in motion: on the decision
+benchmark's Grass and Pebble instances Forward Walking Slow tracked 0.91 of the slow
+command where the class's Crawl, Pace and Small Steps fell, and Forward Walking walked
+under Forward Mass's payloads where Forward Mass fell in 3 of 5. Each runs one seeded
+episode of
 ``TransferConfig.episode_s`` (at most the skill's tuning episode) on each of
 ``TransferConfig.instances`` instances of the skill's class, seeds ``TRANSFER_SEED + k`` (apart
 from the build's, the reports' and the decision benchmark's), pushes as in its tuning, and is
 judged as the build's held-out choice judges (``collect.held_out_choice``): falls, tracking
 error, the tuning objective (for a motion its measure, ``tune.task_measure``: a stand-up by
 standing at the end, which on the decision benchmark six classes' own stand-ups did in 1 to
-4 of 5 held-out episodes where other classes' did in 5). A candidate replaces the skill
-only when it is clearly better (``clearly_better``), except the pairs that keep a start
+4 of 5 held-out episodes where other classes' did in 5), all under the skill's own task (its
+command, disturbances and reward). A candidate replaces the skill only when it is clearly
+better (``clearly_better``; one of another task must also score at least the skill's own
+objective, which holds its task's style: Crawl's low trunk, Small Steps' feet distance),
+except the pairs that keep a start
 searched for them (``budgets.PAIR_STARTS``: the stair climbs, which no episode objective of
 the build judges).
 The skill then keeps its id, task, class and environment contexts,
@@ -51,12 +60,12 @@ from rsg.cluster import worker_pool
 from rsg.skills.base import Skill
 from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
 from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choice
-from rsg.skills.library import SkillLibrary
+from rsg.skills.library import SkillLibrary, SkillRecord
 from rsg.skills.meta import SkillMeta
 from rsg.skills.rollout import tracking_error
 from rsg.skills.tune import episode_stats, task_measure
 from sim.files import write_json
-from sim.tasks import TASKS, get_task
+from sim.tasks import TASKS, get_task, task_group
 from sim.terrain import get_env_class
 
 TRANSFER_SEED = 30_000
@@ -88,6 +97,7 @@ class Judged(BaseModel):
     """One candidate's figures on a skill's transfer instances."""
 
     source: str  # the skill whose policy it is
+    task: str = ""  # the source's task ("": the skill's own)
     policy: str = ""  # its ``policy_fingerprint`` when judged ("": not recorded, stale)
     falls: int
     error: float  # relative tracking error (0 for motions)
@@ -107,7 +117,10 @@ def clearly_better(own: Judged, other: Judged, locomotion: bool) -> bool:
     ``FALLS_MARGIN`` fewer falls with a tracking error no worse than ``own``'s (or within
     ``TRACKING_TOLERANCE``; a motion: an objective no lower); else as many falls and, for a
     gait, a tracking error lower by ``ERROR_MARGIN``, for a motion an objective higher by
-    ``FITNESS_MARGIN`` of ``own``'s."""
+    ``FITNESS_MARGIN`` of ``own``'s. A candidate of another task (``Judged.task``) must also
+    score at least ``own``'s objective, its task's reward with its style terms."""
+    if other.task and other.task != own.task and other.fitness < own.fitness:
+        return False
     if own.falls - other.falls >= FALLS_MARGIN:
         return (other.error <= max(own.error, TRACKING_TOLERANCE) if locomotion
                 else other.fitness >= own.fitness)
@@ -131,10 +144,11 @@ def choose(candidates: list[Judged], locomotion: bool) -> str | None:
     return better[best].source if better[best].source != own.source else None
 
 
-def policy_fingerprint(meta: SkillMeta) -> str:
-    """What decides a structured skill's actions, its family, kind and parameters, hashed:
-    skills of one fingerprint act alike (adopted policies repeat)."""
-    digest = hashlib.sha256(f"{meta.family}/{meta.kind}/".encode())
+def policy_fingerprint(record: SkillRecord) -> str:
+    """What decides a structured skill's actions, its family, kind, command and parameters,
+    hashed: skills of one fingerprint act alike (adopted policies repeat)."""
+    meta = record.meta
+    digest = hashlib.sha256(f"{meta.family}/{meta.kind}/{record.command}/".encode())
     digest.update(np.asarray(meta.params, dtype=np.float64).tobytes())
     return digest.hexdigest()[:16]
 
@@ -144,7 +158,7 @@ def is_stale(verdict: Verdict, library: SkillLibrary) -> bool:
     (``candidate_ids`` and their ``policy_fingerprint``)."""
     now = candidate_ids(library, verdict.skill)
     return ([c.source for c in verdict.candidates] != now
-            or any(c.policy != policy_fingerprint(library.record(c.source).meta)
+            or any(c.policy != policy_fingerprint(library.record(c.source))
                    for c in verdict.candidates))
 
 
@@ -154,13 +168,19 @@ def keeps_its_start(meta: SkillMeta) -> bool:
 
 
 def candidate_ids(library: SkillLibrary, skill_id: str) -> list[str]:
-    """The skill itself, then every other class's skill of its task (composites and learned
-    skills have no candidates but themselves)."""
+    """The skill itself, then every other class's skill of its task and its class's skills
+    of the other tasks of its ``task_group`` (composites and learned skills have no
+    candidates but themselves)."""
     meta = library.record(skill_id).meta
-    others = sorted(r.meta.id for r in library.manifest.skills
-                    if r.meta.task == meta.task and r.meta.id != skill_id
-                    and r.meta.family == meta.family)
-    return [skill_id, *others]
+    group = task_group(meta.task) if meta.task in TASKS else None
+
+    def candidate(other: SkillMeta) -> bool:
+        return other.id != skill_id and other.family == meta.family and (
+            other.task == meta.task or (other.env_class == meta.env_class
+                                        and other.task in TASKS
+                                        and task_group(other.task) == group))
+
+    return [skill_id, *sorted(r.meta.id for r in library.manifest.skills if candidate(r.meta))]
 
 
 def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
@@ -176,10 +196,11 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     ids = candidate_ids(library, skill_id)
     skills = {sid: library.load(sid) for sid in ids}
     # candidates that step as one batch; one robot per distinct policy (adopted ones repeat)
-    fingerprints = {sid: policy_fingerprint(skill.meta) for sid, skill in skills.items()}
-    by_policy: dict[tuple[type, str], dict[str, list[str]]] = {}
+    fingerprints = {sid: policy_fingerprint(library.record(sid)) for sid in ids}
+    by_policy: dict[tuple, dict[str, list[str]]] = {}
     for sid, skill in skills.items():
-        group = by_policy.setdefault((type(skill), skill.meta.kind), {})
+        group = by_policy.setdefault(
+            (type(skill), skill.meta.kind, library.record(sid).command), {})
         group.setdefault(fingerprints[sid], []).append(sid)
     command = np.asarray(task.command)[[0, 1, 5]]
     judged: dict[str, Judged] = {}
@@ -189,13 +210,15 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
         assert isinstance(skill, Skill), f"{same[0][0]} is not a structured skill"
         params = np.stack([skills[sids[0]].params01.numpy() for sids in same])
         stats = episode_stats(skill, params, instances, min(config.episode_s, tune.episode_s),
-                              TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes)
+                              TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes,
+                              task=task)
         error = (tracking_error(stats.velocity, command) if meta.family == "locomotion"
                  else np.zeros(len(same)))
         fitness = getattr(stats, tune.fitness if task.kind == "locomotion"
                           else task_measure(task))
-        judged |= {sid: Judged(source=sid, policy=fingerprints[sid], falls=int(stats.falls[i]),
-                               error=float(error[i]), fitness=float(fitness[i]))
+        judged |= {sid: Judged(source=sid, task=skills[sid].meta.task, policy=fingerprints[sid],
+                               falls=int(stats.falls[i]), error=float(error[i]),
+                               fitness=float(fitness[i]))
                    for i, sids in enumerate(same) for sid in sids}
     return verdict(meta, [judged[sid] for sid in ids])
 
@@ -217,7 +240,7 @@ def adopted(root: str, skill_id: str, source_id: str) -> tuple[Skill, dict[str, 
     skill = library.load(source_id)
     assert isinstance(skill, Skill), f"{source_id} is not a structured skill"
     skill.meta = skill.meta.model_copy(update={
-        "id": own.id, "env_class": own.env_class, "train_return": None,
+        "id": own.id, "task": own.task, "env_class": own.env_class, "train_return": None,
         "adopted_from": source_id})
     return skill, contexts_anew(skill, library.arrays(skill_id))
 
@@ -277,7 +300,7 @@ def adoptions_due(verdicts: dict[str, Verdict], library: SkillLibrary) -> list[t
     """(skill, source) for each fresh verdict (not ``is_stale``) that adopts a policy the
     skill does not hold, unless the source itself adopts another in the same run."""
     def policy(sid: str) -> str:
-        return policy_fingerprint(library.record(sid).meta)
+        return policy_fingerprint(library.record(sid))
 
     due = {v.skill: v.adopt for v in verdicts.values()
            if v.adopt is not None and _judged_skill(library.record(v.skill).meta)
