@@ -205,7 +205,7 @@ def _roughness(surface: Surface, shape: tuple[int, int], res_m: float, params: E
 @lru_cache(maxsize=8)  # an instance's worlds use a few seeds (BO's, the check's, its own)
 def _pattern(surface: Surface, shape: tuple[int, int], cells: float, seed: int) -> np.ndarray:
     """``_roughness``'s pattern, read-only and kept for the next world of the same instance
-    and seed (BO and the composite check rebuild one per batched episode):
+    and seed (the camera's world of a decision instance, then its batches' shared one):
 
     * noise: Gaussian-filtered white noise scaled to +-2 standard deviations and clipped
       there (the clipped 5 % are flat tops), in [-0.5, 0.5] about the slope line;

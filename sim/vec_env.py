@@ -17,7 +17,7 @@ from sim.course import Course, single_env_course
 from sim.env import DEFAULT_TASK, as_env_params, as_task
 from sim.tasks import Task
 from sim.terrain import ANCHOR_ENV, EnvParams
-from sim.world import build_world
+from sim.world import shared_world
 
 
 class BatchedQuadrupedEnv:
@@ -33,7 +33,7 @@ class BatchedQuadrupedEnv:
                  config: SimConfig = SimConfig(), seed: int = 0, terrain_seed: int = 0,
                  threads: int | None = None):
         course = course or single_env_course(as_env_params(env))
-        self.world = build_world(course, seed=terrain_seed)
+        self.world = shared_world(course, seed=terrain_seed)
         self.task = as_task(task)
         self.num_envs = num_envs
         self.sim = QuadrupedSim(self.world, self.task, num_envs, config, threads)

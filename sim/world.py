@@ -8,6 +8,7 @@ texture: a box for flat ground, a height field otherwise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
@@ -57,6 +58,20 @@ def build_world(course: Course, seed: int = 0, instances: list[EnvParams] | None
     terrain = build_terrain_map(course, instances, seed)
     return World(world_spec(course, terrain, instances).compile(), course, instances, terrain,
                  seed)
+
+
+def shared_world(course: Course, seed: int = 0) -> World:
+    """``build_world(course, seed)``, kept for the process's next batch of the same course
+    and seed: BO's rounds on one instance, a decision instance's groups of tasks and the
+    composites checked on it step one world again and again, and compiling it (height field
+    and textures) is 40-250 ms of each. Its users read it and do not change it (a
+    ``QuadrupedSim`` randomises copies of its model)."""
+    return _shared_world(course.model_dump_json(), seed)
+
+
+@lru_cache(maxsize=8)  # a model and a height map, about 6 MB each
+def _shared_world(course_json: str, seed: int) -> World:
+    return build_world(Course.model_validate_json(course_json), seed)
 
 
 def world_spec(course: Course, terrain: TerrainMap, instances: list[EnvParams]) -> mujoco.MjSpec:

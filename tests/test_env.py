@@ -103,6 +103,37 @@ def test_batched_env_of_one_matches_single_env():
         assert breward[0].item() == pytest.approx(reward, rel=1e-5, abs=1e-6)
 
 
+def test_batches_of_one_instance_share_its_world_and_step_as_on_a_fresh_one():
+    """A compiled world serves the next batch of its course and seed unchanged: a batch on
+    it, after another batch randomised and stepped its robots, steps bit for bit as one on
+    a world compiled anew."""
+    from sim.core import QuadrupedSim
+    from sim.course import single_env_course
+    from sim.tasks import get_task
+    from sim.terrain import get_env_class
+    from sim.world import build_world, shared_world
+
+    course = single_env_course(get_env_class("Grass and Pebble").sample(
+        np.random.default_rng(2)))
+    actions = np.random.default_rng(7).uniform(-1.0, 1.0, (30, 4, 12))
+
+    def trace(sim: QuadrupedSim) -> list[np.ndarray]:
+        sim.reset(np.arange(4), np.random.default_rng(0), seeds=np.arange(4))
+        return [sim.obs.copy()] + [sim.step(a)[0].copy() for a in actions]
+
+    def batch(world):
+        return QuadrupedSim(world, get_task("Forward Mass"), 4)
+
+    first = batch(shared_world(course, 5))
+    trace(first)
+    again = batch(shared_world(course, 5))
+    assert again.world is first.world is BatchedQuadrupedEnv(
+        1, course=course, terrain_seed=5).world
+    assert shared_world(course, 6) is not first.world
+    for a, b in zip(trace(again), trace(batch(build_world(course, 5))), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_batched_env_shapes_and_auto_reset():
     venv = BatchedQuadrupedEnv(4, task="Forward Walking", seed=0,
                                config=SimConfig(episode_length_s=0.1))

@@ -14,7 +14,7 @@ from sim.course import Course, single_env_course
 from sim.state import SimState
 from sim.tasks import Task, get_task
 from sim.terrain import EnvParams
-from sim.world import build_world
+from sim.world import shared_world
 
 SETTLE_STEPS = 50  # velocities are judged after the first second (50 policy steps)
 STAND_HEIGHT_M = 0.22  # "reached the standing height": trunk this high, upright
@@ -58,7 +58,7 @@ def course_sim(course: Course, task: Task, n: int, seed: int, pushes: bool = Fal
     """``n`` robots doing ``task`` on ``course`` (terrain and robots seeded with ``seed``),
     reset; ``config`` replaces ``SimConfig(pushes=pushes)``; with ``common_seed`` every robot
     is reset with ``seed`` itself (common random numbers for comparing policies)."""
-    sim = QuadrupedSim(build_world(course, seed=seed), task, n,
+    sim = QuadrupedSim(shared_world(course, seed=seed), task, n,
                        config or SimConfig(pushes=pushes))
     sim.reset(np.arange(n), np.random.default_rng(seed),
               seeds=np.full(n, seed) if common_seed else None)
