@@ -1,5 +1,6 @@
 """Cross-class selection: each skill is the best policy the build found for its task and class,
-among its own tuning and the same task's skills of the other classes.
+among its own tuning, the same task's skills of the other classes and its class's skills of
+the other tasks of its command.
 
 A skill is tuned on a few instances of its class from one warm start, so on new instances
 another class's skill of the same task can do clearly better: on the decision benchmark's
@@ -13,10 +14,10 @@ For every skill the candidates are its own policy, every other class's skill of 
 command (``sim.tasks.task_group``: Forward Walking, Mass and Noise; the 0.3 m/s forward
 tasks), which differ from it in disturbances or style, not in motion: on the decision
 benchmark's Grass and Pebble instances Forward Walking Slow tracked 0.91 of the slow
-command where the class's Crawl, Pace and Small Steps fell, and Forward Walking walked
-under Forward Mass's payloads where Forward Mass fell in 3 of 5. Each runs one seeded
-episode of
-``TransferConfig.episode_s`` (at most the skill's tuning episode) on each of
+command where the class's Crawl, Pace and Small Steps each fell in 1 of 5, and Forward
+Walking walked under Forward Mass's payloads where Forward Mass fell in 3 of 5. Each runs
+one seeded episode of ``TransferConfig.episode_s`` (at most the skill's tuning episode) on
+each of
 ``TransferConfig.instances`` instances of the skill's class, seeds ``TRANSFER_SEED + k`` (apart
 from the build's, the reports' and the decision benchmark's), pushes as in its tuning, and is
 judged as the build's held-out choice judges (``collect.held_out_choice``): falls, tracking
