@@ -22,7 +22,8 @@ from sim.world import shared_world
 
 class BatchedQuadrupedEnv:
     """N robots, one task, one terrain instance (or course); their physics steps on
-    ``threads`` threads (``sim.core.QuadrupedSim``)."""
+    ``threads`` threads (``sim.core.QuadrupedSim``). ``world`` is the process's shared one
+    for the course and terrain seed (``sim.world.shared_world``): read it, do not change it."""
 
     num_obs = ACTOR_OBS_DIM
     num_privileged_obs = PRIVILEGED_OBS_DIM
