@@ -4,9 +4,13 @@ import numpy as np
 import pytest
 import torch
 
-from sim.core import ACTOR_OBS_DIM, PRIVILEGED_OBS_DIM, SimConfig
+from sim.core import ACTOR_OBS_DIM, PRIVILEGED_OBS_DIM, QuadrupedSim, SimConfig
+from sim.course import single_env_course
 from sim.env import QuadrupedEnv
+from sim.tasks import get_task
+from sim.terrain import get_env_class
 from sim.vec_env import BatchedQuadrupedEnv
+from sim.world import build_world, shared_world
 
 
 def rollout(env: QuadrupedEnv, seed: int, steps: int = 40, **options):
@@ -107,12 +111,6 @@ def test_batches_of_one_instance_share_its_world_and_step_as_on_a_fresh_one():
     """A compiled world serves the next batch of its course and seed unchanged: a batch on
     it, after another batch randomised and stepped its robots, steps bit for bit as one on
     a world compiled anew."""
-    from sim.core import QuadrupedSim
-    from sim.course import single_env_course
-    from sim.tasks import get_task
-    from sim.terrain import get_env_class
-    from sim.world import build_world, shared_world
-
     course = single_env_course(get_env_class("Grass and Pebble").sample(
         np.random.default_rng(2)))
     actions = np.random.default_rng(7).uniform(-1.0, 1.0, (30, 4, 12))

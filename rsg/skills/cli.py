@@ -68,8 +68,8 @@ def _library_build(args: argparse.Namespace) -> int:
 
 
 def _library_transfer(library: SkillLibrary, args: argparse.Namespace) -> int:
-    """Judge skills against the other classes' of their task and their class's of its command;
-    adopt the clearly better."""
+    """Judge skills against their candidates (``transfer.candidate_ids``); adopt the clearly
+    better."""
     from rsg.skills.transfer import TransferConfig, transfer
 
     verdicts = transfer(library, TransferConfig(workers=args.workers), args.skill or None,

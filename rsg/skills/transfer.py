@@ -195,13 +195,13 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     cls = get_env_class(meta.env_class)
     instances = [cls.sample(rng) for _ in range(config.instances_on(meta.env_class))]
     ids = candidate_ids(library, skill_id)
+    records = {sid: library.record(sid) for sid in ids}
     skills = {sid: library.load(sid) for sid in ids}
     # candidates that step as one batch; one robot per distinct policy (adopted ones repeat)
-    fingerprints = {sid: policy_fingerprint(library.record(sid)) for sid in ids}
+    fingerprints = {sid: policy_fingerprint(record) for sid, record in records.items()}
     by_policy: dict[tuple, dict[str, list[str]]] = {}
     for sid, skill in skills.items():
-        group = by_policy.setdefault(
-            (type(skill), skill.meta.kind, library.record(sid).command), {})
+        group = by_policy.setdefault((type(skill), skill.meta.kind, records[sid].command), {})
         group.setdefault(fingerprints[sid], []).append(sid)
     command = np.asarray(task.command)[[0, 1, 5]]
     judged: dict[str, Judged] = {}
@@ -217,7 +217,7 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
                  else np.zeros(len(same)))
         fitness = getattr(stats, tune.fitness if task.kind == "locomotion"
                           else task_measure(task))
-        judged |= {sid: Judged(source=sid, task=skills[sid].meta.task, policy=fingerprints[sid],
+        judged |= {sid: Judged(source=sid, task=records[sid].meta.task, policy=fingerprints[sid],
                                falls=int(stats.falls[i]), error=float(error[i]),
                                fitness=float(fitness[i]))
                    for i, sids in enumerate(same) for sid in sids}
