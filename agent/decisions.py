@@ -40,7 +40,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agent.decision_episodes import dynamics_key, performance, run_policies
+from agent.decision_episodes import (
+    dynamics_key,
+    one_robot_per_policy,
+    performance,
+    run_policies,
+)
 from agent.decision_figures import pair_figures, summarise
 from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
@@ -211,16 +216,18 @@ class _Worker:
 
     def _run(self, decisions: list[_Decision], instance: Instance, perceived: str | None
              ) -> list[dict]:
-        """The rows of ``decisions`` (tasks of one ``dynamics_key``): every library skill
-        among their candidates and every composite chosen, each one episode on the instance,
-        each task's figures read off the episodes it needs."""
+        """The rows of ``decisions`` (tasks of one ``dynamics_key``): every distinct policy
+        among their candidates' library skills (``SkillRecord.policy_fingerprint``: adopted
+        ones repeat) and every composite chosen, each one episode on the instance, each
+        task's figures read off the episodes it needs."""
         skills = sorted({sid for d in decisions for sid in d.candidates})
+        acting, robot = one_robot_per_policy(
+            {sid: self.library.record(sid).policy_fingerprint() for sid in skills})
         composites = list({id(c[2]): c[2] for d in decisions for c in d.chosen.values()
                            if c[0] not in self.ids}.values())
-        robot = {sid: k for k, sid in enumerate(skills)}
-        robot_of_composite = {id(c): len(skills) + k for k, c in enumerate(composites)}
+        robot_of_composite = {id(c): len(acting) + k for k, c in enumerate(composites)}
         task = decisions[0].task
-        outcome = run_policies([self.realizer.skill(sid) for sid in skills] + composites,
+        outcome = run_policies([self.realizer.skill(sid) for sid in acting] + composites,
                                instance.params, task, instance.seed,
                                self.config.episode_s(task.kind))
         rows = []

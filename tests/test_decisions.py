@@ -195,3 +195,32 @@ def test_tasks_share_episodes_only_where_their_dynamics_agree():
     assert dynamics_key(get_task("Forward Walking")) != dynamics_key(get_task("Forward Noise"))
     assert dynamics_key(get_task("Jump Forward")) == dynamics_key(get_task("Jump in Place"))
     assert dynamics_key(get_task("Roll")) != dynamics_key(get_task("Standup"))
+
+
+def test_skills_of_one_policy_share_one_robot():
+    """Adopted policies repeat across skills: each distinct policy acts once, the first skill
+    holding it, and every skill reads its policy's episode."""
+    from agent.decision_episodes import one_robot_per_policy
+
+    acting, robot = one_robot_per_policy({"a": "p1", "b": "p2", "c": "p1", "d": "p3",
+                                          "e": "p2"})
+    assert acting == ["a", "b", "d"]
+    assert robot == {"a": 0, "b": 1, "c": 0, "d": 2, "e": 1}
+
+
+def test_a_composite_is_its_own_policy_and_a_structured_one_is_its_parameters():
+    """Two records of one gait, command and parameters share a fingerprint (an adopted
+    policy); other parameters, or a composite of the same numbers, do not."""
+    from rsg.skills.library import SkillRecord
+    from rsg.skills.meta import SkillMeta
+
+    def record(sid, family="locomotion", params=(0.5, 0.25)):
+        meta = SkillMeta(id=sid, task="Forward Walking", env_class="Grassland", family=family,
+                         kind="trot", params=list(params))
+        return SkillRecord(meta=meta, command=(0.6, 0.0, 0.0), file=f"skills/{sid}.npz",
+                           sha256="0" * 64)
+
+    assert record("a").policy_fingerprint() == record("b").policy_fingerprint()
+    assert record("a").policy_fingerprint() != record("a", params=(0.5, 0.3)).policy_fingerprint()
+    assert (record("a", "composite").policy_fingerprint()
+            != record("b", "composite").policy_fingerprint())

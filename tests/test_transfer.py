@@ -19,7 +19,6 @@ from rsg.skills.transfer import (
     choose,
     clearly_better,
     is_stale,
-    policy_fingerprint,
     transfer,
 )
 from sim.terrain import get_env_class
@@ -162,7 +161,7 @@ def test_a_policy_is_adopted_as_judged_and_not_from_a_candidate_adopting_another
     def fresh(sid: str, adopt: str | None) -> Verdict:
         candidates = [sid, *sorted({floor, grass, ice} - {sid})]
         return Verdict(skill=sid, adopt=adopt, candidates=[
-            Judged(source=c, policy=policy_fingerprint(library.record(c)), falls=0,
+            Judged(source=c, policy=library.record(c).policy_fingerprint(), falls=0,
                    error=0.0, fitness=0.0) for c in candidates])
 
     # grassland would take the floor's policy, but the floor takes the ice's in this run:

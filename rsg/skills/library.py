@@ -60,6 +60,17 @@ class SkillRecord(BaseModel):
             raise ValueError(f"a skill's file must be skills/<name>.npz, not {file!r}")
         return file
 
+    def policy_fingerprint(self) -> str:
+        """What decides a structured skill's actions, its family, kind, command and
+        parameters, hashed: skills of one fingerprint act alike (adopted policies repeat).
+        A composite's parts may carry trained residuals, so each composite is its own."""
+        meta = self.meta
+        digest = hashlib.sha256(f"{meta.family}/{meta.kind}/{self.command}/".encode())
+        digest.update(np.asarray(meta.params, dtype=np.float64).tobytes())
+        if meta.family == "composite":
+            digest.update(meta.id.encode())
+        return digest.hexdigest()[:16]
+
 
 class Manifest(BaseModel):
     model_config = ConfigDict(extra="forbid")

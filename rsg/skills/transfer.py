@@ -36,16 +36,16 @@ task contexts anew; then its graph vector is refit, or the graph retrained when 
 
 The verdicts are kept in ``transfer.json`` in the library, written after every skill, so
 an interrupted run resumes where it stopped; adoption starts once every skill is judged.
-Each candidate's figures carry its policy's fingerprint (``policy_fingerprint``): a verdict
-whose candidates' policies are no longer those it judged (one of them adopted another since)
-is stale and judged again by the next run, and a skill adopts a policy only as it was judged
-(not from a candidate that adopts another in the same run). Skills named explicitly (a
+Each candidate's figures carry its policy's fingerprint
+(``SkillRecord.policy_fingerprint``): a verdict whose candidates' policies are no longer those
+it judged (one of them adopted another since) is stale and judged again by the next run, and
+a skill adopts a policy only as it was judged (not from a candidate that adopts another in the
+same run). Skills named explicitly (a
 rebuilt one) are judged again.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import zlib
 from concurrent.futures import as_completed
@@ -61,7 +61,7 @@ from rsg.cluster import worker_pool
 from rsg.skills.base import Skill
 from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
 from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choice
-from rsg.skills.library import SkillLibrary, SkillRecord
+from rsg.skills.library import SkillLibrary
 from rsg.skills.meta import SkillMeta
 from rsg.skills.rollout import tracking_error
 from rsg.skills.tune import episode_stats, task_measure
@@ -99,7 +99,7 @@ class Judged(BaseModel):
 
     source: str  # the skill whose policy it is
     task: str = ""  # the source's task ("": the skill's own)
-    policy: str = ""  # its ``policy_fingerprint`` when judged ("": not recorded, stale)
+    policy: str = ""  # its ``SkillRecord.policy_fingerprint`` when judged ("": stale)
     falls: int
     error: float  # relative tracking error (0 for motions)
     fitness: float  # a gait's tuning objective (``TuneConfig.fitness``), a motion's measure
@@ -145,21 +145,12 @@ def choose(candidates: list[Judged], locomotion: bool) -> str | None:
     return better[best].source if better[best].source != own.source else None
 
 
-def policy_fingerprint(record: SkillRecord) -> str:
-    """What decides a structured skill's actions, its family, kind, command and parameters,
-    hashed: skills of one fingerprint act alike (adopted policies repeat)."""
-    meta = record.meta
-    digest = hashlib.sha256(f"{meta.family}/{meta.kind}/{record.command}/".encode())
-    digest.update(np.asarray(meta.params, dtype=np.float64).tobytes())
-    return digest.hexdigest()[:16]
-
-
 def is_stale(verdict: Verdict, library: SkillLibrary) -> bool:
     """Whether ``verdict`` judged other candidates or other policies than ``library``'s
-    (``candidate_ids`` and their ``policy_fingerprint``)."""
+    (``candidate_ids`` and their ``SkillRecord.policy_fingerprint``)."""
     now = candidate_ids(library, verdict.skill)
     return ([c.source for c in verdict.candidates] != now
-            or any(c.policy != policy_fingerprint(library.record(c.source))
+            or any(c.policy != library.record(c.source).policy_fingerprint()
                    for c in verdict.candidates))
 
 
@@ -198,7 +189,7 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     records = {sid: library.record(sid) for sid in ids}
     skills = {sid: library.load(sid) for sid in ids}
     # candidates that step as one batch; one robot per distinct policy (adopted ones repeat)
-    fingerprints = {sid: policy_fingerprint(record) for sid, record in records.items()}
+    fingerprints = {sid: record.policy_fingerprint() for sid, record in records.items()}
     by_policy: dict[tuple, dict[str, list[str]]] = {}
     for sid, skill in skills.items():
         group = by_policy.setdefault((type(skill), skill.meta.kind, records[sid].command), {})
@@ -301,7 +292,7 @@ def adoptions_due(verdicts: dict[str, Verdict], library: SkillLibrary) -> list[t
     """(skill, source) for each fresh verdict (not ``is_stale``) that adopts a policy the
     skill does not hold, unless the source itself adopts another in the same run."""
     def policy(sid: str) -> str:
-        return policy_fingerprint(library.record(sid))
+        return library.record(sid).policy_fingerprint()
 
     due = {v.skill: v.adopt for v in verdicts.values()
            if v.adopt is not None and _judged_skill(library.record(v.skill).meta)
