@@ -50,16 +50,6 @@ def performance(task: Task, outcome: dict) -> np.ndarray:
     return np.where(outcome["fell"], 0.0, value)
 
 
-def one_robot_per_policy(policy_of: dict[str, str]) -> tuple[list[str], dict[str, int]]:
-    """Skills -> their policies' fingerprints: the skills that act, the first of each
-    policy, and each skill's robot among them (skills of one policy share its episode)."""
-    first: dict[str, str] = {}
-    for sid, policy in policy_of.items():
-        first.setdefault(policy, sid)
-    acting = list(first.values())
-    return acting, {sid: acting.index(first[policy]) for sid, policy in policy_of.items()}
-
-
 MAX_ROBOTS_PER_SIM = 128  # robots of one batched episode (each holds a 3 MB model copy)
 
 

@@ -40,12 +40,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agent.decision_episodes import (
-    dynamics_key,
-    one_robot_per_policy,
-    performance,
-    run_policies,
-)
+from agent.decision_episodes import dynamics_key, performance, run_policies
 from agent.decision_figures import pair_figures, summarise
 from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
@@ -221,8 +216,9 @@ class _Worker:
         ones repeat) and every composite chosen, each one episode on the instance, each
         task's figures read off the episodes it needs."""
         skills = sorted({sid for d in decisions for sid in d.candidates})
-        acting, robot = one_robot_per_policy(
-            {sid: self.library.record(sid).policy_fingerprint() for sid in skills})
+        first = self.library.first_of_policy(skills)
+        acting = list(dict.fromkeys(first.values()))
+        robot = {sid: acting.index(first[sid]) for sid in skills}
         composites = list({id(c[2]): c[2] for d in decisions for c in d.chosen.values()
                            if c[0] not in self.ids}.values())
         robot_of_composite = {id(c): len(acting) + k for k, c in enumerate(composites)}

@@ -197,15 +197,20 @@ def test_tasks_share_episodes_only_where_their_dynamics_agree():
     assert dynamics_key(get_task("Roll")) != dynamics_key(get_task("Standup"))
 
 
-def test_skills_of_one_policy_share_one_robot():
-    """Adopted policies repeat across skills: each distinct policy acts once, the first skill
-    holding it, and every skill reads its policy's episode."""
-    from agent.decision_episodes import one_robot_per_policy
+def test_skills_of_one_policy_act_as_its_first(tmp_path):
+    """Untuned, Forward Walking of Indoor Floor and of Grassland hold one policy (the task's
+    defaults), as an adopted policy repeats: the benchmark runs it once, a composite takes
+    it once; Sidestep Left is its own."""
+    from rsg.skills.collect import make_skill
+    from rsg.skills.library import SkillLibrary
 
-    acting, robot = one_robot_per_policy({"a": "p1", "b": "p2", "c": "p1", "d": "p3",
-                                          "e": "p2"})
-    assert acting == ["a", "b", "d"]
-    assert robot == {"a": 0, "b": 1, "c": 0, "d": 2, "e": 1}
+    library = SkillLibrary(tmp_path)
+    for task, env_class in [("Forward Walking", "Indoor Floor"), ("Sidestep Left", "Grassland"),
+                            ("Forward Walking", "Grassland")]:
+        library.add(make_skill(task, env_class))
+    ids = ["forward_walking--grassland", "sidestep_left--grassland",
+           "forward_walking--indoor_floor"]
+    assert library.first_of_policy(ids) == {ids[0]: ids[0], ids[1]: ids[1], ids[2]: ids[0]}
 
 
 def test_a_composite_is_its_own_policy_and_a_structured_one_is_its_parameters():
@@ -224,3 +229,31 @@ def test_a_composite_is_its_own_policy_and_a_structured_one_is_its_parameters():
     assert record("a").policy_fingerprint() != record("a", params=(0.5, 0.3)).policy_fingerprint()
     assert (record("a", "composite").policy_fingerprint()
             != record("b", "composite").policy_fingerprint())
+
+
+def test_a_composite_takes_each_policy_once(tmp_path):
+    """Ranked Forward Walking of Grassland, its copy of Indoor Floor (one policy), then
+    Sidestep Left, at a compose score: the composite is of the walk and the sidestep."""
+    from rsg.adapt.realize import PolicyRealizer, RealizeConfig
+    from rsg.contexts import EnvQuery, TaskQuery
+    from rsg.graph.inference import Inference, RankedSkill
+    from rsg.skills.collect import make_skill
+    from rsg.skills.library import SkillLibrary
+    from sim.terrain import get_env_class
+
+    library = SkillLibrary(tmp_path)
+    ranked = []
+    for (task, env_class), score in zip([("Forward Walking", "Grassland"),
+                                         ("Forward Walking", "Indoor Floor"),
+                                         ("Sidestep Left", "Grassland")], [0.8, 0.79, 0.75],
+                                        strict=True):
+        skill = library.add(make_skill(task, env_class)).meta
+        ranked.append(RankedSkill(skill=skill.id, task=task, env_class=env_class, score=score,
+                                  score_task=score, score_env=1.0))
+    config = RealizeConfig(compose_evaluations=4, compose_episode_s=0.5, check_episodes=0)
+    env = EnvQuery(**get_env_class("Grassland").midpoint().model_dump())
+    profile = TaskQuery.from_array(np.zeros((11, 7)))
+    chosen = PolicyRealizer(library, config).realize(
+        Inference(ranked=ranked, mode="compose", kind="locomotion"), env, profile)
+    assert chosen.mode == "compose"
+    assert chosen.parts == ("forward_walking--grassland", "sidestep_left--grassland")

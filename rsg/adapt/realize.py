@@ -3,7 +3,8 @@ becomes the policy that acts.
 
 * execute (top score >= alpha_high, or an intent of ``inference.EXECUTED_KINDS``): the top
   skill;
-* compose (>= alpha_low): the top ``k`` skills combined (appendix B), weights and bias found
+* compose (>= alpha_low): the top ``k`` skills of distinct policies (adopted policies
+  repeat across skills) combined (appendix B), weights and bias found
   by BO on the composition target (``rsg.adapt.target``) on the queried instance, started
   from the scores' weights and from each skill alone, and kept only when it beats each of
   its skills alone on episodes BO did not see (``best_alone``; else the best of them acts
@@ -117,6 +118,10 @@ class PolicyRealizer:
         composite against its parts), skipping the skills in ``skip`` while any is
         left."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
+        # the best-ranked skill of each policy: a composite of a skill and one that adopted
+        # its policy would spend a part on a copy
+        first = self.library.first_of_policy(r.skill for r in ranked)
+        ranked = [r for r in ranked if first[r.skill] == r.skill]
         top = ranked[0]
         mode = self.mode(top.score, inference.kind)
         if mode == "execute" or len(ranked) == 1:

@@ -18,7 +18,7 @@ import hashlib
 import io
 import json
 import zipfile
-from collections.abc import Collection
+from collections.abc import Collection, Iterable
 from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING
 
@@ -135,6 +135,13 @@ class SkillLibrary:
             if r.meta.id == skill_id:
                 return r
         raise KeyError(f"no skill {skill_id!r} in {self.root}")
+
+    def first_of_policy(self, ids: Iterable[str]) -> dict[str, str]:
+        """Each of ``ids`` -> the first of them that holds its policy
+        (``SkillRecord.policy_fingerprint``; a skill that adopted another's acts as it does)."""
+        first: dict[str, str] = {}
+        return {sid: first.setdefault(self.record(sid).policy_fingerprint(), sid)
+                for sid in ids}
 
     def add(self, skill: Skill | CompositePolicy, extra: dict[str, np.ndarray] | None = None
             ) -> SkillRecord:
