@@ -131,6 +131,24 @@ def test_each_triple_kind_is_drawn_as_specified():
                       ).rows_of_other_classes(np.arange(4), rng)
 
 
+def test_an_environment_soft_head_is_the_nearest_of_its_draws():
+    """With ``env_draws`` = 8 each soft head is still another class's context, its margin is
+    eq. (5)'s for it, and it lies nearer than a single uniform draw's (smaller mean kappa;
+    on three classes of 10 contexts each, the nearest of 8 is at most the first)."""
+    ctx = synthetic(m=10)
+    env = ctx.env_arrays()
+    one = sample_triples(env, 2000, np.random.default_rng(0), delta_scale=1.0, env=True,
+                         env_max=np.ones(3))
+    near = sample_triples(env, 2000, np.random.default_rng(0), delta_scale=1.0, env=True,
+                          env_max=np.ones(3), env_draws=8)
+    np.testing.assert_array_equal(near.pos, one.pos)  # the same facts, other soft heads
+    assert (env.label[near.soft] != env.label[near.pos]).all()
+    kappa = kappa_env(env.values[near.pos], env.values[near.soft], np.ones(3))
+    np.testing.assert_allclose(near.delta, np.minimum(1.0, kappa))
+    first = kappa_env(env.values[one.pos], env.values[one.soft], np.ones(3))
+    assert (kappa <= first + 1e-12).all() and kappa.mean() < 0.8 * first.mean()
+
+
 def test_training_separates_the_skills_and_keeps_the_normals_unit(trained):
     graph, held = trained
     w = graph.model.normals  # [2 relations, K, D], orthonormal rows per relation

@@ -44,6 +44,10 @@ class TrainConfig:
     lr: float = 1e-2
     delta_scale_env: float = 15.0  # delta = min(1, scale * kappa / kappa_max)
     delta_scale_task: float = 1.0
+    # Environment soft heads: the nearest of this many other-class contexts (1: uniform, as
+    # drawn before): held-out group top-1 0.865 -> 0.871 and 0.889 -> 0.898 on two splits of
+    # one library (with delta_scale_env 40 as well, 0.861 and 0.834).
+    env_soft_draws: int = 4
     constraint_weight: float = 0.01
     positive_weight: float = 9.0  # of eq. (7)'s positive term
     seed: int = 0

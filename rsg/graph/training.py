@@ -45,7 +45,7 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
               ) -> dict[str, torch.Tensor]:
     """The loss terms of one minibatch (half of it the ``focus`` skill's facts if given)."""
     be = sample_triples(data.env_arrays, config.batch, rng, config.delta_scale_env, True,
-                        env_max, focus)
+                        env_max, focus, env_draws=config.env_soft_draws)
     bt = sample_triples(data.task_arrays, config.batch, rng, config.delta_scale_task, False,
                         focus=focus)
     e_pos, e_soft, e_other = (model.encode_env(data.env[torch.as_tensor(i)])

@@ -5,7 +5,9 @@ Per positive fact (c, r, s) of a minibatch:
 * positive: the fact itself, ``(e, r_es, s)`` or ``(t, r_ts, s)``;
 * soft: the head replaced by a context of another class (another environment class for
   r_es, another task for r_ts), ``(c_new, r, s)``, with margin ``delta = min(1, scale *
-  kappa(c_o, c_new) / kappa_max)`` (eqs. 5-6; kappa_max is 1 for environments, 22 for tasks);
+  kappa(c_o, c_new) / kappa_max)`` (eqs. 5-6; kappa_max is 1 for environments, 22 for tasks).
+  Which other context the paper leaves open: a task head is drawn uniformly, an environment
+  head is the nearest (smallest kappa) of ``env_draws`` drawn so (one: uniform);
 * negative, the four wrong-form triples: ``(e, r_es, e')``, ``(t, r_ts, t')``,
   ``(e, r_ts, s)``, ``(t, r_es, s)`` with e', t' random contexts.
 """
@@ -65,9 +67,10 @@ class TripleBatch:
 
 def sample_triples(contexts: ContextArrays, batch: int, rng: np.random.Generator,
                    delta_scale: float, env: bool, env_max: np.ndarray | None = None,
-                   focus: int | None = None) -> TripleBatch:
-    """One minibatch of ``batch`` facts of a relation and their soft and negative partners;
-    with ``focus`` (a skill index) half the facts are that skill's (growth)."""
+                   focus: int | None = None, env_draws: int = 1) -> TripleBatch:
+    """One minibatch of ``batch`` facts of a relation and their soft and negative partners
+    (``env_draws``: module docstring); with ``focus`` (a skill index) half the facts are that
+    skill's (growth)."""
     pos = rng.integers(0, len(contexts), size=batch)
     if focus is not None:
         own = np.flatnonzero(contexts.skill == focus)
@@ -77,6 +80,11 @@ def sample_triples(contexts: ContextArrays, batch: int, rng: np.random.Generator
     if env:
         assert env_max is not None, "environment triples need env_max"
         kappa = kappa_env(contexts.values[pos], contexts.values[soft], env_max)
+        for _ in range(env_draws - 1):  # the nearest of ``env_draws`` other-class heads
+            again = contexts.rows_of_other_classes(pos, rng)
+            kappa_again = kappa_env(contexts.values[pos], contexts.values[again], env_max)
+            closer = kappa_again < kappa
+            soft[closer], kappa[closer] = again[closer], kappa_again[closer]
     else:
         kappa = kappa_task(contexts.values[pos], contexts.values[soft]) / KAPPA_TASK_MAX
     return TripleBatch(pos=pos, skill=contexts.skill[pos], soft=soft,
