@@ -69,7 +69,24 @@ PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
 # travelled, 12 before; Jump Backward on Marble Slope Downhill 12, 15 before), nor on 5 s
 # episodes with 20 generations of 12 (Jump Right on Marble Slope Downhill travelled in 18
 # and ended upright in none, tipping after its fifth jump).
+# Pairs whose skill fell in a quarter or more of its selection episodes, on their old budget
+# against this one (20 report episodes each): Forward Walking Fast on DownStairs fell in 13
+# and took five 10 cm steps down in 1 (every class's policy of the task fell in 8 or more of
+# the selection's 20 there), now 4 and 19; Spin Counter-clockwise on Marble Slope Downhill
+# fell in 12 (tracking error 0.36), now none (0.04); Sidestep Right on Marble Slope Uphill
+# in 3 (0.65 of its distance), now none (0.95); on UpStairs, Forward Walking Fast fell in 13
+# and went nowhere (-0.02 of its distance), now 8 (0.37), and Spin Counter-clockwise fell in
+# 12 (tracking error 0.39), now 5 (0.34); Backward Right on DownStairs fell in 5 (0.22),
+# now none (0.11). These did not gain: on UpStairs Spin Clockwise, Sidestep Right and
+# Sidestep Left (8, 12 and 7 falls, then 6, 7 and 2 with tracking errors of 0.93, 0.66 and
+# 0.61 against 0.29, 0.23 and 0.24), on DownStairs both spins (4 and 9 falls, then 5 and 8).
 PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
+                ("Forward Walking Fast", "DownStairs"): FOCUS,
+                ("Forward Walking Fast", "UpStairs"): FOCUS,
+                ("Spin Counter-clockwise", "UpStairs"): FOCUS,
+                ("Backward Right", "DownStairs"): FOCUS,
+                ("Spin Counter-clockwise", "Marble Slope Downhill"): FOCUS,
+                ("Sidestep Right", "Marble Slope Uphill"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS,
                 ("Jump Forward", "Marble Slope Downhill"): FOCUS,
                 ("Jump Forward", "Marble Slope Uphill"): FOCUS,
