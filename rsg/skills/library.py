@@ -63,7 +63,9 @@ class SkillRecord(BaseModel):
     def policy_fingerprint(self) -> str:
         """What decides a structured skill's actions, its family, kind, command and
         parameters, hashed: skills of one fingerprint act alike (adopted policies repeat).
-        A composite's parts may carry trained residuals, so each composite is its own."""
+        A composite's parts may carry trained residuals, so each composite is its own (the
+        build stores no structured skill with a residual; one that did would need its
+        weights hashed too)."""
         meta = self.meta
         digest = hashlib.sha256(f"{meta.family}/{meta.kind}/{self.command}/".encode())
         digest.update(np.asarray(meta.params, dtype=np.float64).tobytes())
