@@ -499,13 +499,14 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
         skill = make_skill(info.task, info.env_class)
         library.add(skill, {"env_contexts": ctx.env[k].astype(np.float32),
                             "task_contexts": ctx.task[k].astype(np.float32)})
-    assert main(["train", "graph", "--path", str(tmp_path), "--steps", "300"]) == 0
+    assert main(["train", "graph", "--path", str(tmp_path), "--steps", "600"]) == 0
     capsys.readouterr()
     assert main(["query", "--path", str(tmp_path), "--env", "Grassland", "--task", "Crawl",
                  "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["ranked"][0]["skill"] == "crawl--grassland"
-    # first by a margin (0.67 against 0.43 here), not by rounding another CPU could flip
+    # first by a margin, not by rounding another CPU could flip (600 steps: with 300 and the
+    # nearest of 4 environment soft heads, Forward Walking ranked first)
     assert result["ranked"][0]["score"] - result["ranked"][1]["score"] >= 0.1
     assert result["mode"] in ("execute", "compose", "finetune")
     assert main(["query", "--path", str(tmp_path), "--env", "Lava", "--task", "Crawl"]) == 2
