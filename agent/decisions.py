@@ -218,7 +218,8 @@ class _Worker:
         skills = sorted({sid for d in decisions for sid in d.candidates})
         first = self.library.first_of_policy(skills)
         acting = list(dict.fromkeys(first.values()))
-        robot = {sid: acting.index(first[sid]) for sid in skills}
+        robot_of_acting = {sid: k for k, sid in enumerate(acting)}
+        robot = {sid: robot_of_acting[first[sid]] for sid in skills}
         composites = list({id(c[2]): c[2] for d in decisions for c in d.chosen.values()
                            if c[0] not in self.ids}.values())
         robot_of_composite = {id(c): len(acting) + k for k, c in enumerate(composites)}

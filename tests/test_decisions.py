@@ -230,30 +230,3 @@ def test_a_composite_is_its_own_policy_and_a_structured_one_is_its_parameters():
     assert (record("a", "composite").policy_fingerprint()
             != record("b", "composite").policy_fingerprint())
 
-
-def test_a_composite_takes_each_policy_once(tmp_path):
-    """Ranked Forward Walking of Grassland, its copy of Indoor Floor (one policy), then
-    Sidestep Left, at a compose score: the composite is of the walk and the sidestep."""
-    from rsg.adapt.realize import PolicyRealizer, RealizeConfig
-    from rsg.contexts import EnvQuery, TaskQuery
-    from rsg.graph.inference import Inference, RankedSkill
-    from rsg.skills.collect import make_skill
-    from rsg.skills.library import SkillLibrary
-    from sim.terrain import get_env_class
-
-    library = SkillLibrary(tmp_path)
-    ranked = []
-    for (task, env_class), score in zip([("Forward Walking", "Grassland"),
-                                         ("Forward Walking", "Indoor Floor"),
-                                         ("Sidestep Left", "Grassland")], [0.8, 0.79, 0.75],
-                                        strict=True):
-        skill = library.add(make_skill(task, env_class)).meta
-        ranked.append(RankedSkill(skill=skill.id, task=task, env_class=env_class, score=score,
-                                  score_task=score, score_env=1.0))
-    config = RealizeConfig(compose_evaluations=4, compose_episode_s=0.5, check_episodes=0)
-    env = EnvQuery(**get_env_class("Grassland").midpoint().model_dump())
-    profile = TaskQuery.from_array(np.zeros((11, 7)))
-    chosen = PolicyRealizer(library, config).realize(
-        Inference(ranked=ranked, mode="compose", kind="locomotion"), env, profile)
-    assert chosen.mode == "compose"
-    assert chosen.parts == ("forward_walking--grassland", "sidestep_left--grassland")

@@ -40,8 +40,7 @@ Each candidate's figures carry its policy's fingerprint
 (``SkillRecord.policy_fingerprint``): a verdict whose candidates' policies are no longer those
 it judged (one of them adopted another since) is stale and judged again by the next run, and
 a skill adopts a policy only as it was judged (not from a candidate that adopts another in the
-same run). Skills named explicitly (a
-rebuilt one) are judged again.
+same run). Skills named explicitly (a rebuilt one) are judged again.
 """
 
 from __future__ import annotations
