@@ -3,6 +3,7 @@ persistence, inference modes, growth and the command line on small synthetic gra
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,7 +26,7 @@ from rsg.graph.scoring import (
 from rsg.graph.store import SkillGraph
 from rsg.graph.topk import top_k
 from rsg.graph.trained import TrainedGraph
-from rsg.graph.training import TrainConfig
+from rsg.graph.training import Tensors, TrainConfig, step_loss
 from rsg.graph.triples import KAPPA_TASK_MAX, ContextArrays, sample_triples
 from rsg.paths import SHIPPED_LIBRARY
 from rsg.skills.collect import make_skill
@@ -129,6 +130,28 @@ def test_each_triple_kind_is_drawn_as_specified():
     with pytest.raises(ValueError, match="two classes"):
         ContextArrays(np.zeros((4, 3)), np.zeros(4, int), np.zeros(4, int)
                       ).rows_of_other_classes(np.arange(4), rng)
+
+
+def test_the_loss_weights_scale_their_terms_alone():
+    """One minibatch (same seed), the soft and positive weights changed: those two terms
+    scale by exactly their weights' ratios, the negative term and the constraints stay."""
+    contexts = synthetic(m=10)
+    scale = contexts.scale()
+    data = Tensors.of(contexts, scale)
+    model = GraphEmbedding(len(contexts.skills), QUICK.embedding, seed=0)
+
+    def terms(config: TrainConfig) -> dict[str, float]:
+        loss = step_loss(model, data, np.random.default_rng(0), config,
+                         np.asarray(scale.env_max))
+        return {k: v.item() for k, v in loss.items()}
+
+    base = terms(replace(QUICK, soft_weight=1.0, positive_weight=1.0))
+    weighted = terms(replace(QUICK, soft_weight=3.0, positive_weight=9.0))
+    assert base["soft"] > 0 and base["positive"] > 0
+    assert weighted["soft"] == pytest.approx(3.0 * base["soft"])
+    assert weighted["positive"] == pytest.approx(9.0 * base["positive"])
+    for key in ("negative", "scale", "orthogonal"):
+        assert weighted[key] == pytest.approx(base[key])
 
 
 def test_an_environment_soft_head_is_the_nearest_of_its_draws():

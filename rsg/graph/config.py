@@ -50,6 +50,9 @@ class TrainConfig:
     env_soft_draws: int = 4
     constraint_weight: float = 0.01
     positive_weight: float = 9.0  # of eq. (7)'s positive term
+    # of its soft term (the paper's 1): 3 raised held-out group top-1 from 0.871 to 0.927
+    # (self median 0.90 -> 0.85) but worsened the decision benchmark (docs/design.md)
+    soft_weight: float = 1.0
     seed: int = 0
 
     def to_dict(self) -> dict:

@@ -2,8 +2,9 @@
 
 Each step samples a minibatch of environment and task facts, their soft and wrong-form
 partners (``rsg.graph.triples``), and minimises
-``L = (S_pos - 1)^2 + S_neg^2 + max(0, S_soft - 1 + delta) + C (TransH constraints)`` with
-Adam; the relation normals are renormalised after every step.
+``L = w_pos (S_pos - 1)^2 + S_neg^2 + w_soft max(0, S_soft - 1 + delta) + C (TransH
+constraints)`` (the paper's weights are 1; ``TrainConfig`` holds this project's) with Adam;
+the relation normals are renormalised after every step.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
                        model.score(t_pos, ENV_TO_SKILL, s_t)])
     terms = contrastive_loss(s_pos, s_neg, s_soft, delta)
     terms["positive"] = config.positive_weight * terms["positive"]
+    terms["soft"] = config.soft_weight * terms["soft"]
     entities = torch.cat([model.skills, e_pos, t_pos])
     aux = transh_constraints(entities, orthonormal(model.normals), model.translations)
     return {**terms, **{k: config.constraint_weight * v for k, v in aux.items()}}
