@@ -188,7 +188,7 @@ class _Worker:
             by_dynamics.setdefault(dynamics_key(decision.task), []).append(decision)
         rows = []
         for group in by_dynamics.values():
-            rows += self._run(group, instance, query.env_class)
+            rows += self._run(group, instance)
         return {"rows": rows, "perceive_s": started - perceiving,
                 "decide_s": decided - started, "episodes_s": time.perf_counter() - decided}
 
@@ -197,20 +197,21 @@ class _Worker:
         from rsg.graph.inference import infer, named_task_query
 
         chosen: dict[str, tuple[str, str, Policy]] = {}
+        ranked: dict[str, list[tuple[str, float]]] = {}
         candidates = {s.id for s in self.graph.contexts.skills if s.task == task.name}
         for name, ranker in self.rankers.items():
             profile = named_task_query(ranker, self.graph.contexts, task.name, query)
             inference = infer(ranker, query, profile, k=self.config.oracle_top,
                               kind=task.kind)
             candidates |= {r.skill for r in inference.ranked}
+            ranked[name] = [(r.skill, round(r.score, 4)) for r in inference.ranked]
             realized = self.realizer.realize(inference, query, profile, task.name, task=task)
             chosen[name] = (realized.name, realized.mode, realized.policy)
         pick = lookup_skill(self.ids, task.name, query)
         chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))
-        return _Decision(task, sorted(candidates | {pick}), chosen)
+        return _Decision(task, sorted(candidates | {pick}), chosen, ranked, query)
 
-    def _run(self, decisions: list[_Decision], instance: Instance, perceived: str | None
-             ) -> list[dict]:
+    def _run(self, decisions: list[_Decision], instance: Instance) -> list[dict]:
         """The rows of ``decisions`` (tasks of one ``dynamics_key``): every distinct policy
         among their candidates' library skills (``SkillRecord.policy_fingerprint``: adopted
         ones repeat) and every composite chosen, each one episode on the instance, each
@@ -239,9 +240,10 @@ class _Worker:
                 value, fell = figures(robot[name] if name in robot
                                       else robot_of_composite[id(policy)])
                 chosen[ranker] = {"policy": name, "mode": mode, "performance": value,
-                                  "fell": fell}
+                                  "fell": fell, "ranked": d.ranked.get(ranker, [])}
             rows.append({"group": instance.group, "label": instance.label, "task": d.task.name,
-                         "seed": instance.seed, "perceived": perceived,
+                         "seed": instance.seed, "perceived": d.query.env_class,
+                         "query": d.query.model_dump(),
                          "candidates": {sid: figures(robot[sid]) for sid in d.candidates},
                          "chosen": chosen})
         return rows
@@ -249,12 +251,15 @@ class _Worker:
 
 @dataclass(frozen=True)
 class _Decision:
-    """One task's candidates (library skill ids) and each ranker's choice: (name, mode,
-    policy), the name a skill id or ``composite(...)``."""
+    """One task's candidates (library skill ids), each ranker's choice: (name, mode,
+    policy), the name a skill id or ``composite(...)``, each graph ranker's top skills with
+    their S, and the perceived query they answered."""
 
     task: Task
     candidates: list[str]
     chosen: dict[str, tuple[str, str, Policy]]
+    ranked: dict[str, list[tuple[str, float]]]
+    query: EnvQuery
 
 
 _WORKER: _Worker | None = None
@@ -273,11 +278,11 @@ def _evaluate(instances: list[Instance]) -> list[dict]:
 def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConfig(),
                        progress: bool = True, ray_address: str | None = None) -> dict:
     """The benchmark's JSON (module docstring): per ranker in range, RSG and lookup out of
-    range, the per-pair rows and where the time went (``worker_seconds``: rendering and
-    perceiving the frames, deciding, composing included, and the episodes, summed over the
-    workers; the run's wall time); on
-    ``config.workers`` processes or the Ray cluster at ``ray_address``
-    (``rsg.cluster.worker_pool``)."""
+    range, the per-pair figures, the rows they come from (one per instance and task, with
+    each graph ranker's top skills and the perceived query) and where the time went
+    (``worker_seconds``: rendering and perceiving the frames, deciding, composing included,
+    and the episodes, summed over the workers; the run's wall time); on ``config.workers``
+    processes or the Ray cluster at ``ray_address`` (``rsg.cluster.worker_pool``)."""
     from rich.progress import track
 
     started = time.perf_counter()
@@ -307,4 +312,4 @@ def evaluate_decisions(library_root: Path, config: DecisionConfig = DecisionConf
     return {**summarise(inside), "out_of_range": summarise(outside, ("rsg", "sbm", "lookup")),
             "config": asdict(config),
             "worker_seconds": {**seconds, "wall_s": round(time.perf_counter() - started, 1)},
-            "pairs": pairs}
+            "pairs": pairs, "rows": rows}
