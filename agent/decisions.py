@@ -5,8 +5,9 @@ For every class and every task with a skill on it, on held-out instances of the 
 (seeds ``DECISION_SEED + k``, apart from every seed a build, a report or perception training
 uses), the agent's own decision path runs: the first-person frame rendered on the instance
 goes through the offline perception, the named task becomes its query as meant on the
-perceived environment, the ranker infers, the mode is chosen and the policy realised
-(``rsg.adapt.realize``: a composite where the mode composes), and the policy acts in MuJoCo.
+perceived environment, the ranker infers, the mode is chosen (by the ranker's own calibrated
+thresholds, ``rsg.graph.calibration``) and the policy realised (``rsg.adapt.realize``: a
+composite where the mode composes), and the policy acts in MuJoCo.
 Rankers: RSG (the trained graph), SBM (appendix F) and ``lookup`` (the skill of the perceived
 class and the named task; where that class has none, of the class nearest the perceived
 values that has one). Out-of-range instances (slopes of 0.3-0.45 rad, frictions between the
@@ -152,6 +153,7 @@ class _Worker:
     def __init__(self, library_root: str, config: DecisionConfig) -> None:
         from perception.offline import OfflineTerrainModel
         from rsg.adapt.realize import PolicyRealizer, RealizeConfig
+        from rsg.graph.calibration import calibrated_thresholds
         from rsg.graph.cli import load_graph
         from rsg.graph.inference import Ranker, SimilarityRanker
         from rsg.skills.library import SkillLibrary
@@ -162,6 +164,10 @@ class _Worker:
         self.ids = frozenset(self.library.ids)
         self.rankers: dict[str, Ranker] = {"rsg": self.graph.ranker(),
                                            "sbm": SimilarityRanker(self.graph.contexts)}
+        # each ranker's modes calibrated to its own scores (``rsg.graph.calibration``)
+        self.thresholds = {"rsg": self.graph.thresholds,
+                           "sbm": calibrated_thresholds(self.rankers["sbm"],
+                                                        self.graph.contexts)}
         self.realizer = PolicyRealizer(self.library, RealizeConfig())
         self.perception = OfflineTerrainModel()
         self.config = config
@@ -202,10 +208,11 @@ class _Worker:
         for name, ranker in self.rankers.items():
             profile = named_task_query(ranker, self.graph.contexts, task.name, query)
             inference = infer(ranker, query, profile, k=self.config.oracle_top,
-                              kind=task.kind)
+                              thresholds=self.thresholds[name], kind=task.kind)
             candidates |= {r.skill for r in inference.ranked}
             ranked[name] = [(r.skill, round(r.score, 4)) for r in inference.ranked]
-            realized = self.realizer.realize(inference, query, profile, task.name, task=task)
+            realized = self.realizer.realize(inference, query, profile, task.name, task=task,
+                                             thresholds=self.thresholds[name])
             chosen[name] = (realized.name, realized.mode, realized.policy)
         pick = lookup_skill(self.ids, task.name, query)
         chosen["lookup"] = (pick, "execute", self.realizer.skill(pick))

@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +91,7 @@ class AgentConfig:
     video_fps: float = 12.5  # a frame every 4 control steps
     video_shadows: bool = False  # a CPU renders the chase camera 3 times faster without
     video_size: tuple[int, int] = (480, 270)
-    thresholds: Thresholds = field(default_factory=Thresholds)
+    thresholds: Thresholds | None = None  # None: the graph's calibrated ones
 
 
 class Agent:
@@ -104,7 +104,7 @@ class Agent:
         self.realizer = PolicyRealizer(library, RealizeConfig(
             k=config.k, compose_evaluations=config.compose_evaluations,
             compose_episode_s=config.compose_episode_s, allow_finetune=config.allow_finetune,
-            thresholds=config.thresholds))
+            thresholds=config.thresholds or graph.thresholds))
         self._base_commands: dict[int, torch.Tensor] = {}  # gait skills' own commands
         self._hold = HoldPose()
         self.recovery = Recovery(self._recovery_skill, config.standup_s)
@@ -286,7 +286,8 @@ class Agent:
         profile = intent_profile(run.intent, self.graph.contexts,
                                  env_scores(self.graph.ranker(), run.env_query))
         inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
-                                     thresholds=cfg.thresholds, kind=run.intent.kind)
+                                     thresholds=self.realizer.config.thresholds,
+                                     kind=run.intent.kind)
         chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)
         run.tally.answered(chosen.policy, chosen.mode, run.intent.task, run.env_query, profile)
         run.asked_for = run.key()

@@ -208,8 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     query.add_argument("--task", help="a task name (its profile from the library)")
     query.add_argument("--task-profile", help="JSON: an 11 x 7 list, or a TaskQuery object")
     query.add_argument("--k", type=episodes, default=5, help="how many skills to list")
-    query.add_argument("--execute", type=float, default=0.9, help="execute threshold")
-    query.add_argument("--compose", type=float, default=0.7, help="compose threshold")
+    query.add_argument("--execute", type=float,
+                       help="execute threshold (default: the graph's calibrated one)")
+    query.add_argument("--compose", type=float,
+                       help="compose threshold (default: the graph's calibrated one)")
     query.add_argument("--path", type=Path, help=LIBRARY_HELP)
     query.add_argument("--json", action="store_true", help="print the ranking as JSON")
     query.set_defaults(func=_run("rsg.graph.cli", "query"))

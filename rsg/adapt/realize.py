@@ -104,26 +104,27 @@ class PolicyRealizer:
             self._skills[skill_id] = self.library.load(skill_id)
         return self._skills[skill_id]
 
-    def mode(self, score: float, kind: TaskKind | None = None) -> Mode:
-        """The mode a top score selects for an intent of ``kind``, fine-tuning replaced by
-        composition unless allowed."""
-        mode = self.config.thresholds.mode(score, kind)
+    def mode(self, score: float, kind: TaskKind | None = None,
+             thresholds: Thresholds | None = None) -> Mode:
+        """The mode a top score selects for an intent of ``kind`` by ``thresholds`` (None:
+        the config's), fine-tuning replaced by composition unless allowed."""
+        mode = (thresholds or self.config.thresholds).mode(score, kind)
         return "compose" if mode == "finetune" and not self.config.allow_finetune else mode
 
     def realize(self, inference: Inference, env: EnvQuery, profile: TaskQuery,
                 purpose: str = "", skip: frozenset[str] | set[str] = frozenset(),
-                task: Task | None = None) -> Realized:
+                task: Task | None = None, thresholds: Thresholds | None = None) -> Realized:
         """The policy for ``inference`` on ``env`` doing ``profile`` (``purpose`` names the
         intent in the composite cache; ``task``, the table task it names, if any, judges a
         composite against its parts), skipping the skills in ``skip`` while any is
-        left."""
+        left; the mode by ``thresholds`` (None: the config's: a ranker's own)."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         # the best-ranked skill of each policy: a composite of a skill and one that adopted
         # its policy would spend a part on a copy
         first = self.library.first_of_policy(r.skill for r in ranked)
         ranked = [r for r in ranked if first[r.skill] == r.skill]
         top = ranked[0]
-        mode = self.mode(top.score, inference.kind)
+        mode = self.mode(top.score, inference.kind, thresholds)
         if mode == "execute" or len(ranked) == 1:
             return Realized(self.skill(top.skill), top.skill, "execute", top.score,
                             (top.skill,))

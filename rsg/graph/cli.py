@@ -86,7 +86,9 @@ def query(args: argparse.Namespace) -> int:
     from sim.tasks import get_task
     from sim.terrain import get_env_class
 
-    thresholds = Thresholds(args.execute, args.compose)
+    if (args.execute is None) != (args.compose is None):
+        raise ValueError("give both --execute and --compose, or neither (the graph's own)")
+    thresholds = None if args.execute is None else Thresholds(args.execute, args.compose)
     if args.env:
         mid = get_env_class(args.env).midpoint()
         env = EnvQuery(**mid.model_dump())
@@ -111,7 +113,9 @@ def query(args: argparse.Namespace) -> int:
     print(f"{'skill':50s} {'S':>6s} {'S_task':>7s} {'S_env':>6s}")
     for r in result.ranked:
         print(f"{r.skill:50s} {r.score:6.3f} {r.score_task:7.3f} {r.score_env:6.3f}")
-    print(f"mode: {result.mode}")
+    used = thresholds or graph.thresholds
+    print(f"mode: {result.mode} (execute at S >= {used.execute:.3f}, compose at >= "
+          f"{used.compose:.3f})")
     return 0
 
 

@@ -5,7 +5,8 @@ without retraining from scratch).
 On disk (beside the library's manifest, ``<library>/graph/``)::
 
     graph.json             pydantic-validated: method, configs, scale, skills in vector
-                           order, the weights' file name and SHA-256
+                           order, the weights' file name and SHA-256, the calibrated
+                           mode thresholds
     weights-<sha>.npz      the embedding's tensors (no pickle), named by their hash
 
 The weights are written first under a new name, then the manifest replaces the old one
@@ -64,6 +65,7 @@ class GraphManifest(BaseModel):
     weights_file: str
     weights_sha256: str
     train_seconds: float | None = None
+    thresholds: tuple[float, float] | None = None  # (execute, compose); None: calibrate
 
     @field_validator("weights_file")
     @classmethod
@@ -74,6 +76,13 @@ class GraphManifest(BaseModel):
             raise ValueError(f"the weights file is weights-<hex>.npz beside graph.json, not "
                              f"{name!r}")
         return name
+
+    @field_validator("thresholds")
+    @classmethod
+    def _ordered(cls, values: tuple[float, float] | None) -> tuple[float, float] | None:
+        if values is not None:
+            Thresholds(*values)  # 0 <= compose <= execute <= 1, or a ValueError naming it
+        return values
 
 
 class GraphLoadError(ValueError):
@@ -90,9 +99,11 @@ class TrainedGraph:
 
     def __init__(self, contexts: GraphContexts, weights: GraphEmbedding | dict[str, np.ndarray],
                  scale: ContextScale, config: TrainConfig,
-                 train_seconds: float | None = None) -> None:
+                 train_seconds: float | None = None, thresholds: Thresholds | None = None
+                 ) -> None:
         self.contexts, self.scale, self.config = contexts, scale, config
         self.train_seconds = train_seconds
+        self._thresholds = thresholds
         self._model: GraphEmbedding | None = None
         self._state: dict[str, np.ndarray] | None = None
         self._ranker: EmbeddingRanker | None = None
@@ -149,10 +160,23 @@ class TrainedGraph:
                                            self.contexts.skills)
         return self._ranker
 
+    @property
+    def thresholds(self) -> Thresholds:
+        """The mode thresholds calibrated to this graph's scores
+        (``calibration.calibrated_thresholds``), computed once and saved with it: ``grow``,
+        ``refit`` and ``remove`` keep them, so no other query changes mode."""
+        if self._thresholds is None:
+            from rsg.graph.calibration import calibrated_thresholds
+
+            self._thresholds = calibrated_thresholds(self.ranker(), self.contexts)
+        return self._thresholds
+
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
-              thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None
+              thresholds: Thresholds | None = None, kind: TaskKind | None = None
               ) -> Inference:
-        return infer(self.ranker(), env, task, k, thresholds, kind)
+        """``inference.infer`` on this graph, the mode by ``thresholds`` (None: the graph's
+        own)."""
+        return infer(self.ranker(), env, task, k, thresholds or self.thresholds, kind)
 
     def named_task(self, task: str, env: EnvQuery) -> TaskQuery:
         """A named task's query as meant on ``env`` (``inference.named_task_query``)."""
@@ -260,7 +284,8 @@ class TrainedGraph:
             train={k: v for k, v in self.config.to_dict().items() if k != "embedding"},
             scale=asdict(self.scale),
             skills=[(s.id, s.task, s.env_class) for s in self.contexts.skills],
-            weights_file=weights, weights_sha256=digest, train_seconds=self.train_seconds)
+            weights_file=weights, weights_sha256=digest, train_seconds=self.train_seconds,
+            thresholds=(self.thresholds.execute, self.thresholds.compose))
         with atomic_path(folder / "graph.json") as tmp:
             tmp.write_text(manifest.model_dump_json(indent=1) + "\n")
         for stale in folder.glob("weights-*.npz"):
@@ -307,7 +332,8 @@ class TrainedGraph:
                                  f"{', '.join(bad) or 'the context scale'}; retrain with "
                                  "`rsg train graph`")
         try:
-            return cls(contexts, state, scale, config, manifest.train_seconds)
+            return cls(contexts, state, scale, config, manifest.train_seconds,
+                       manifest.thresholds and Thresholds(*manifest.thresholds))
         except ValueError as err:  # misshapen
             raise _unfit(weights, err) from err
 

@@ -1,0 +1,82 @@
+"""The mode thresholds calibrated to a ranker's scores (``rsg.graph.calibration``) and how the
+trained graph keeps them."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rsg.graph.calibration import (
+    CONTEXTS_PER_SKILL,
+    calibrated_thresholds,
+    in_distribution_top_scores,
+)
+from rsg.graph.data import GraphContexts, SkillInfo, kinds_of
+from rsg.graph.inference import Thresholds
+from rsg.graph.trained import GraphLoadError, TrainedGraph
+
+SKILLS = (SkillInfo("walk--a", "Forward Walking", "Grassland"),
+          SkillInfo("fast--a", "Forward Walking Fast", "Grassland"),
+          SkillInfo("jump--a", "Jump Forward", "Grassland"),
+          SkillInfo("up--a", "Standup", "Grassland"))
+
+
+class FrictionRanker:
+    """S_env of a walk = the query's friction, of the jump 1, of the stand-up 0; S_task 1."""
+
+    skills = SKILLS
+    kinds = kinds_of(SKILLS)
+
+    def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s_env = np.stack([env[:, 0], env[:, 0], np.ones(len(env)), np.zeros(len(env))], 1)
+        return s_env, np.ones_like(s_env)
+
+
+def friction_contexts() -> GraphContexts:
+    """Every skill's 10 environment contexts at frictions 0.1, 0.2, ..., 1.0."""
+    env = np.zeros((4, CONTEXTS_PER_SKILL, 3))
+    env[:, :, 0] = np.arange(1, CONTEXTS_PER_SKILL + 1) / 10
+    return GraphContexts(SKILLS, env, np.zeros((4, CONTEXTS_PER_SKILL, 11, 7)))
+
+
+def test_the_top_score_is_among_the_querys_kind_and_poses_are_left_out():
+    """The walks' queries score their friction (the jump's 1 is of another kind), the jump's
+    own 1; the stand-up, always executed, asks nothing: 30 scores."""
+    tops = in_distribution_top_scores(FrictionRanker(), friction_contexts())
+    frictions = np.arange(1, 11) / 10
+    np.testing.assert_allclose(tops, np.concatenate([frictions, frictions, np.ones(10)]))
+
+
+def test_alpha_high_is_the_quantile_and_alpha_low_keeps_the_papers_ratio():
+    """Sorted, the 30 top scores are 0.1, 0.1, 0.2, 0.2, ..., 1.0, 1.0 and ten 1.0: the
+    median lies between the 15th and 16th, both 0.8; 0.8 * 0.7 / 0.9 = 0.6222. The 5 %
+    quantile lies 0.05 * 29 = 1.45 places in: 0.1 + 0.45 * (0.2 - 0.1) = 0.145."""
+    ranker, contexts = FrictionRanker(), friction_contexts()
+    assert calibrated_thresholds(ranker, contexts, 0.5) == Thresholds(0.8, 0.6222)
+    assert calibrated_thresholds(ranker, contexts).execute == pytest.approx(0.145)
+
+
+def test_a_graph_saves_its_thresholds_and_growth_keeps_them(tmp_path):
+    """Computed once on the trained graph, written to graph.json and read back; growing a
+    skill leaves them (no other query may change mode); a manifest with the compose
+    threshold above the execute one is refused with the file named."""
+    from test_adapt import tiny_graph
+
+    from rsg.graph.cli import load_graph
+
+    graph, _ = tiny_graph(tmp_path)
+    expected = calibrated_thresholds(graph.ranker(), graph.contexts)
+    assert graph.thresholds == expected
+    graph.save(tmp_path)
+    manifest = json.loads((tmp_path / "graph" / "graph.json").read_text())
+    assert manifest["thresholds"] == [expected.execute, expected.compose]
+    loaded = load_graph(tmp_path)
+    assert loaded.thresholds == expected
+    info = SkillInfo("walk_copy--indoor_floor", "Forward Walking", "Indoor Floor")
+    loaded.grow(info, loaded.contexts.env[0], loaded.contexts.task[0], steps=5)
+    assert loaded.thresholds == expected
+    manifest["thresholds"] = [0.5, 0.8]
+    (tmp_path / "graph" / "graph.json").write_text(json.dumps(manifest))
+    with pytest.raises(GraphLoadError,
+                       match=r"(?s)graph\.json: not a valid graph.*0 <= compose <= execute"):
+        TrainedGraph.load(tmp_path, graph.contexts)
