@@ -18,30 +18,34 @@ from rsg.graph.trained import GraphLoadError, TrainedGraph
 SKILLS = (SkillInfo("walk--a", "Forward Walking", "Grassland"),
           SkillInfo("fast--a", "Forward Walking Fast", "Grassland"),
           SkillInfo("jump--a", "Jump Forward", "Grassland"),
-          SkillInfo("up--a", "Standup", "Grassland"))
+          SkillInfo("up--a", "Standup", "Grassland"),
+          SkillInfo("walk--a--learned-1", "learned Forward Walking", "Grassland"))
 
 
 class FrictionRanker:
-    """S_env of a walk = the query's friction, of the jump 1, of the stand-up 0; S_task 1."""
+    """S_env of a walk = the query's friction, of the jump 1, of the stand-up and the learned
+    walk 0; S_task 1."""
 
     skills = SKILLS
     kinds = kinds_of(SKILLS)
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        s_env = np.stack([env[:, 0], env[:, 0], np.ones(len(env)), np.zeros(len(env))], 1)
+        zero = np.zeros(len(env))
+        s_env = np.stack([env[:, 0], env[:, 0], np.ones(len(env)), zero, zero], 1)
         return s_env, np.ones_like(s_env)
 
 
 def friction_contexts() -> GraphContexts:
     """Every skill's 10 environment contexts at frictions 0.1, 0.2, ..., 1.0."""
-    env = np.zeros((4, CONTEXTS_PER_SKILL, 3))
+    env = np.zeros((len(SKILLS), CONTEXTS_PER_SKILL, 3))
     env[:, :, 0] = np.arange(1, CONTEXTS_PER_SKILL + 1) / 10
-    return GraphContexts(SKILLS, env, np.zeros((4, CONTEXTS_PER_SKILL, 11, 7)))
+    return GraphContexts(SKILLS, env, np.zeros((len(SKILLS), CONTEXTS_PER_SKILL, 11, 7)))
 
 
 def test_the_top_score_is_among_the_querys_kind_and_poses_are_left_out():
     """The walks' queries score their friction (the jump's 1 is of another kind), the jump's
-    own 1; the stand-up, always executed, asks nothing: 30 scores."""
+    own 1; the stand-up, always executed, and the learned walk, whose task names no query,
+    ask nothing: 30 scores."""
     tops = in_distribution_top_scores(FrictionRanker(), friction_contexts())
     frictions = np.arange(1, 11) / 10
     np.testing.assert_allclose(tops, np.concatenate([frictions, frictions, np.ones(10)]))

@@ -117,7 +117,7 @@ class PolicyRealizer:
         """The policy for ``inference`` on ``env`` doing ``profile`` (``purpose`` names the
         intent in the composite cache; ``task``, the table task it names, if any, judges a
         composite against its parts), skipping the skills in ``skip`` while any is
-        left; the mode by ``thresholds`` (None: the config's: a ranker's own)."""
+        left; the mode by ``thresholds`` (None: the config's)."""
         ranked = [r for r in inference.ranked if r.skill not in skip] or inference.ranked
         # the best-ranked skill of each policy: a composite of a skill and one that adopted
         # its policy would spend a part on a copy

@@ -17,7 +17,7 @@ import numpy as np
 
 from rsg.graph.data import GraphContexts, named_task_profile
 from rsg.graph.inference import EXECUTED_KINDS, Ranker, Thresholds
-from sim.tasks import get_task
+from sim.tasks import TASKS
 
 EXECUTE_QUANTILE = 0.05  # share of in-distribution queries that compose
 COMPOSE_RATIO = 0.7 / 0.9  # alpha_low / alpha_high, the paper's
@@ -28,23 +28,23 @@ CHUNK = 512  # queries scored at once
 def in_distribution_top_scores(ranker: Ranker, contexts: GraphContexts) -> np.ndarray:
     """[Q] the top S = S_task * S_env, among the skills of the query's kind, of each query
     (environment context m of skill i [3], the named task profile of i's task as meant there
-    [11, 7]), for every skill whose kind a mode applies to (not ``EXECUTED_KINDS``) and
+    [11, 7]), for every skill of a table task whose kind a mode applies to (not
+    ``EXECUTED_KINDS``; a learned or sketched skill's task names no query) and
     ``CONTEXTS_PER_SKILL`` of its environment contexts; ``contexts`` in the ranker's order."""
-    kinds = [get_task(s.task).kind for s in contexts.skills]
-    rows = [i for i, kind in enumerate(kinds) if kind not in EXECUTED_KINDS]
+    rows = [i for i, s in enumerate(contexts.skills)
+            if s.task in TASKS and s.kind not in EXECUTED_KINDS]
     picked = np.unique(np.linspace(0, contexts.env.shape[1] - 1, CONTEXTS_PER_SKILL).astype(int))
-    m = len(picked)
     env = contexts.env[rows][:, picked].reshape(-1, 3)  # [Q, 3], skill-major
+    asking = np.repeat(rows, len(picked))  # [Q] the skill whose context and task each is
     s_env, _ = ranker.scores(env, np.zeros((len(env), *contexts.task.shape[2:])))
-    task = np.stack([named_task_profile(contexts, contexts.skills[rows[q // m]].task, s_env[q])
-                     for q in range(len(env))])
+    task = np.stack([named_task_profile(contexts, contexts.skills[i].task, s_env[q])
+                     for q, i in enumerate(asking)])
+    same_kind = ranker.kinds[None, :] == ranker.kinds[asking][:, None]  # [Q, N]
     tops = []
     for start in range(0, len(env), CHUNK):
         chunk = slice(start, start + CHUNK)
         s_env_c, s_task_c = ranker.scores(env[chunk], task[chunk])
-        same_kind = (ranker.kinds[None, :]
-                     == np.array([kinds[rows[q // m]] for q in range(len(env))[chunk]])[:, None])
-        tops.append(np.where(same_kind, s_env_c * s_task_c, -np.inf).max(axis=1))
+        tops.append(np.where(same_kind[chunk], s_env_c * s_task_c, -np.inf).max(axis=1))
     return np.concatenate(tops)
 
 
