@@ -531,7 +531,16 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
     # first by a margin, not by rounding another CPU could flip (600 steps: with 300 and the
     # nearest of 4 environment soft heads, Forward Walking ranked first)
     assert result["ranked"][0]["score"] - result["ranked"][1]["score"] >= 0.1
-    assert result["mode"] in ("execute", "compose", "finetune")
+    # the mode by the thresholds saved with the graph, unless both are given
+    saved = json.loads((tmp_path / "graph" / "graph.json").read_text())["thresholds"]
+    top = result["ranked"][0]["score"]
+    assert result["mode"] == ("execute" if top >= saved[0] else
+                              "compose" if top >= saved[1] else "finetune")
+    query = ["query", "--path", str(tmp_path), "--env", "Grassland", "--task", "Crawl"]
+    assert main([*query, "--execute", "1.0", "--compose", "0.0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mode"] == "compose"
+    assert main([*query, "--execute", "0.5"]) == 2
+    assert "give both --execute and --compose" in capsys.readouterr().err
     assert main(["query", "--path", str(tmp_path), "--env", "Lava", "--task", "Crawl"]) == 2
     assert "unknown environment class" in capsys.readouterr().err
     assert main(["graph", "info", "--path", str(tmp_path), "--json"]) == 0
