@@ -88,7 +88,6 @@ def query(args: argparse.Namespace) -> int:
 
     if (args.execute is None) != (args.compose is None):
         raise ValueError("give both --execute and --compose, or neither (the graph's own)")
-    thresholds = None if args.execute is None else Thresholds(args.execute, args.compose)
     if args.env:
         mid = get_env_class(args.env).midpoint()
         env = EnvQuery(**mid.model_dump())
@@ -104,6 +103,8 @@ def query(args: argparse.Namespace) -> int:
     else:
         raise ValueError("give --task NAME or --task-profile FILE")
     graph = load_graph(args.path)
+    thresholds = (graph.thresholds if args.execute is None
+                  else Thresholds(args.execute, args.compose))
     if args.task:
         task = graph.named_task(args.task, env)
     result = graph.infer(env, task, args.k, thresholds, kind)  # as the agent asks it
@@ -113,9 +114,8 @@ def query(args: argparse.Namespace) -> int:
     print(f"{'skill':50s} {'S':>6s} {'S_task':>7s} {'S_env':>6s}")
     for r in result.ranked:
         print(f"{r.skill:50s} {r.score:6.3f} {r.score_task:7.3f} {r.score_env:6.3f}")
-    used = thresholds or graph.thresholds
-    print(f"mode: {result.mode} (execute at S >= {used.execute:.3f}, compose at >= "
-          f"{used.compose:.3f})")
+    print(f"mode: {result.mode} (execute at S >= {thresholds.execute:.3f}, compose at >= "
+          f"{thresholds.compose:.3f})")
     return 0
 
 
