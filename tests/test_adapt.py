@@ -366,10 +366,12 @@ def tiny_graph(root, skills=TINY_SKILLS):
     order = np.argsort([i.id for i in infos])  # the library's order
     contexts = GraphContexts(tuple(infos[k] for k in order), np.array(env)[order],
                              np.array(task)[order])
-    # uniform environment soft heads: the agent tests set their execute threshold between
-    # the floor's and the marble's top scores, 0.02 apart so, 0.016 with 4 draws
-    graph = TrainedGraph.train(contexts, TrainConfig(steps=1000, batch=128, env_soft_draws=1),
-                               progress=False)
+    # uniform environment soft heads and the paper's soft weights: the agent tests set their
+    # execute threshold between the floor's and the marble's top scores, 0.02 apart so, 0.016
+    # with 4 draws
+    graph = TrainedGraph.train(contexts, TrainConfig(
+        steps=1000, batch=128, env_soft_draws=1, soft_weight_env=1.0, soft_weight_task=1.0),
+        progress=False)
     return graph, library
 
 

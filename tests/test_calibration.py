@@ -11,7 +11,7 @@ from rsg.graph.calibration import (
     calibrated_thresholds,
     in_distribution_top_scores,
 )
-from rsg.graph.data import GraphContexts, SkillInfo, kinds_of
+from rsg.graph.data import GraphContexts, SkillInfo, kinds_of, tasks_of
 from rsg.graph.inference import Thresholds
 from rsg.graph.trained import GraphLoadError, TrainedGraph
 
@@ -23,15 +23,15 @@ SKILLS = (SkillInfo("walk--a", "Forward Walking", "Grassland"),
 
 
 class FrictionRanker:
-    """S_env of a walk = the query's friction, of the jump 1, of the stand-up and the learned
-    walk 0; S_task 1."""
+    """S_env of the walk = the query's friction, of the fast walk and the jump 1, of the
+    stand-up and the learned walk 0; S_task 1."""
 
     skills = SKILLS
-    kinds = kinds_of(SKILLS)
+    kinds, tasks = kinds_of(SKILLS), tasks_of(SKILLS)
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        zero = np.zeros(len(env))
-        s_env = np.stack([env[:, 0], env[:, 0], np.ones(len(env)), zero, zero], 1)
+        zero, one = np.zeros(len(env)), np.ones(len(env))
+        s_env = np.stack([env[:, 0], one, one, zero, zero], 1)
         return s_env, np.ones_like(s_env)
 
 
@@ -42,22 +42,24 @@ def friction_contexts() -> GraphContexts:
     return GraphContexts(SKILLS, env, np.zeros((len(SKILLS), CONTEXTS_PER_SKILL, 11, 7)))
 
 
-def test_the_top_score_is_among_the_querys_kind_and_poses_are_left_out():
-    """The walks' queries score their friction (the jump's 1 is of another kind), the jump's
-    own 1; the stand-up, always executed, and the learned walk, whose task names no query,
-    ask nothing: 30 scores."""
+def test_the_top_score_is_among_the_querys_task_and_poses_are_left_out():
+    """The walk's queries score their friction (the fast walk's 1 is another task's, as a
+    named task ranks its own skills), the fast walk's and the jump's their own 1; the
+    stand-up, always executed, and the learned walk, whose task names no query, ask nothing:
+    30 scores."""
     tops = in_distribution_top_scores(FrictionRanker(), friction_contexts())
     frictions = np.arange(1, 11) / 10
-    np.testing.assert_allclose(tops, np.concatenate([frictions, frictions, np.ones(10)]))
+    np.testing.assert_allclose(tops, np.concatenate([frictions, np.ones(20)]))
 
 
 def test_alpha_high_is_the_quantile_and_alpha_low_keeps_the_papers_ratio():
-    """Sorted, the 30 top scores are 0.1, 0.1, 0.2, 0.2, ..., 1.0, 1.0 and ten 1.0: the
-    median lies between the 15th and 16th, both 0.8; 0.8 * 0.7 / 0.9 = 0.6222. The 5 %
-    quantile lies 0.05 * 29 = 1.45 places in: 0.1 + 0.45 * (0.2 - 0.1) = 0.145."""
+    """Sorted, the 30 top scores are 0.1, 0.2, ..., 1.0 and twenty 1.0: the 20 % quantile
+    lies 0.2 * 29 = 5.8 places in, 0.6 + 0.8 * (0.7 - 0.6) = 0.68; 0.68 * 0.7 / 0.9 =
+    0.5289. The 5 % quantile lies 0.05 * 29 = 1.45 places in: 0.2 + 0.45 * (0.3 - 0.2) =
+    0.245."""
     ranker, contexts = FrictionRanker(), friction_contexts()
-    assert calibrated_thresholds(ranker, contexts, 0.5) == Thresholds(0.8, 0.6222)
-    assert calibrated_thresholds(ranker, contexts).execute == pytest.approx(0.145)
+    assert calibrated_thresholds(ranker, contexts, 0.2) == Thresholds(0.68, 0.5289)
+    assert calibrated_thresholds(ranker, contexts).execute == pytest.approx(0.245)
 
 
 def test_a_graph_saves_its_thresholds_and_growth_keeps_them(tmp_path):

@@ -12,7 +12,7 @@ import torch
 from rsg.cli import main
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery, constant_profile, kappa_env, kappa_task
 from rsg.graph.arrays import EmbeddingArrays
-from rsg.graph.data import GraphContexts, SkillInfo, kinds_of
+from rsg.graph.data import GraphContexts, SkillInfo, kinds_of, tasks_of
 from rsg.graph.evaluation import metrics, score_matrix
 from rsg.graph.inference import SimilarityRanker, Thresholds, best_by_scores, infer
 from rsg.graph.model import EmbeddingConfig, GraphEmbedding, orthonormal
@@ -98,6 +98,10 @@ def test_the_loss_terms_by_hand():
     assert terms["positive"].item() == pytest.approx(0.005)
     assert terms["negative"].item() == pytest.approx(0.05)
     assert terms["soft"].item() == pytest.approx(0.05)  # relu(0.1) and relu(-0.3), halved
+    weighted = contrastive_loss(torch.tensor([0.9, 1.0]), torch.tensor([0.1, 0.3]),
+                                torch.tensor([0.5, 0.2]), torch.tensor([0.6, 0.5]),
+                                torch.tensor([3.0, 5.0]))
+    assert weighted["soft"].item() == pytest.approx(0.15)  # 3 * 0.1 and 5 * 0, halved
 
 
 def test_kappa_by_hand():
@@ -134,7 +138,8 @@ def test_each_triple_kind_is_drawn_as_specified():
 
 def test_the_loss_weights_scale_their_terms_alone():
     """One minibatch (same seed), the soft and positive weights changed: those two terms
-    scale by exactly their weights' ratios, the negative term and the constraints stay."""
+    scale by exactly their weights' ratios, the negative term and the constraints stay; the
+    soft term weighted per relation is the sum of each relation's part by its weight."""
     contexts = synthetic(m=10)
     scale = contexts.scale()
     data = Tensors.of(contexts, scale)
@@ -145,10 +150,16 @@ def test_the_loss_weights_scale_their_terms_alone():
                          np.asarray(scale.env_max))
         return {k: v.item() for k, v in loss.items()}
 
-    base = terms(replace(QUICK, soft_weight=1.0, positive_weight=1.0))
-    weighted = terms(replace(QUICK, soft_weight=3.0, positive_weight=9.0))
-    assert base["soft"] > 0 and base["positive"] > 0
+    base = terms(replace(QUICK, soft_weight_env=1.0, soft_weight_task=1.0, positive_weight=1.0))
+    weighted = terms(replace(QUICK, soft_weight_env=3.0, soft_weight_task=3.0,
+                             positive_weight=9.0))
+    env_part = terms(replace(QUICK, soft_weight_env=1.0, soft_weight_task=0.0))["soft"]
+    task_part = terms(replace(QUICK, soft_weight_env=0.0, soft_weight_task=1.0))["soft"]
+    split = terms(replace(QUICK, soft_weight_env=2.0, soft_weight_task=5.0))["soft"]
+    assert base["soft"] > 0 and base["positive"] > 0 and env_part > 0 and task_part > 0
     assert weighted["soft"] == pytest.approx(3.0 * base["soft"])
+    assert env_part + task_part == pytest.approx(base["soft"])
+    assert split == pytest.approx(2.0 * env_part + 5.0 * task_part)
     assert weighted["positive"] == pytest.approx(9.0 * base["positive"])
     for key in ("negative", "scale", "orthogonal"):
         assert weighted[key] == pytest.approx(base[key])
@@ -260,7 +271,8 @@ def test_the_shipped_graph_scores_as_defined_single_and_batched():
     task = ranker.scale.task(graph.contexts.task[:, ::25].reshape(-1, 11, 7))
     want_env, want_task = definition_scores(ranker.arrays, env, task)
     got_env, got_task = ranker.arrays.scores(env, task)
-    assert want_env.max() > 0.98 and want_task.max() > 0.98  # a query near its own skill
+    # a query near its own skill (the task factor tops out at 0.979 with its soft weight 5)
+    assert want_env.max() > 0.98 and want_task.max() > 0.95
     np.testing.assert_allclose(got_env, want_env, rtol=0, atol=1e-6)
     np.testing.assert_allclose(got_task, want_task, rtol=0, atol=1e-6)
     for i in (0, 17, len(env) - 1):
@@ -368,7 +380,7 @@ class FixedRanker:
 
     def __init__(self, skills: list[SkillInfo], s_task: list[float]) -> None:
         self.skills, self.s_task = tuple(skills), np.array([s_task])
-        self.kinds = kinds_of(self.skills)
+        self.kinds, self.tasks = kinds_of(self.skills), tasks_of(self.skills)
 
     def scores(self, env, task):
         return np.ones_like(self.s_task), self.s_task
@@ -398,6 +410,30 @@ def test_an_intents_kind_restricts_the_ranking_and_poses_are_executed():
     stand = infer(ranker, env, task, k=3, kind="standup")
     assert ([r.skill for r in stand.ranked], stand.mode) == (["standup--x"], "execute")
     assert infer(ranker, env, task, k=1, kind="roll").ranked[0].skill == "forward_right--x"
+
+
+def test_a_named_task_ranks_its_own_skills_where_the_graph_has_any():
+    """Pace (0.9) alone for Pace, though Forward Right scores 0.95; for Jump Forward its
+    skill and the one learned for it (0.6), not the learned jump of Jump Left; the kind's
+    skills for a named task no skill has; the kind found from the skills when none is
+    given."""
+    skills = [SkillInfo("forward_right--x", "Forward Right", "X"),
+              SkillInfo("pace--x", "Pace", "X"),
+              SkillInfo("jump_forward--x", "Jump Forward", "X"),
+              SkillInfo("own--x", "learned Jump Forward", "X"),
+              SkillInfo("left--x", "learned Jump Left", "X")]
+    ranker = FixedRanker(skills, [0.95, 0.9, 0.8, 0.6, 0.85])
+    env = EnvQuery(friction=0.5, flatness=0.0, slope_rad=0.0)
+    task = TaskQuery.from_array(constant_profile(1, 0, 0))
+    pace = infer(ranker, env, task, k=3, kind="locomotion", named="Pace")
+    assert ([r.skill for r in pace.ranked], pace.mode, pace.task) == (
+        ["pace--x"], "execute", "Pace")
+    jump = infer(ranker, env, task, k=3, named="Jump Forward")
+    assert ([r.skill for r in jump.ranked], jump.mode, jump.kind) == (
+        ["jump_forward--x", "own--x"], "compose", "jump")
+    crawl = infer(ranker, env, task, k=3, kind="locomotion", named="Crawl")
+    assert ([r.skill for r in crawl.ranked], crawl.task) == (
+        ["forward_right--x", "pace--x"], None)
 
 
 def test_infer_ranks_with_both_factors(trained):
@@ -528,6 +564,7 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
                  "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["ranked"][0]["skill"] == "crawl--grassland"
+    assert {r["task"] for r in result["ranked"]} == {"Crawl"}  # a named task ranks its own
     # first by a margin, not by rounding another CPU could flip (600 steps: with 300 and the
     # nearest of 4 environment soft heads, Forward Walking ranked first)
     assert result["ranked"][0]["score"] - result["ranked"][1]["score"] >= 0.1
@@ -539,6 +576,8 @@ def test_query_and_train_from_the_command_line(tmp_path, capsys):
     query = ["query", "--path", str(tmp_path), "--env", "Grassland", "--task", "Crawl"]
     assert main([*query, "--execute", "1.0", "--compose", "0.0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["mode"] == "compose"
+    assert main(query) == 0
+    assert capsys.readouterr().out.startswith("ranked among the skills of Crawl\n")
     assert main([*query, "--execute", "0.5"]) == 2
     assert "give both --execute and --compose" in capsys.readouterr().err
     assert main(["query", "--path", str(tmp_path), "--env", "Lava", "--task", "Crawl"]) == 2
@@ -591,3 +630,16 @@ def test_refit_from_the_command_line_keeps_every_other_vector(tmp_path, capsys):
     capsys.readouterr()
     assert main(["train", "graph", "--path", str(tmp_path), "--refit", "no_such_skill"]) == 2
     assert "no skill no_such_skill" in capsys.readouterr().err
+
+
+def test_an_older_graphs_settings_load_and_unknown_ones_are_named():
+    """A graph saved with one soft weight weights both relations by it; JSON lists are the
+    embedding's tuples again; a setting this version does not know is named."""
+    saved = json.loads(json.dumps(TrainConfig().to_dict()))
+    embedding = saved.pop("embedding")
+    del saved["soft_weight_env"], saved["soft_weight_task"]
+    config = TrainConfig.from_saved({**saved, "soft_weight": 3.0}, embedding)
+    assert (config.soft_weight_env, config.soft_weight_task) == (3.0, 3.0)
+    assert config.embedding == EmbeddingConfig()
+    with pytest.raises(ValueError, match="unknown training settings: colour, width"):
+        TrainConfig.from_saved({**saved, "colour": 1}, {**embedding, "width": 2})

@@ -26,7 +26,8 @@ CHUNK = 512  # queries scored at once
 
 
 def in_distribution_top_scores(ranker: Ranker, contexts: GraphContexts) -> np.ndarray:
-    """[Q] the top S = S_task * S_env, among the skills of the query's kind, of each query
+    """[Q] the top S = S_task * S_env, among the skills of the query's task (as
+    ``inference.ranked_rows`` ranks a named task), of each query
     (environment context m of skill i [3], the named task profile of i's task as meant there
     [11, 7]), for every skill of a table task whose kind a mode applies to (not
     ``EXECUTED_KINDS``; a learned or sketched skill's task names no query) and
@@ -39,12 +40,12 @@ def in_distribution_top_scores(ranker: Ranker, contexts: GraphContexts) -> np.nd
     s_env, _ = ranker.scores(env, np.zeros((len(env), *contexts.task.shape[2:])))
     task = np.stack([named_task_profile(contexts, contexts.skills[i].task, s_env[q])
                      for q, i in enumerate(asking)])
-    same_kind = ranker.kinds[None, :] == ranker.kinds[asking][:, None]  # [Q, N]
+    same_task = ranker.tasks[None, :] == ranker.tasks[asking][:, None]  # [Q, N]
     tops = []
     for start in range(0, len(env), CHUNK):
         chunk = slice(start, start + CHUNK)
         s_env_c, s_task_c = ranker.scores(env[chunk], task[chunk])
-        tops.append(np.where(same_kind[chunk], s_env_c * s_task_c, -np.inf).max(axis=1))
+        tops.append(np.where(same_task[chunk], s_env_c * s_task_c, -np.inf).max(axis=1))
     return np.concatenate(tops)
 
 

@@ -4,12 +4,13 @@ each class as well as the library's best?
 For one named task (Forward Walking by default) and every class that has a skill of the
 task's group (same command: Forward Walking, Forward Mass, Forward Noise), the environment
 query is the class's midpoint and the task query the named task's as meant there
-(``named_task_query``). The ranker's first skill, every skill of the group on the class and
-the ranker's top ``k`` are run on the same seeded report episodes of the class under the
-named task (``rsg.skills.report.evaluate``): metres along the command, falls, and on the
-stair classes the 10 cm steps taken. A class passes when the first skill walks at least
-``DISTANCE_SHARE`` of the best candidate's distance with no more falls, and on the stairs
-climbs (or descends) 5 steps in at least ``STAIR_SHARE`` of the episodes.
+(``named_task_query``). The ranker's first skill, every skill of the group on the class, the
+ranker's top ``k`` of the named task and its top ``k`` of the task's kind are run on the same
+seeded report episodes of the class under the named task (``rsg.skills.report.evaluate``):
+metres along the command, falls, and on the stair classes the 10 cm steps taken. A class
+passes when the first skill walks at least ``DISTANCE_SHARE`` of the best candidate's
+distance with no more falls, and on the stairs climbs (or descends) 5 steps in at least
+``STAIR_SHARE`` of the episodes.
 """
 
 from __future__ import annotations
@@ -44,11 +45,13 @@ def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
     for env_class in classes:
         env = EnvQuery(**get_env_class(env_class).midpoint().model_dump())
         profile = named_task_query(ranker, contexts, task, env)
-        ranked = [r.skill for r in infer(ranker, env, profile, k,
-                                         kind=get_task(task).kind).ranked]
+        kind = get_task(task).kind
+        ranked = [r.skill for r in infer(ranker, env, profile, k, kind=kind,
+                                         named=get_task(task).name).ranked]
+        of_kind = [r.skill for r in infer(ranker, env, profile, k, kind=kind).ranked]
         own = [s.id for s in ranker.skills
                if s.env_class == env_class and s.task in group_tasks]
-        plan[env_class] = ranked[0], list(dict.fromkeys([*ranked, *own]))
+        plan[env_class] = ranked[0], list(dict.fromkeys([*ranked, *of_kind, *own]))
     jobs = [(c, sid) for c, (_, ids) in plan.items() for sid in ids]
     with worker_pool(workers, ray_address) as pool:
         futures = [pool.submit(evaluate_in_worker, str(library_root), sid, episodes, False,

@@ -95,9 +95,10 @@ def query(args: argparse.Namespace) -> int:
         env = EnvQuery(friction=args.friction, flatness=args.flatness, slope_rad=args.slope)
     else:
         raise ValueError("give --env CLASS, or --friction, --flatness and --slope")
-    kind = None
-    if args.task:
-        kind = get_task(args.task).kind  # an unknown name is refused before the graph loads
+    kind, named = None, None
+    if args.task:  # an unknown name is refused before the graph loads
+        spec = get_task(args.task)
+        kind, named = spec.kind, spec.name
     elif args.task_profile:
         task = TaskQuery.from_json(Path(args.task_profile).read_text())
     else:
@@ -107,11 +108,13 @@ def query(args: argparse.Namespace) -> int:
                   else Thresholds(args.execute, args.compose))
     if args.task:
         task = graph.named_task(args.task, env)
-    result = graph.infer(env, task, args.k, thresholds, kind)  # as the agent asks it
+    result = graph.infer(env, task, args.k, thresholds, kind, named)  # as the agent asks it
     if args.json:
         print(result.model_dump_json())
         return 0
-    print(f"{'skill':50s} {'S':>6s} {'S_task':>7s} {'S_env':>6s}")
+    among = (f"the skills of {result.task}" if result.task else
+             f"the skills of kind {result.kind}" if result.kind else "every skill")
+    print(f"ranked among {among}\n{'skill':50s} {'S':>6s} {'S_task':>7s} {'S_env':>6s}")
     for r in result.ranked:
         print(f"{r.skill:50s} {r.score:6.3f} {r.score_task:7.3f} {r.score_env:6.3f}")
     print(f"mode: {result.mode} (execute at S >= {thresholds.execute:.3f}, compose at >= "

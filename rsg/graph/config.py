@@ -4,7 +4,8 @@ and numpy (``rsg.graph.arrays``)."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 LAMBDA = 3.0  # the score's lambda, ``S = exp(-lambda ||h_perp + d_r - t_perp||)``
 RELATIONS = ("env_to_skill", "task_to_skill")
@@ -50,10 +51,34 @@ class TrainConfig:
     env_soft_draws: int = 4
     constraint_weight: float = 0.01
     positive_weight: float = 9.0  # of eq. (7)'s positive term
-    # of its soft term (the paper's 1): 3 raised held-out group top-1 from 0.871 to 0.927
-    # (self median 0.90 -> 0.85) but worsened the decision benchmark (docs/design.md)
-    soft_weight: float = 1.0
+    # Of its soft term per relation (the paper's 1 for both). Held-out group top-1 by (env,
+    # task) weight: (1, 1) 0.871, (3, 3) 0.927, (1, 3) 0.895, (1, 5) 0.915, (2, 5) 0.917,
+    # (3, 5) 0.938; the sharper the environment factor, the lower the true skill's score
+    # and the more queries beyond the classes' ranges compose (docs/design.md, "The soft
+    # term weighted per relation").
+    soft_weight_env: float = 2.0
+    soft_weight_task: float = 5.0
     seed: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_saved(cls, train: dict, embedding: dict) -> TrainConfig:
+        """The settings a graph was saved with: ``to_dict`` without its embedding, and the
+        embedding's fields (JSON lists for tuples). A graph saved before the soft term was
+        weighted per relation has one ``soft_weight`` for both; settings this version does
+        not know are a ValueError naming them."""
+        train = dict(train)
+        if "soft_weight" in train:
+            train["soft_weight_env"] = train["soft_weight_task"] = train.pop("soft_weight")
+        unknown = sorted((set(train) - {f.name for f in fields(cls)})
+                         | (set(embedding) - {f.name for f in fields(EmbeddingConfig)}))
+        if unknown:
+            raise ValueError(f"unknown training settings: {', '.join(unknown)}")
+        return cls(**{**train, "embedding": EmbeddingConfig(**with_tuples(embedding))})
+
+
+def with_tuples(fields: dict[str, Any]) -> dict[str, Any]:
+    """A manifest's JSON fields with its lists back as the tuples the dataclasses hold."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}

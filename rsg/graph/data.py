@@ -28,16 +28,25 @@ class SkillInfo:
         return (task_group(self.task) if self.task in TASKS else self.task), self.env_class
 
     @property
+    def does(self) -> str:
+        """The task it does: its own (a learned skill's, the task it learned)."""
+        return self.task.removeprefix(LEARNED_PREFIX)
+
+    @property
     def kind(self) -> TaskKind:
-        """The kind of motion of its task: the table task's (a learned skill's, the task it
-        learned), else locomotion (a new skill's own task, a CoM path)."""
-        name = self.task.removeprefix(LEARNED_PREFIX)
-        return TASKS[name].kind if name in TASKS else "locomotion"
+        """The kind of motion of the task it ``does``: the table task's, else locomotion (a
+        new skill's own task, a CoM path)."""
+        return TASKS[self.does].kind if self.does in TASKS else "locomotion"
 
 
 def kinds_of(skills: tuple[SkillInfo, ...]) -> np.ndarray:
     """[N] the kinds of the skills' tasks (``SkillInfo.kind``), for masks over N skills."""
     return np.array([s.kind for s in skills], dtype=str)
+
+
+def tasks_of(skills: tuple[SkillInfo, ...]) -> np.ndarray:
+    """[N] the task each skill does (``SkillInfo.does``), for masks over N skills."""
+    return np.array([s.does for s in skills], dtype=str)
 
 
 @dataclass(frozen=True)

@@ -9,14 +9,14 @@ through the same ``infer``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal, Protocol, cast
 
 import numpy as np
 from pydantic import BaseModel
 
 from rsg.contexts import PROFILE_POINTS, TASK_FEATURES, ContextScale, EnvQuery, TaskQuery
 from rsg.graph.arrays import EmbeddingArrays
-from rsg.graph.data import GraphContexts, SkillInfo, kinds_of, named_task_profile
+from rsg.graph.data import GraphContexts, SkillInfo, kinds_of, named_task_profile, tasks_of
 from rsg.graph.topk import top_k
 from sim.tasks import TaskKind
 
@@ -50,6 +50,7 @@ class Thresholds:
 class Ranker(Protocol):
     skills: tuple[SkillInfo, ...]
     kinds: np.ndarray  # [N] each skill's ``SkillInfo.kind``, in the skills' order
+    tasks: np.ndarray  # [N] each skill's task, in the skills' order
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S_env, S_task) [B, N] for raw environment [B, 3] and task [B, 11, 7] contexts."""
@@ -80,7 +81,7 @@ class EmbeddingRanker:
         if arrays.n_skills != len(skills):
             raise ValueError(f"{arrays.n_skills} skill vectors for {len(skills)} skills")
         self.arrays, self.scale, self.skills = arrays, scale, tuple(skills)
-        self.kinds = kinds_of(self.skills)
+        self.kinds, self.tasks = kinds_of(self.skills), tasks_of(self.skills)
 
     def scores(self, env: np.ndarray, task: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.arrays.scores(self.scale.env(env), self.scale.task(task))
@@ -100,6 +101,7 @@ class SimilarityRanker:
 
     def __init__(self, contexts: GraphContexts, temperature: float = SBM_TEMPERATURE) -> None:
         self.skills, self.kinds = contexts.skills, kinds_of(contexts.skills)
+        self.tasks = tasks_of(contexts.skills)
         self.scale = contexts.scale()
         self.env_centroids = self.scale.env(contexts.env).mean(axis=1)  # [N, 3]
         self.task_centroids = self.scale.task(contexts.task).mean(axis=1)  # [N, 77]
@@ -138,12 +140,13 @@ class RankedSkill(BaseModel):
 
 
 class Inference(BaseModel):
-    """The ranked skills for one query, the kind of task they were restricted to (None: every
-    skill ranked) and the mode the top score selects."""
+    """The ranked skills for one query, the kind of task and the named task they were
+    restricted to (None: not restricted so) and the mode the top score selects."""
 
     ranked: list[RankedSkill]
     mode: Mode
     kind: TaskKind | None = None
+    task: str | None = None
 
 
 def env_scores(ranker: Ranker, env: EnvQuery) -> np.ndarray:
@@ -163,20 +166,39 @@ def named_task_query(ranker: Ranker, contexts: GraphContexts, task: str, env: En
     return TaskQuery.from_array(profile, task)
 
 
+def ranked_rows(ranker: Ranker, kind: TaskKind | None, task: str | None
+                ) -> tuple[np.ndarray | None, TaskKind | None, str | None]:
+    """The skills a query ranks (None: all of them) and the kind and task that restrict them:
+    a named ``task``'s own skills where the ranker has any, else those of ``kind``, else all.
+    A named task asks for its own motion (a crawl is not a trot that tracks its CoM speed,
+    ``docs/design.md``, "A named task ranks its own skills"), as a kind asks for its kind."""
+    if task is not None:
+        own = np.flatnonzero(ranker.tasks == task)
+        if len(own):
+            return own, kind or cast(TaskKind, str(ranker.kinds[own[0]])), task
+    if kind is not None:
+        of_kind = np.flatnonzero(ranker.kinds == kind)
+        if len(of_kind):
+            return of_kind, kind, None
+    return None, None, None
+
+
 def infer(ranker: Ranker, env: EnvQuery, task: TaskQuery, k: int = 5,
-          thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None) -> Inference:
+          thresholds: Thresholds = Thresholds(), kind: TaskKind | None = None,
+          named: str | None = None) -> Inference:
     """The top ``k`` skills for one query, with S = S_task * S_env and both factors.
 
     ``kind``: the intent's kind of task (a named task's, a free jump's); only skills of that
     kind are ranked, so a jump is never a walk that matches its CoM speed and a composite's
-    parts all do the motion asked for (``SkillInfo.kind``; a kind no skill has ranks all)."""
-    of_kind = None if kind is None else np.flatnonzero(ranker.kinds == kind)
-    if of_kind is not None and not len(of_kind):
-        kind, of_kind = None, None
+    parts all do the motion asked for (``SkillInfo.kind``; a kind no skill has ranks all).
+    ``named``: the intent's named task; only its skills are ranked where the graph has any
+    (``ranked_rows``)."""
+    rows_among, kind, named = ranked_rows(ranker, kind, named)
     rows, s_env, s_task = ranker.best(np.array([env.friction, env.flatness, env.slope_rad]),
-                                      task.array(), k, of_kind)
+                                      task.array(), k, rows_among)
     ranked = [RankedSkill(skill=ranker.skills[i].id, task=ranker.skills[i].task,
                           env_class=ranker.skills[i].env_class, score=float(e * t),
                           score_task=float(t), score_env=float(e))
               for i, e, t in zip(rows, s_env, s_task, strict=True)]
-    return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score, kind), kind=kind)
+    return Inference(ranked=ranked, mode=thresholds.mode(ranked[0].score, kind), kind=kind,
+                     task=named)

@@ -49,11 +49,13 @@ def all_pairs_score(heads: torch.Tensor, tails: torch.Tensor, w: torch.Tensor | 
 
 
 def contrastive_loss(s_pos: torch.Tensor, s_neg: torch.Tensor, s_soft: torch.Tensor,
-                     delta: torch.Tensor) -> dict[str, torch.Tensor]:
+                     delta: torch.Tensor, soft_weight: torch.Tensor | None = None
+                     ) -> dict[str, torch.Tensor]:
     """Eq. (7) term by term, each a mean over its triples: ``(S_pos - 1)^2``, ``S_neg^2``,
-    ``max(0, S_soft - 1 + delta)``."""
+    ``w max(0, S_soft - 1 + delta)`` with ``w`` [B] each soft triple's weight (None: 1)."""
+    soft = F.relu(s_soft - 1.0 + delta)
     return {"positive": ((s_pos - 1.0) ** 2).mean(), "negative": (s_neg ** 2).mean(),
-            "soft": F.relu(s_soft - 1.0 + delta).mean()}
+            "soft": (soft if soft_weight is None else soft_weight * soft).mean()}
 
 
 def transh_constraints(entities: torch.Tensor, w: torch.Tensor, d: torch.Tensor,

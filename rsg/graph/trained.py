@@ -25,14 +25,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, field_validator
 
 from rsg.contexts import ContextScale, EnvQuery, TaskQuery
 from rsg.graph.arrays import EmbeddingArrays
-from rsg.graph.config import EmbeddingConfig, TrainConfig
+from rsg.graph.config import TrainConfig, with_tuples
 from rsg.graph.data import GraphContexts, SkillInfo
 from rsg.graph.inference import (
     EmbeddingRanker,
@@ -172,11 +172,11 @@ class TrainedGraph:
         return self._thresholds
 
     def infer(self, env: EnvQuery, task: TaskQuery, k: int = 5,
-              thresholds: Thresholds | None = None, kind: TaskKind | None = None
-              ) -> Inference:
+              thresholds: Thresholds | None = None, kind: TaskKind | None = None,
+              named: str | None = None) -> Inference:
         """``inference.infer`` on this graph, the mode by ``thresholds`` (None: the graph's
         own)."""
-        return infer(self.ranker(), env, task, k, thresholds or self.thresholds, kind)
+        return infer(self.ranker(), env, task, k, thresholds or self.thresholds, kind, named)
 
     def named_task(self, task: str, env: EnvQuery) -> TaskQuery:
         """A named task's query as meant on ``env`` (``inference.named_task_query``)."""
@@ -317,12 +317,14 @@ class TrainedGraph:
             raise GraphLoadError(f"{folder}: trained on other skills than the library holds; "
                                  "retrain with `rsg train graph`")
         contexts = contexts.subset(ids)  # the vectors' order
-        embedding = EmbeddingConfig(**_with_tuples(manifest.embedding))
-        config = TrainConfig(embedding=embedding, **manifest.train)
+        try:
+            config = TrainConfig.from_saved(manifest.train, manifest.embedding)
+        except ValueError as err:
+            raise GraphLoadError(f"{folder / 'graph.json'}: not a valid graph: {err}") from err
         try:
             with np.load(io.BytesIO(raw), allow_pickle=False) as data:
                 state = {k: data[k] for k in data.files}
-            scale = ContextScale(**_with_tuples(manifest.scale))
+            scale = ContextScale(**with_tuples(manifest.scale))
         except (OSError, ValueError, TypeError) as err:  # unreadable
             raise _unfit(weights, err) from err
         bad = [k for k, v in state.items() if not np.isfinite(v).all()]
@@ -341,8 +343,3 @@ class TrainedGraph:
 def _unfit(weights: Path, err: Exception) -> GraphLoadError:
     return GraphLoadError(f"{weights}: weights that do not fit the graph "
                           f"({' '.join(str(err).split())[:300]})")
-
-
-def _with_tuples(fields: dict[str, Any]) -> dict[str, Any]:
-    """A manifest's JSON fields with its lists back as the tuples the dataclasses hold."""
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}

@@ -2,8 +2,9 @@
 
 Each step samples a minibatch of environment and task facts, their soft and wrong-form
 partners (``rsg.graph.triples``), and minimises
-``L = w_pos (S_pos - 1)^2 + S_neg^2 + w_soft max(0, S_soft - 1 + delta) + C (TransH
-constraints)`` (the paper's weights are 1; ``TrainConfig`` holds this project's) with Adam;
+``L = w_pos (S_pos - 1)^2 + S_neg^2 + w_soft,r max(0, S_soft - 1 + delta) + C (TransH
+constraints)`` (the paper's weights are 1; ``TrainConfig`` holds this project's, the soft
+one per relation r) with Adam;
 the relation normals are renormalised after every step.
 """
 
@@ -59,13 +60,14 @@ def step_loss(model: GraphEmbedding, data: Tensors, rng: np.random.Generator,
     s_soft = torch.cat([model.score(e_soft, ENV_TO_SKILL, s_e),
                         model.score(t_soft, TASK_TO_SKILL, s_t)])
     delta = torch.as_tensor(np.concatenate([be.delta, bt.delta]), dtype=torch.float32)
+    soft_weight = torch.cat([torch.full((len(be.delta),), config.soft_weight_env),
+                             torch.full((len(bt.delta),), config.soft_weight_task)])
     s_neg = torch.cat([model.score(e_pos, ENV_TO_SKILL, e_other),
                        model.score(t_pos, TASK_TO_SKILL, t_other),
                        model.score(e_pos, TASK_TO_SKILL, s_e),
                        model.score(t_pos, ENV_TO_SKILL, s_t)])
-    terms = contrastive_loss(s_pos, s_neg, s_soft, delta)
+    terms = contrastive_loss(s_pos, s_neg, s_soft, delta, soft_weight)
     terms["positive"] = config.positive_weight * terms["positive"]
-    terms["soft"] = config.soft_weight * terms["soft"]
     entities = torch.cat([model.skills, e_pos, t_pos])
     aux = transh_constraints(entities, orthonormal(model.normals), model.translations)
     return {**terms, **{k: config.constraint_weight * v for k, v in aux.items()}}
