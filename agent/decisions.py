@@ -14,10 +14,11 @@ values that has one). Out-of-range instances (slopes of 0.3-0.45 rad, frictions 
 classes' ranges, steps of 11-14 cm on 0.40-0.45 rad stairs) have no label: each is its own
 pair group, with the tasks of the class whose look it has.
 
-Every candidate (every skill of the task, the top ``oracle_top`` of RSG and of SBM, and the
-chosen policies) runs on the same instance with the same seed (common random numbers), one
-robot each, for ``EPISODE_S`` of the task's kind (``agent.decision_episodes``: the tasks of
-one dynamics share their candidates' episodes). The performance of an episode
+Every candidate (every skill of the task, the top ``oracle_top`` of RSG and of SBM among
+the skills of the task's kind, whichever task they are of, and the chosen policies) runs
+on the same instance with the same seed (common random numbers), one robot each, for
+``EPISODE_S`` of the task's kind (``agent.decision_episodes``: the tasks of one dynamics
+share their candidates' episodes). The performance of an episode
 (``decision_episodes.performance``) is the task's measure: a gait's ``1 - tracking error``
 (floored at 0), the skill report's relative error of the mean velocity and yaw rate after
 the first second against the command (``rollout.tracking_error``: a walk that turns is
@@ -208,8 +209,11 @@ class _Worker:
         for name, ranker in self.rankers.items():
             profile = named_task_query(ranker, self.graph.contexts, task.name, query)
             inference = infer(ranker, query, profile, k=self.config.oracle_top,
-                              thresholds=self.thresholds[name], kind=task.kind)
-            candidates |= {r.skill for r in inference.ranked}
+                              thresholds=self.thresholds[name], kind=task.kind,
+                              named=task.name)
+            # the oracle's pool holds the kind's best-ranked, not only the named task's
+            pool = infer(ranker, query, profile, k=self.config.oracle_top, kind=task.kind)
+            candidates |= {r.skill for r in [*inference.ranked, *pool.ranked]}
             ranked[name] = [(r.skill, round(r.score, 4)) for r in inference.ranked]
             realized = self.realizer.realize(inference, query, profile, task.name, task=task,
                                              thresholds=self.thresholds[name])

@@ -285,9 +285,7 @@ class Agent:
             return
         profile = intent_profile(run.intent, self.graph.contexts,
                                  env_scores(self.graph.ranker(), run.env_query))
-        inference = self.graph.infer(run.env_query, profile, k=max(cfg.k, 5),
-                                     thresholds=self.realizer.config.thresholds,
-                                     kind=run.intent.kind)
+        inference = run.ask(self.graph, profile, max(cfg.k, 5), self.realizer.config.thresholds)
         chosen = self._choose(inference, run.env_query, run.intent, profile, run.skip)
         run.tally.answered(chosen.policy, chosen.mode, run.intent.task, run.env_query, profile)
         run.asked_for = run.key()

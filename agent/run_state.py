@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -16,11 +17,15 @@ from agent.intents import TaskIntent
 from agent.learning import CompositeTally
 from agent.progress import RunStatus, StatusSink
 from rsg.adapt.composite import CompositePolicy
-from rsg.contexts import EnvQuery
+from rsg.contexts import EnvQuery, TaskQuery
+from rsg.graph.inference import Inference, Thresholds
 from rsg.skills.base import Policy
 from rsg.skills.rollout import roll_change
 from sim.constants import HIP_OFFSET_X_M
 from sim.course import Course
+
+if TYPE_CHECKING:  # the graph is the agent's; a run's state only asks it
+    from rsg.graph.trained import TrainedGraph
 
 HANDOVER_M = 2 * HIP_OFFSET_X_M + 0.1  # hip spacing and a margin: until the hind feet are past
 STALL_PLACE_M = 0.5  # a stall this close to an earlier one is a stall at the same place
@@ -139,6 +144,20 @@ class RunState:
             self.roll_turned_rad += turned
             self.intent_roll_rad += turned
         self.last_roll_rad = roll_rad
+
+    def ask(self, graph: TrainedGraph, profile: TaskQuery, k: int, thresholds: Thresholds
+            ) -> Inference:
+        """The graph's ranking for the intent on the perceived terrain: a named task's own
+        skills (``infer(named=)``), unless every one of them that answers the query (S at
+        least the compose threshold) has stalled here; then its kind's, so a stair climb
+        that stalled is retried by another task's skill that climbs, not by walks of classes
+        that do not (the same climb policy is Forward Noise's on UpStairs)."""
+        ask = (self.env_query, profile, k, thresholds, self.intent.kind)
+        inference = graph.infer(*ask, named=self.intent.task)
+        if self.skip and not any(r.skill not in self.skip and r.score >= thresholds.compose
+                                 for r in inference.ranked):
+            return graph.infer(*ask)
+        return inference
 
     def key(self) -> str:
         """What a graph answer depends on: the perceived class, the intent, the skips."""

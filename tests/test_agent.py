@@ -60,8 +60,9 @@ def test_the_loop_falls_back_perceives_chooses_and_recovers(small, tmp_path):
     assert queries[0]["query"]["env_class"] == "Indoor Floor"
     assert queries[0]["query"]["source"] == "offline"  # the failing LLM fell back
     assert queries[0]["skill"] == "forward_walking--indoor_floor"
-    assert len(queries[0]["top3"]) == 3 and {"score_task", "score_env"} <= set(
-        queries[0]["top3"][0])
+    # the tiny library's two Forward Walking skills: a named task ranks its own
+    assert [r["task"] for r in queries[0]["top3"]] == ["Forward Walking"] * 2
+    assert {"score_task", "score_env"} <= set(queries[0]["top3"][0])
     assert llm.calls and summary["perception_failures"] == len(llm.calls)
     assert summary["distance_m"] > 1.0  # it walked
     events = [r["event"] for r in log]
@@ -174,6 +175,41 @@ def test_a_straight_intent_steers_walking_skills_and_leaves_others_alone():
     for base, intent in ((forward_right, turning), (-forward_right, straight)):
         torch.testing.assert_close(steered_command(base, intent, -0.2), base)
     assert forward_right[1] == -0.3  # the skill's own command is not changed in place
+
+
+def test_a_stalled_named_task_with_nothing_else_that_answers_asks_its_kind():
+    """Forward Walking's own skills first; once the stair walk (0.92) stalled and the next
+    of the task scores 0.5, under the compose threshold 0.6, the kind's ranking, where
+    Forward Noise of the stairs (0.91) is next; with a walk of the task at 0.7 left, the
+    task's own."""
+    from agent.run_state import RunState
+    from rsg.graph.inference import Inference, RankedSkill
+
+    def ranked(*scores: tuple[str, float]) -> Inference:
+        return Inference(ranked=[RankedSkill(skill=s, task=s.split("--")[0], env_class="X",
+                                             score=v, score_task=1.0, score_env=v)
+                                 for s, v in scores], mode="execute")
+
+    class Graph:
+        def __init__(self, second: float) -> None:
+            self.second = second
+
+        def infer(self, env, profile, k, thresholds, kind, named=None):
+            if named == "Forward Walking":
+                return ranked(("forward_walking--upstairs", 0.92),
+                              ("forward_walking--marble", self.second))
+            return ranked(("forward_walking--upstairs", 0.92),
+                          ("forward_noise--upstairs", 0.91))
+
+    run = RunState(parse_command("walk forward").intents, False, FLOOR)
+    profile, thresholds = None, Thresholds(0.8, 0.6)
+    first = run.ask(Graph(0.5), profile, 5, thresholds)
+    assert first.ranked[1].skill == "forward_walking--marble"  # nothing stalled yet
+    run.skip = {"forward_walking--upstairs"}
+    assert run.ask(Graph(0.5), profile, 5, thresholds).ranked[1].skill == (
+        "forward_noise--upstairs")
+    assert run.ask(Graph(0.7), profile, 5, thresholds).ranked[1].skill == (
+        "forward_walking--marble")
 
 
 def test_new_terrain_seen_twice_gives_stalled_skills_another_chance():

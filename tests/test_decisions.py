@@ -146,15 +146,17 @@ def test_the_benchmark_runs_the_agents_decision_path_end_to_end(tmp_path):
         assert result[ranker]["pairs"] == 2
         assert all(p[ranker]["regret"] <= 1.0 for p in result["pairs"])
     assert result["out_of_range"]["rsg"]["pairs"] == 0
-    # one row per instance of a class with the task; each graph ranker's top 3 of the task's
-    # kind (the tiny graph has 3 walks), best first, the chosen skill the first where executed
+    # one row per instance of a class with the task; each graph ranker's top 3 of the named
+    # task (the tiny graph has 2 Forward Walking skills), best first, the chosen skill the
+    # first where executed
     assert sorted(r["group"] for r in result["rows"]) == [g for g, _ in groups]
     for row in result["rows"]:
         assert set(row["query"]) >= {"friction", "flatness", "slope_rad", "env_class"}
         for ranker in ("rsg", "sbm"):
             chosen = row["chosen"][ranker]
             scores = [score for _, score in chosen["ranked"]]
-            assert len(scores) == 3 and scores == sorted(scores, reverse=True)
+            assert len(scores) == 2 and scores == sorted(scores, reverse=True)
+            assert all(skill.startswith("forward_walking--") for skill, _ in chosen["ranked"])
             if chosen["mode"] == "execute":
                 assert chosen["policy"] == chosen["ranked"][0][0]
         assert row["chosen"]["lookup"]["ranked"] == []
