@@ -9,12 +9,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from agent.hold import HoldPose
 from agent.intents import TaskIntent
 from agent.run_state import ActiveSkill, RunState
 from agent.steering import yaw_rad
 from rsg.contexts import EnvQuery
 from rsg.skills.base import Policy
+from rsg.skills.hold import HoldPose
 from rsg.skills.rollout import standing
 from sim.env import QuadrupedEnv
 from sim.tasks import get_task

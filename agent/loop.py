@@ -22,7 +22,7 @@ recovery: the perceived class's stand-up; when that has not stood the robot up (
 (``RECOVERY_PLAN``); once all have failed the recovery gives up (``recovery_failed``) and
 the run ends. While the intent is a roll or a stand-up, lying is not a fall; "roll over"
 ends after one full turn. A hold ("stand still", or a stand-up asked of a standing robot)
-holds the default pose (``agent.hold``) without asking the graph. Walking skills hold the
+holds the default pose (``rsg.skills.hold``) without asking the graph. Walking skills hold the
 course heading (while the intent goes straight, their yaw command is the heading
 controller's, towards the centre line, and their sideways speed the intent's:
 ``agent.steering``). The composites a run tuned and that moved the robot without failing
@@ -42,7 +42,6 @@ import numpy as np
 import torch
 
 from agent.falls import RECOVERY_PLAN, Recovery, knock_over, upright
-from agent.hold import HoldPose
 from agent.intents import TaskIntent
 from agent.perception_worker import PerceptionWorker
 from agent.profiles import intent_profile
@@ -57,6 +56,7 @@ from rsg.graph.inference import Inference, Thresholds, env_scores
 from rsg.graph.trained import TrainedGraph
 from rsg.skills.base import Policy
 from rsg.skills.collect import skill_id
+from rsg.skills.hold import HoldPose
 from rsg.skills.library import SkillLibrary
 from sim.cameras import camera_frame
 from sim.constants import POLICY_DT_S

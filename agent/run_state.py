@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from agent.hold import HoldPose
 from agent.intents import TaskIntent
 from agent.learning import CompositeTally
 from agent.progress import RunStatus, StatusSink
@@ -20,6 +19,7 @@ from rsg.adapt.composite import CompositePolicy
 from rsg.contexts import EnvQuery, TaskQuery
 from rsg.graph.inference import Inference, Thresholds
 from rsg.skills.base import Policy
+from rsg.skills.hold import HoldPose
 from rsg.skills.rollout import roll_change
 from sim.constants import HIP_OFFSET_X_M
 from sim.course import Course
