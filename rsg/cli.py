@@ -137,8 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "or a course JSON file (default: default)")
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
-    bench.add_argument("--workers", type=workers, default=2, help="parkour: worker processes")
-    add_ray_argument(bench, "parkour")
+    bench.add_argument("--workers", type=workers, default=2,
+                       help="parkour, adapt jfc: worker processes")
+    add_ray_argument(bench, "parkour, adapt jfc")
     bench.add_argument("--learn", action="store_true", help=f"parkour: {LEARN_HELP}, once "
                        "every run is over")
     bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")

@@ -390,8 +390,9 @@ def assert_clear_ranking(graph, env_class: str, task: str, first: str, margin: f
 
 
 def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monkeypatch):
-    from rsg.adapt import experiments
-    from rsg.adapt.experiments import SCRATCH_LABEL, bench_jfc, bench_sketch, bench_slope
+    from rsg.adapt import experiments, jfc
+    from rsg.adapt.experiments import SCRATCH_LABEL, bench_sketch, bench_slope
+    from rsg.adapt.jfc import CONTROLS, bench_jfc
     from rsg.adapt.ppo import PPOConfig
 
     legends: dict[str, list[str]] = {}  # per plot, its curves' labels
@@ -402,19 +403,28 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monk
         save(fig, path, *args, **kwargs)
 
     monkeypatch.setattr(experiments, "save_figure", recording_save)
-    graph, library = tiny_graph(tmp_path / "lib")
-    circle = bench_jfc(graph, library, tmp_path, seeds=1, evaluations=3, episode_s=0.4,
-                          ppo_iterations=1)
+    monkeypatch.setattr(jfc, "save_figure", recording_save)
+    graph, library = tiny_graph(tmp_path / "lib", (*TINY_SKILLS, ("Forward Left", "Indoor Floor")))
+    circle = bench_jfc(graph, library, tmp_path, seeds=2, evaluations=3, episode_s=0.4,
+                       ppo_iterations=1, workers=1, progress=False)
     assert circle["inferred"][0]["task"].startswith("Jump")  # a jump for a jumping profile
     assert len(circle["curves"]["score_init"]) == 3 and (tmp_path / "jfc.png").is_file()
     assert circle["scratch_obs_groups"]["actor"] == ["policy", "command"]
     assert f"{SCRATCH_LABEL}, same env steps" in legends["jfc.png"]  # the fair baseline
-    finals = circle["final_per_seed"]  # one seed: its final return is the mean curve's end
-    assert finals["score_init"] == [pytest.approx(circle["bo_final_return"], abs=1e-4)]
+    finals = circle["final_per_seed"]  # the mean curve ends at the seeds' mean final return
+    assert np.mean(finals["score_init"]) == pytest.approx(circle["bo_final_return"], abs=1e-4)
+    assert circle["warm_boot"]["score_wins"] + circle["warm_boot"]["uniform_wins"] <= 2
+    controls = circle["controls"]
+    assert set(controls) == set(CONTROLS) and controls["circles"]["skill"] == (
+        "forward_left--indoor_floor")
+    assert all(len(c["returns"]) == 2 for c in controls.values())
+    others = max(c["mean"] for name, c in controls.items() if name != "circles")
+    assert circle["circle_margin"] == pytest.approx(controls["circles"]["mean"] / others - 1)
     slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4)
     row = slope["slopes"][0]
     assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))
-    assert sum(row["weights"]) == pytest.approx(1.0) and (tmp_path / "slope.png").is_file()
+    assert sum(row["weights"]) + row["standing_weight"] == pytest.approx(1.0)
+    assert 0.0 < row["standing_weight"] < 1.0 and (tmp_path / "slope.png").is_file()
     tiny_ppo = PPOConfig(num_envs=4, steps_per_env=8, num_mini_batches=2, episode_s=0.2,
                          critic_hidden=(16,), scratch_hidden=(16,))
     sketch = bench_sketch(graph, library, tmp_path, seeds=2, scratch_steps=64,
@@ -568,3 +578,47 @@ def test_a_composite_takes_each_policy_once(tmp_path):
         Inference(ranked=ranked, mode="compose", kind="locomotion"), env, profile)
     assert chosen.mode == "compose"
     assert chosen.parts == ("forward_walking--grassland", "sidestep_left--grassland")
+
+
+def test_the_warm_boot_comparison_pairs_seeds_and_tests_their_differences():
+    """Differences 1, 2, 3, 4, 5: all positive, so of the 2^5 equally likely sign patterns
+    only this one has a rank sum of negatives 0 and its mirror one of positives 0: the exact
+    two-sided p-value is 2 / 32 = 0.0625. Equal finals on every seed leave nothing to test."""
+    from rsg.adapt.jfc import paired_test
+
+    test = paired_test([11.0, 12.0, 13.0, 14.0, 15.0], [10.0] * 5)
+    assert test["p_value"] == pytest.approx(0.0625)
+    assert test["mean_difference"] == pytest.approx(3.0)
+    assert test["sd_difference"] == pytest.approx(np.sqrt(2.0))  # std of 1..5
+    assert (test["score_wins"], test["uniform_wins"]) == (5, 0)
+    tied = paired_test([4.0, 5.0], [4.0, 5.0])
+    assert tied["p_value"] is None and tied["mean_difference"] == 0.0
+
+
+def test_the_circle_margin_is_over_the_best_other_control():
+    from rsg.adapt.jfc import circle_margin
+
+    controls = {"circles": {"mean": 36.0}, "jumps_in_place": {"mean": 20.0},
+                "walks_straight": {"mean": 30.0}}
+    assert circle_margin(controls) == pytest.approx(0.2)  # 36 / 30 - 1
+
+
+def test_the_standing_skill_scales_the_other_parts_towards_the_default_pose():
+    """A composite of one skill and the standing skill (zero action, zero std) at weights
+    0.25 and 0.75, no bias: a* = 0.25 a + 0.75 * 0 and std = sqrt((0.25 sigma)^2 + 0) =
+    0.25 sigma."""
+    from rsg.adapt.composite import CompositePolicy, encode
+    from rsg.skills.collect import make_skill
+    from rsg.skills.hold import HoldPose
+
+    skill = make_skill("Forward Walking", "Indoor Floor")
+    composite = CompositePolicy([skill, HoldPose()], [0.25, 0.75])
+    composite.set_params(encode([0.25, 0.75]))
+    obs = torch.zeros(3, 44)
+    skill.reset(3)
+    alone, sigma = skill(obs)
+    composite.reset(3)
+    mean, std = composite(obs)
+    assert composite.meta.parts == [skill.meta.id, "hold"]
+    torch.testing.assert_close(mean, 0.25 * alone, atol=1e-6, rtol=0)
+    torch.testing.assert_close(std, 0.25 * sigma, atol=1e-6, rtol=0)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 def bench(args: argparse.Namespace) -> int:
-    from rsg.adapt import experiments
+    from rsg.adapt import experiments, jfc
     from rsg.graph.cli import load_graph
     from rsg.skills.library import SkillLibrary
     from sim.files import write_json
@@ -20,8 +20,9 @@ def bench(args: argparse.Namespace) -> int:
     out, seeds = Path(args.out or "out/adapt"), args.seeds or 5
     out.mkdir(parents=True, exist_ok=True)
     if args.experiment == "jfc":
-        figures = experiments.bench_jfc(graph, library, out, seeds=seeds,
-                                           evaluations=args.evaluations)
+        figures = jfc.bench_jfc(graph, library, out, seeds=seeds, evaluations=args.evaluations,
+                                workers=args.workers, progress=not args.json,
+                                ray_address=args.ray)
     elif args.experiment == "slope":
         figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations)
     else:
@@ -29,6 +30,6 @@ def bench(args: argparse.Namespace) -> int:
                                            scratch_steps=args.scratch_steps,
                                            finetune_steps=args.finetune_steps)
     write_json(out / f"{args.experiment}.json", figures)
-    summary = {k: v for k, v in figures.items() if k != "curves"}
+    summary = {k: v for k, v in figures.items() if not k.startswith("curves")}
     print(json.dumps(summary, indent=None if args.json else 2))
     return 0

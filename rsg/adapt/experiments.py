@@ -1,12 +1,11 @@
 """The adaptation experiments of section 4.3 as benchmarks (``rsg bench adapt ...``); each
 returns a JSON-able dict of figures and writes its plots.
 
-1. ``jfc``: jump to form a circle (forward jumps while turning). The top skills inferred
-   for its profile are composed with BO started from their scores and from uniform weights
-   (the warm-boot ablation), over seeds, against PPO from scratch on the same env steps.
+1. ``jfc``: jump to form a circle (``rsg.adapt.jfc``, which shares this module's helpers).
 2. ``slope``: balancing (standing still) on slopes beyond the training ranges: BO
-   composition against the best single inferred skill and against holding the default pose;
-   the spread of the projected gravity; the weight of the standing skill as the slope grows.
+   composition of the inferred skills and the standing skill (``rsg.skills.hold``, the
+   default pose) against the best single inferred skill and against the standing skill alone;
+   the spread of the projected gravity; the standing skill's weight as the slope grows.
 3. ``sketch``: the shipped hand-drawn S (low inference score): PPO fine-tuning of the
    inferred skills against PPO from scratch, return against env steps.
 
@@ -23,100 +22,51 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
 from rsg.adapt.compose import ComposeConfig
-from rsg.adapt.composite import CompositePolicy, encode, score_x, uniform_x
+from rsg.adapt.composite import CompositePolicy, encode
 from rsg.adapt.ppo import SCRATCH_OBS_GROUPS, PPOConfig, train_ppo
 from rsg.adapt.realize import tune_composite
 from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery, TaskQuery, constant_profile
-from rsg.graph.data import named_task_profile
 from rsg.graph.inference import Inference
 from rsg.graph.trained import TrainedGraph
 from rsg.plots import pyplot, save_figure
+from rsg.skills.base import Skill
+from rsg.skills.hold import HoldPose
 from rsg.skills.library import SkillLibrary
 from sim.terrain import get_env_class
 
-CIRCLE_YAW_RATE = 0.8  # rad/s while jumping forward (at 1.5 rad/s the spins outrank the jumps)
 SKETCH_SPEED_MPS = 0.4
 SKETCH_METRES_PER_PIXEL = 0.005
 COMPOSE_TOP_N = 3
 SCRATCH_LABEL = "PPO from scratch, fair baseline (sees command, phase)"
 
 
-def circle_profile(graph: TrainedGraph) -> TaskQuery:
-    """Jump Forward's profile, turning left at ``CIRCLE_YAW_RATE`` throughout."""
-    profile = named_task_profile(graph.contexts, "Jump Forward").copy()
-    profile[:, 4], profile[:, 5], profile[:, 6] = 1.0, 0.0, CIRCLE_YAW_RATE
-    return TaskQuery.from_array(profile, "jump in a circle")
-
-
 def inferred_composite(graph: TrainedGraph, library: SkillLibrary, env: EnvQuery,
-                       task: TaskQuery, n: int = COMPOSE_TOP_N
+                       task: TaskQuery, n: int = COMPOSE_TOP_N, standing: bool = False
                        ) -> tuple[CompositePolicy, Inference]:
-    """The composite of the top ``n`` skills the graph infers, weighted by their scores."""
+    """The composite of the top ``n`` skills the graph infers, weighted by their scores;
+    with ``standing``, the standing skill (``HoldPose``, the default pose) its last part,
+    weighted as the top skill."""
     result = graph.infer(env, task, k=n)
-    skills = [library.load(r.skill) for r in result.ranked]
-    return CompositePolicy(skills, [r.score for r in result.ranked]), result
+    skills: list[Skill | CompositePolicy] = [library.load(r.skill) for r in result.ranked]
+    scores = [r.score for r in result.ranked]
+    if standing:
+        skills, scores = [*skills, cast("Skill", HoldPose())], [*scores, scores[0]]
+    return CompositePolicy(skills, scores), result
 
 
-def _ranked(result: Inference) -> list[dict]:
+def ranked_dicts(result: Inference) -> list[dict]:
     return [r.model_dump() for r in result.ranked]
 
 
 def runs_folder(out: Path, experiment: str) -> Path:
     """Where one invocation of ``experiment`` logs its PPO runs (a new folder each time)."""
     return out / "runs" / f"{experiment}-{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int = 5,
-                 evaluations: int = 50, episode_s: float = 4.0, ppo_iterations: int = 0
-                 ) -> dict:
-    """Experiment 1 (module docstring). ``ppo_iterations`` 0: PPO gets the env steps BO used."""
-    env = EnvQuery(**get_env_class("Indoor Floor").midpoint().model_dump())
-    task = circle_profile(graph)
-    policy, result = inferred_composite(graph, library, env, task)
-    curves: dict[str, list[list[float]]] = {"score_init": [], "uniform_init": []}
-    for seed in range(seeds):
-        config = ComposeConfig(evaluations=evaluations, seed=seed)
-        for name, x0 in (("score_init", score_x([r.score for r in result.ranked])),
-                         ("uniform_init", uniform_x(len(result.ranked)))):
-            tuned = tune_composite(policy, env, task.array(), x0, config, episode_s)
-            curves[name].append(tuned.best_so_far.tolist())
-    mean = {k: np.mean(v, axis=0) for k, v in curves.items()}
-    final = mean["score_init"][-1]
-    start = mean["score_init"][0]
-    reach = int(np.argmax(mean["score_init"] >= start + 0.9 * (final - start))) + 1
-    steps_per_eval = round(episode_s / 0.02)
-    ppo_config = PPOConfig(num_envs=16, steps_per_env=24, episode_s=episode_s,
-                           iterations=ppo_iterations or max(1, evaluations * steps_per_eval
-                                                            // (16 * 24)))
-    scratch = train_ppo(env.instance(), task.array(), ppo_config, progress=False,
-                        log_dir=runs_folder(out, "jfc") / "scratch")
-    figures = {"inferred": _ranked(result), "mode": result.mode, "evaluations": evaluations,
-               "seeds": seeds, "bo_final_return": float(final),
-               "uniform_start_return": float(mean["uniform_init"][-1]),
-               "final_per_seed": {k: [round(c[-1], 4) for c in v] for k, v in curves.items()},
-               "bo_evals_to_90pct": reach, "scratch_return": float(scratch.mean_return[-1]),
-               "scratch_steps": scratch.steps[-1], "scratch_obs_groups": SCRATCH_OBS_GROUPS,
-               "curves": {k: v.tolist() for k, v in mean.items()}}
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    x = np.arange(1, evaluations + 1)
-    for name, values in curves.items():
-        v = np.array(values)
-        ax.plot(x, v.mean(0), label=f"BO, {name.replace('_', ' ')}")
-        ax.fill_between(x, v.min(0), v.max(0), alpha=0.2)
-    ppo_x = np.array(scratch.steps) / steps_per_eval
-    ax.plot(ppo_x, scratch.mean_return, label=f"{SCRATCH_LABEL}, same env steps")
-    ax.set_xlabel("evaluations (episodes)")
-    ax.set_ylabel(f"return of R_target per {episode_s:g} s episode")
-    ax.set_title("jump to form a circle")
-    ax.legend()
-    save_figure(fig, out / "jfc.png")
-    return figures
 
 
 def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
@@ -127,24 +77,20 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
     rows = []
     for slope in slopes:
         env = EnvQuery(friction=0.9, flatness=2.4, slope_rad=slope)
-        policy, result = inferred_composite(graph, library, env, stand)
+        policy, result = inferred_composite(graph, library, env, stand, standing=True)
         objective = target_objective(policy, [env.instance()], stand.array(), episode_s, seed)
-        n = len(result.ranked)
-        singles = objective(np.stack([encode(np.eye(n)[i] + 1e-9) for i in range(n)]))
-        composed = tune_composite(policy, env, stand.array(),
-                                  score_x([r.score for r in result.ranked]),
+        n = len(result.ranked)  # the inferred skills; the standing skill is part n
+        singles = objective(np.stack([encode(np.eye(n + 1)[i] + 1e-9) for i in range(n)]))
+        composed = tune_composite(policy, env, stand.array(), policy.params01.numpy(),
                                   ComposeConfig(evaluations=evaluations, seed=seed), episode_s,
                                   seed)
-        weights, _ = policy.weights_and_bias()
-        standing = [i for i, r in enumerate(result.ranked) if r.task in ("Standup", "Roll")
-                    or r.task.startswith("Jump in Place")]
+        weights = policy.weights_and_bias()[0].detach()
         rows.append({
-            "slope_rad": slope, "inferred": _ranked(result), "mode": result.mode,
+            "slope_rad": slope, "inferred": ranked_dicts(result), "mode": result.mode,
             "best_single": float(singles.max()), "composed": composed.best_return,
             "standing_pose": float(_standing_return(env, stand.array(), episode_s, seed)),
             "gravity_xy_sd": {"composed": _tilt_spread(policy, env, episode_s, seed)},
-            "weights": weights.detach().tolist(),
-            "standing_weight": float(weights.detach()[standing].sum()) if standing else None})
+            "weights": weights[:n].tolist(), "standing_weight": float(weights[n])})
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for key, label in (("composed", "BO composition"), ("best_single", "best single skill"),
@@ -215,7 +161,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                               label=f"seed {seed + 1}/{seeds} {name}",
                               log_dir=runs / f"{name}-seed{seed}")
             curves[name].append((curve.steps, curve.mean_return))
-        figures = {"inferred": _ranked(result), "mode": result.mode, "seeds": seed + 1,
+        figures = {"inferred": ranked_dicts(result), "mode": result.mode, "seeds": seed + 1,
                    **_sketch_figures(curves, scratch_steps)}
         write_json(out / "sketch.json", figures)
         _plot_sketch(curves, out / "sketch.png")
