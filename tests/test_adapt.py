@@ -420,10 +420,14 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monk
     assert all(len(c["returns"]) == 2 for c in controls.values())
     others = max(c["mean"] for name, c in controls.items() if name != "circles")
     assert circle["circle_margin"] == pytest.approx(controls["circles"]["mean"] / others - 1)
-    slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4)
+    slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4,
+                        seeds=2)
     row = slope["slopes"][0]
     assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))
-    assert sum(row["weights"]) + row["standing_weight"] == pytest.approx(1.0)
+    assert len(row["runs"]) == 2 and all(
+        sum(run["weights"]) + run["standing_weight"] == pytest.approx(1.0) for run in row["runs"])
+    assert row["standing_weight"] == pytest.approx(
+        np.mean([run["standing_weight"] for run in row["runs"]]))
     assert 0.0 < row["standing_weight"] < 1.0 and (tmp_path / "slope.png").is_file()
     tiny_ppo = PPOConfig(num_envs=4, steps_per_env=8, num_mini_batches=2, episode_s=0.2,
                          critic_hidden=(16,), scratch_hidden=(16,))

@@ -24,7 +24,8 @@ def bench(args: argparse.Namespace) -> int:
                                 workers=args.workers, progress=not args.json,
                                 ray_address=args.ray)
     elif args.experiment == "slope":
-        figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations)
+        figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations,
+                                          seeds=seeds)
     else:
         figures = experiments.bench_sketch(graph, library, out, seeds=seeds,
                                            scratch_steps=args.scratch_steps,

@@ -22,7 +22,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -71,37 +71,65 @@ def runs_folder(out: Path, experiment: str) -> Path:
 
 def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
                 slopes: tuple[float, ...] = (0.3, 0.4, 0.5), evaluations: int = 30,
-                episode_s: float = 4.0, seed: int = 0) -> dict:
-    """Experiment 2 (module docstring)."""
+                episode_s: float = 4.0, seeds: int = 5) -> dict:
+    """Experiment 2 (module docstring): per slope one BO run per seed (its episodes seeded
+    alike) from the skills' scores, the standing skill weighted as the top one."""
     stand = TaskQuery.from_array(constant_profile(0.0, 0.0, 0.0), "stand still")
     rows = []
     for slope in slopes:
         env = EnvQuery(friction=0.9, flatness=2.4, slope_rad=slope)
         policy, result = inferred_composite(graph, library, env, stand, standing=True)
-        objective = target_objective(policy, [env.instance()], stand.array(), episode_s, seed)
+        start = policy.params01.numpy()
+        objective = target_objective(policy, [env.instance()], stand.array(), episode_s, 0)
         n = len(result.ranked)  # the inferred skills; the standing skill is part n
         singles = objective(np.stack([encode(np.eye(n + 1)[i] + 1e-9) for i in range(n)]))
-        composed = tune_composite(policy, env, stand.array(), policy.params01.numpy(),
-                                  ComposeConfig(evaluations=evaluations, seed=seed), episode_s,
-                                  seed)
-        weights = policy.weights_and_bias()[0].detach()
+        runs: list[dict[str, Any]] = []
+        for seed in range(seeds):
+            composed = tune_composite(policy, env, stand.array(), start,
+                                      ComposeConfig(evaluations=evaluations, seed=seed),
+                                      episode_s, seed)
+            weights = policy.weights_and_bias()[0].detach()
+            runs.append({"composed": composed.best_return, "weights": weights[:n].tolist(),
+                         "standing_weight": float(weights[n]),
+                         "gravity_xy_sd": _tilt_spread(policy, env, episode_s, seed)})
+        standing = [r["standing_weight"] for r in runs]
         rows.append({
             "slope_rad": slope, "inferred": ranked_dicts(result), "mode": result.mode,
-            "best_single": float(singles.max()), "composed": composed.best_return,
-            "standing_pose": float(_standing_return(env, stand.array(), episode_s, seed)),
-            "gravity_xy_sd": {"composed": _tilt_spread(policy, env, episode_s, seed)},
-            "weights": weights[:n].tolist(), "standing_weight": float(weights[n])})
+            "best_single": float(singles.max()),
+            "composed": float(np.mean([r["composed"] for r in runs])),
+            "standing_pose": float(_standing_return(env, stand.array(), episode_s, 0)),
+            "standing_weight": float(np.mean(standing)),
+            "standing_weight_sd": float(np.std(standing)), "runs": runs})
+    _plot_slope(rows, episode_s, out / "slope.png")
+    return {"seeds": seeds, "evaluations": evaluations, "slopes": rows}
+
+
+def _plot_slope(rows: list[dict], episode_s: float, path: Path) -> None:
+    """Returns against slope (left) and the standing skill's weight, mean and each seed's,
+    against slope (right: the paper's figure 5 g)."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for key, label in (("composed", "BO composition"), ("best_single", "best single skill"),
-                       ("standing_pose", "default pose")):
-        ax.plot(slopes, [r[key] for r in rows], "o-", label=label)
-    ax.set_xlabel("slope (rad)")
-    ax.set_ylabel(f"return per {episode_s:g} s")
-    ax.set_title("balancing on slopes beyond the training ranges")
-    ax.legend()
-    save_figure(fig, out / "slope.png")
-    return {"slopes": rows}
+    fig, (returns, weight) = plt.subplots(1, 2, figsize=(10, 4))
+    slopes = [r["slope_rad"] for r in rows]
+    for key, label in (("composed", "BO composition (mean over seeds)"),
+                       ("best_single", "best single skill"),
+                       ("standing_pose", "standing skill alone (default pose)")):
+        returns.plot(slopes, [r[key] for r in rows], "o-", label=label)
+    returns.set_xlabel("slope (rad)")
+    returns.set_ylabel(f"return per {episode_s:g} s")
+    returns.set_title("balancing on slopes beyond the training ranges")
+    returns.legend(fontsize=8)
+    for r in rows:
+        weight.plot([r["slope_rad"]] * len(r["runs"]),
+                    [run["standing_weight"] for run in r["runs"]], "x", color="grey")
+    weight.errorbar(slopes, [r["standing_weight"] for r in rows],
+                    [r["standing_weight_sd"] for r in rows], fmt="o-", capsize=4,
+                    label="mean (sd) over seeds; x: each seed")
+    weight.set_ylim(-0.05, 1.05)
+    weight.set_xlabel("slope (rad)")
+    weight.set_ylabel("weight of the standing skill")
+    weight.set_title("the standing skill's weight after BO")
+    weight.legend(fontsize=8)
+    save_figure(fig, path)
 
 
 def _standing_return(env: EnvQuery, profile: np.ndarray, episode_s: float, seed: int) -> float:
