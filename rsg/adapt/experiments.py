@@ -73,16 +73,18 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
                 slopes: tuple[float, ...] = (0.3, 0.4, 0.5), evaluations: int = 30,
                 episode_s: float = 4.0, seeds: int = 5) -> dict:
     """Experiment 2 (module docstring): per slope one BO run per seed (its episodes seeded
-    alike) from the skills' scores, the standing skill weighted as the top one."""
+    alike) from the skills' scores, the standing skill weighted as the top one; each inferred
+    skill alone and the standing skill alone are measured on the same seeds' episodes."""
     stand = TaskQuery.from_array(constant_profile(0.0, 0.0, 0.0), "stand still")
     rows = []
     for slope in slopes:
         env = EnvQuery(friction=0.9, flatness=2.4, slope_rad=slope)
         policy, result = inferred_composite(graph, library, env, stand, standing=True)
         start = policy.params01.numpy()
-        objective = target_objective(policy, [env.instance()], stand.array(), episode_s, 0)
         n = len(result.ranked)  # the inferred skills; the standing skill is part n
-        singles = objective(np.stack([encode(np.eye(n + 1)[i] + 1e-9) for i in range(n)]))
+        alone = np.stack([encode(np.eye(n + 1)[i] + 1e-9) for i in range(n)])
+        singles = np.mean([target_objective(policy, [env.instance()], stand.array(), episode_s,
+                                            seed)(alone) for seed in range(seeds)], axis=0)
         runs: list[dict[str, Any]] = []
         for seed in range(seeds):
             composed = tune_composite(policy, env, stand.array(), start,
@@ -97,7 +99,8 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
             "slope_rad": slope, "inferred": ranked_dicts(result), "mode": result.mode,
             "best_single": float(singles.max()),
             "composed": float(np.mean([r["composed"] for r in runs])),
-            "standing_pose": float(_standing_return(env, stand.array(), episode_s, 0)),
+            "standing_pose": float(np.mean([_standing_return(env, stand.array(), episode_s,
+                                                             seed) for seed in range(seeds)])),
             "standing_weight": float(np.mean(standing)),
             "standing_weight_sd": float(np.std(standing)), "runs": runs})
     _plot_slope(rows, episode_s, out / "slope.png")
