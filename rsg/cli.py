@@ -138,8 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--knock-at", type=float, help="parkour: knock the robot over at (s)")
     bench.add_argument("--no-pushes", action="store_true", help="parkour: random pushes off")
     bench.add_argument("--workers", type=workers, default=2,
-                       help="parkour, adapt jfc: worker processes")
-    add_ray_argument(bench, "parkour, adapt jfc")
+                       help="parkour, adapt jfc|sketch: worker processes")
+    add_ray_argument(bench, "parkour, adapt jfc|sketch")
     bench.add_argument("--learn", action="store_true", help=f"parkour: {LEARN_HELP}, once "
                        "every run is over")
     bench.add_argument("--evaluations", type=episodes, default=50, help="adapt: BO budget")

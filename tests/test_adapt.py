@@ -1,7 +1,6 @@
 """Composition: the composite policy's maths (appendix B) against hand values, the target
 command from a profile, and BO / CMA-ES on objectives whose optimum is known."""
 
-import json
 
 import numpy as np
 import pytest
@@ -390,10 +389,11 @@ def assert_clear_ranking(graph, env_class: str, task: str, first: str, margin: f
 
 
 def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monkeypatch):
-    from rsg.adapt import experiments, jfc
-    from rsg.adapt.experiments import SCRATCH_LABEL, bench_sketch, bench_slope
+    from rsg.adapt import experiments, jfc, sketch
+    from rsg.adapt.experiments import SCRATCH_LABEL, bench_slope
     from rsg.adapt.jfc import CONTROLS, bench_jfc
     from rsg.adapt.ppo import PPOConfig
+    from rsg.adapt.sketch import QUERIES, bench_sketch
 
     legends: dict[str, list[str]] = {}  # per plot, its curves' labels
     save = experiments.save_figure
@@ -404,6 +404,7 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monk
 
     monkeypatch.setattr(experiments, "save_figure", recording_save)
     monkeypatch.setattr(jfc, "save_figure", recording_save)
+    monkeypatch.setattr(sketch, "save_figure", recording_save)
     graph, library = tiny_graph(tmp_path / "lib", (*TINY_SKILLS, ("Forward Left", "Indoor Floor")))
     circle = bench_jfc(graph, library, tmp_path, seeds=2, evaluations=3, episode_s=0.4,
                        ppo_iterations=1, workers=1, progress=False)
@@ -421,7 +422,7 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monk
     others = max(c["mean"] for name, c in controls.items() if name != "circles")
     assert circle["circle_margin"] == pytest.approx(controls["circles"]["mean"] / others - 1)
     slope = bench_slope(graph, library, tmp_path, slopes=(0.3,), evaluations=2, episode_s=0.4,
-                        seeds=2)
+                        seeds=2, progress=False)
     row = slope["slopes"][0]
     assert all(np.isfinite(row[k]) for k in ("composed", "best_single", "standing_pose"))
     assert len(row["runs"]) == 2 and all(
@@ -431,15 +432,19 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monk
     assert 0.0 < row["standing_weight"] < 1.0 and (tmp_path / "slope.png").is_file()
     tiny_ppo = PPOConfig(num_envs=4, steps_per_env=8, num_mini_batches=2, episode_s=0.2,
                          critic_hidden=(16,), scratch_hidden=(16,))
-    sketch = bench_sketch(graph, library, tmp_path, seeds=2, scratch_steps=64,
-                          finetune_steps=32, config=tiny_ppo)
-    assert sketch["seeds"] == 2 and len(sketch["finetune_steps_to_scratch_return"]) == 2
-    assert [len(c[0]) for c in sketch["curves"]["scratch"]] == [2, 2]  # 64 steps of 32
-    assert json.loads((tmp_path / "sketch.json").read_text())["seeds"] == 2
+    drawn = bench_sketch(graph, library, tmp_path, seeds=2, scratch_steps=64,
+                         finetune_steps=32, config=tiny_ppo, workers=1, progress=False)
+    assert drawn["seeds"] == 2 and set(drawn["queries"]) == set(QUERIES)
+    for figures in drawn["queries"].values():
+        assert len(figures["finetune_steps_to_scratch_return"]) == 2
+        assert [len(c[0]) for c in figures["curves"]["scratch"]] == [2, 2]  # 64 steps of 32
+        assert figures["scratch_obs_groups"]["critic"] == ["policy", "privileged", "command"]
+        reached = figures["finetune_steps_to_scratch_return"]
+        assert figures["finetune_share_of_scratch_budget"] == [
+            None if r is None else r / 64 for r in reached]
     assert (tmp_path / "sketch.png").is_file()
     assert legends["sketch.png"] == ["fine-tuning the inferred skills", SCRATCH_LABEL]
-    assert sketch["scratch_obs_groups"]["critic"] == ["policy", "privileged", "command"]
-    assert len(list(tmp_path.glob("runs/sketch-*/*-seed*/events.out.tfevents.*"))) == 4
+    assert len(list(tmp_path.glob("runs/sketch-*/*-seed*/events.out.tfevents.*"))) == 8
 
 
 def test_the_critic_starts_from_a_given_value_net():

@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 def bench(args: argparse.Namespace) -> int:
-    from rsg.adapt import experiments, jfc
+    from rsg.adapt import experiments, jfc, sketch
     from rsg.graph.cli import load_graph
     from rsg.skills.library import SkillLibrary
     from sim.files import write_json
@@ -25,11 +25,12 @@ def bench(args: argparse.Namespace) -> int:
                                 ray_address=args.ray)
     elif args.experiment == "slope":
         figures = experiments.bench_slope(graph, library, out, evaluations=args.evaluations,
-                                          seeds=seeds)
+                                          seeds=seeds, progress=not args.json)
     else:
-        figures = experiments.bench_sketch(graph, library, out, seeds=seeds,
-                                           scratch_steps=args.scratch_steps,
-                                           finetune_steps=args.finetune_steps)
+        figures = sketch.bench_sketch(graph, library, out, seeds=seeds,
+                                      scratch_steps=args.scratch_steps,
+                                      finetune_steps=args.finetune_steps, workers=args.workers,
+                                      progress=not args.json, ray_address=args.ray)
     write_json(out / f"{args.experiment}.json", figures)
     summary = {k: v for k, v in figures.items() if not k.startswith("curves")}
     print(json.dumps(summary, indent=None if args.json else 2))

@@ -6,8 +6,7 @@ returns a JSON-able dict of figures and writes its plots.
    composition of the inferred skills and the standing skill (``rsg.skills.hold``, the
    default pose) against the best single inferred skill and against the standing skill alone;
    the spread of the projected gravity; the standing skill's weight as the slope grows.
-3. ``sketch``: the shipped hand-drawn S (low inference score): PPO fine-tuning of the
-   inferred skills against PPO from scratch, return against env steps.
+3. ``sketch``: a hand-drawn sketch (``rsg.adapt.sketch``).
 
 PPO from scratch is the fair baseline: its actor and critic also observe the command and the
 phase of the profile (``ppo.SCRATCH_OBS_GROUPS``), which the skills' observations do not hold;
@@ -20,15 +19,14 @@ Each PPO run writes its TensorBoard events and checkpoints to
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+from rich.progress import track
 
 from rsg.adapt.compose import ComposeConfig
 from rsg.adapt.composite import CompositePolicy, encode
-from rsg.adapt.ppo import SCRATCH_OBS_GROUPS, PPOConfig, train_ppo
 from rsg.adapt.realize import tune_composite
 from rsg.adapt.target import target_objective
 from rsg.contexts import EnvQuery, TaskQuery, constant_profile
@@ -38,10 +36,7 @@ from rsg.plots import pyplot, save_figure
 from rsg.skills.base import Skill
 from rsg.skills.hold import HoldPose
 from rsg.skills.library import SkillLibrary
-from sim.terrain import get_env_class
 
-SKETCH_SPEED_MPS = 0.4
-SKETCH_METRES_PER_PIXEL = 0.005
 COMPOSE_TOP_N = 3
 SCRATCH_LABEL = "PPO from scratch, fair baseline (sees command, phase)"
 
@@ -71,7 +66,7 @@ def runs_folder(out: Path, experiment: str) -> Path:
 
 def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
                 slopes: tuple[float, ...] = (0.3, 0.4, 0.5), evaluations: int = 30,
-                episode_s: float = 4.0, seeds: int = 5) -> dict:
+                episode_s: float = 4.0, seeds: int = 5, progress: bool = True) -> dict:
     """Experiment 2 (module docstring): per slope one BO run per seed (its episodes seeded
     alike) from the skills' scores, the standing skill weighted as the top one; each inferred
     skill alone and the standing skill alone are measured on the same seeds' episodes."""
@@ -86,7 +81,8 @@ def bench_slope(graph: TrainedGraph, library: SkillLibrary, out: Path,
         singles = np.mean([target_objective(policy, [env.instance()], stand.array(), episode_s,
                                             seed)(alone) for seed in range(seeds)], axis=0)
         runs: list[dict[str, Any]] = []
-        for seed in range(seeds):
+        for seed in track(range(seeds), description=f"{slope:g} rad: BO per seed",
+                          disable=not progress):
             composed = tune_composite(policy, env, stand.array(), start,
                                       ComposeConfig(evaluations=evaluations, seed=seed),
                                       episode_s, seed)
@@ -164,65 +160,3 @@ def _tilt_spread(policy: CompositePolicy, env: EnvQuery, episode_s: float, seed:
         act(policy, sim)
         tilt.append(sim.state.projected_gravity[0, :2].copy())
     return float(np.linalg.norm(np.std(tilt, axis=0)))
-
-
-def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int = 5,
-                 scratch_steps: int = 2_000_000, finetune_steps: int = 200_000,
-                 config: PPOConfig = PPOConfig()) -> dict:
-    """Experiment 3 (module docstring). Slow (about 20 min of one core per seed), so the
-    figures so far are written to ``<out>/sketch.json`` and the plot after every seed."""
-    from rsg.sketches import SHIPPED_SKETCH, load_sketch, sketch_profile
-    from sim.files import write_json
-
-    if seeds < 1:
-        raise ValueError(f"the sketch bench needs at least one seed, got {seeds}")
-    env = EnvQuery(**get_env_class("Indoor Floor").midpoint().model_dump())
-    task = sketch_profile(load_sketch(SHIPPED_SKETCH, SKETCH_METRES_PER_PIXEL),
-                          SKETCH_SPEED_MPS, name="hand-drawn S")
-    result = graph.infer(env, task, k=COMPOSE_TOP_N)
-    curves: dict[str, list] = {"finetune": [], "scratch": []}
-    runs = runs_folder(out, "sketch")
-    for seed in range(seeds):
-        policy, _ = inferred_composite(graph, library, env, task)
-        for name, steps, composite in (("finetune", finetune_steps, policy),
-                                       ("scratch", scratch_steps, None)):
-            run = replace(config, seed=seed,
-                          iterations=max(1, steps // config.steps_per_iteration))
-            curve = train_ppo(env.instance(), task.array(), run, composite,
-                              label=f"seed {seed + 1}/{seeds} {name}",
-                              log_dir=runs / f"{name}-seed{seed}")
-            curves[name].append((curve.steps, curve.mean_return))
-        figures = {"inferred": ranked_dicts(result), "mode": result.mode, "seeds": seed + 1,
-                   **_sketch_figures(curves, scratch_steps)}
-        write_json(out / "sketch.json", figures)
-        _plot_sketch(curves, out / "sketch.png")
-    return figures
-
-
-def _sketch_figures(curves: dict[str, list], scratch_steps: int) -> dict:
-    """The final return of PPO from scratch (mean over seeds) and, per fine-tuning seed, the
-    env steps at which its curve first reached it (None if it never did)."""
-    scratch_final = float(np.nanmean([returns[-1] for _, returns in curves["scratch"]]))
-    reached = []
-    for steps, returns in curves["finetune"]:
-        hit = np.flatnonzero(np.nan_to_num(returns, nan=-np.inf) >= scratch_final)
-        reached.append(int(steps[hit[0]]) if len(hit) else None)
-    return {"scratch_return": scratch_final, "finetune_steps_to_scratch_return": reached,
-            "scratch_budget_steps": scratch_steps, "scratch_obs_groups": SCRATCH_OBS_GROUPS,
-            "curves": {k: [(s, r) for s, r in v] for k, v in curves.items()}}
-
-
-def _plot_sketch(curves: dict[str, list], path: Path) -> None:
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for name, runs in curves.items():
-        for k, (steps, returns) in enumerate(runs):
-            ax.plot(steps, returns, color="C0" if name == "finetune" else "C1", alpha=0.6,
-                    label=("fine-tuning the inferred skills" if name == "finetune"
-                           else SCRATCH_LABEL) if k == 0 else None)
-    ax.set_xscale("log")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("mean episode return (R_target)")
-    ax.set_title("hand-drawn S trajectory")
-    ax.legend()
-    save_figure(fig, path)
