@@ -13,6 +13,7 @@ reaches the from-scratch final return.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -116,7 +117,8 @@ def sketch_figures(curves: dict[str, list], scratch_steps: int, finetune_steps: 
 
 
 def _slug(name: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in name.lower()).strip("_")
+    """A query's name as a folder name: "friction 0.45, flat" -> "friction_0_45_flat"."""
+    return re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
 
 
 def _plot(curves: dict[str, dict[str, list]], path: Path) -> None:
