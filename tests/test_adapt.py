@@ -1,6 +1,7 @@
 """Composition: the composite policy's maths (appendix B) against hand values, the target
 command from a profile, and BO / CMA-ES on objectives whose optimum is known."""
 
+import json
 
 import numpy as np
 import pytest
@@ -442,6 +443,8 @@ def test_the_adaptation_benchmarks_run_end_to_end_on_a_tiny_graph(tmp_path, monk
         reached = figures["finetune_steps_to_scratch_return"]
         assert figures["finetune_share_of_scratch_budget"] == [
             None if r is None else r / 64 for r in reached]
+    saved = json.loads((tmp_path / "sketch_runs.json").read_text())["runs"]
+    assert len(saved) == 8 and {r["run"] for r in saved} == {"finetune", "scratch"}
     assert (tmp_path / "sketch.png").is_file()
     assert legends["sketch.png"] == ["fine-tuning the inferred skills", SCRATCH_LABEL]
     assert len(list(tmp_path.glob("runs/sketch-*/*-seed*/events.out.tfevents.*"))) == 8

@@ -29,6 +29,7 @@ from rsg.graph.trained import TrainedGraph
 from rsg.plots import pyplot, save_figure
 from rsg.sketches import SHIPPED_SKETCH, load_sketch, sketch_profile
 from rsg.skills.library import SkillLibrary
+from sim.files import write_json
 from sim.terrain import get_env_class
 
 SKETCH_SPEED_MPS = 0.4
@@ -65,7 +66,8 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                  ray_address: str | None = None) -> dict:
     """The experiment (module docstring), per query: the inferred skills, the mode and the
     figures of ``sketch_figures``; about 20 min of a core per seed and query at the default
-    budgets, spread over ``workers`` processes or the Ray cluster at ``ray_address``."""
+    budgets, spread over ``workers`` processes or the Ray cluster at ``ray_address``. Each
+    finished run's curve is saved to ``<out>/sketch_runs.json`` as it arrives."""
     if seeds < 1:
         raise ValueError(f"the sketch bench needs at least one seed, got {seeds}")
     task = sketch_profile(load_sketch(SHIPPED_SKETCH, SKETCH_METRES_PER_PIXEL),
@@ -74,6 +76,7 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
     results = {name: graph.infer(env, task, k=COMPOSE_TOP_N) for name, env in QUERIES.items()}
     logs = runs_folder(out, "sketch")
     jobs = [(name, run, seed) for name in QUERIES for seed in range(seeds) for run in RUNS]
+    finished: list[dict] = []
     with worker_pool(workers, ray_address) as pool:
         futures = []
         for name, run, seed in jobs:
@@ -83,8 +86,12 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                 [r.score for r in ranked], QUERIES[name].model_dump(), profile, run, seed,
                 finetune_steps if run == "finetune" else scratch_steps, config,
                 logs / f"{_slug(name)}-{run}-seed{seed}"))
-        done = [f.result() for f in track(futures, description="PPO runs",
-                                          disable=not progress)]
+        done = []
+        for (name, run, seed), future in zip(jobs, track(futures, description="PPO runs",
+                                                         disable=not progress), strict=True):
+            done.append(future.result())
+            finished.append({"query": name, "run": run, "seed": seed, "curve": done[-1]})
+            write_json(out / "sketch_runs.json", {"runs": finished})  # a killed run keeps these
     curves: dict[str, dict[str, list]] = {name: {run: [] for run in RUNS} for name in QUERIES}
     for (name, run, _), curve in zip(jobs, done, strict=True):
         curves[name][run].append(curve)
