@@ -22,7 +22,7 @@ from scipy.stats import wilcoxon
 
 from rsg.adapt.compose import ComposeConfig
 from rsg.adapt.composite import CompositePolicy, score_x, uniform_x
-from rsg.adapt.experiments import SCRATCH_LABEL, inferred_composite, ranked_dicts, runs_folder
+from rsg.adapt.experiments import COMPOSE_TOP_N, SCRATCH_LABEL, ranked_dicts, runs_folder
 from rsg.adapt.ppo import SCRATCH_OBS_GROUPS, PPOConfig, train_ppo
 from rsg.adapt.realize import tune_composite
 from rsg.adapt.target import target_objective
@@ -112,7 +112,7 @@ def bench_jfc(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: int 
     env = EnvQuery(**get_env_class(CIRCLE_CLASS).midpoint().model_dump())
     task = circle_profile(graph)
     profile = task.array()
-    _, result = inferred_composite(graph, library, env, task)
+    result = graph.infer(env, task, k=COMPOSE_TOP_N)  # the workers load its skills
     controls = control_returns(library, env, profile, seeds, episode_s)
     skills, scores = [r.skill for r in result.ranked], [r.score for r in result.ranked]
     jobs = [(init, seed) for seed in range(seeds) for init in INITS]

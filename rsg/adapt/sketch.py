@@ -86,15 +86,13 @@ def bench_sketch(graph: TrainedGraph, library: SkillLibrary, out: Path, seeds: i
                 [r.score for r in ranked], QUERIES[name].model_dump(), profile, run, seed,
                 finetune_steps if run == "finetune" else scratch_steps, config,
                 logs / f"{_slug(name)}-{run}-seed{seed}"))
-        done = []
         for (name, run, seed), future in zip(jobs, track(futures, description="PPO runs",
                                                          disable=not progress), strict=True):
-            done.append(future.result())
-            finished.append({"query": name, "run": run, "seed": seed, "curve": done[-1]})
+            finished.append({"query": name, "run": run, "seed": seed, "curve": future.result()})
             write_json(out / "sketch_runs.json", {"runs": finished})  # a killed run keeps these
     curves: dict[str, dict[str, list]] = {name: {run: [] for run in RUNS} for name in QUERIES}
-    for (name, run, _), curve in zip(jobs, done, strict=True):
-        curves[name][run].append(curve)
+    for r in finished:  # in the jobs' order: seeds ascending per query and run
+        curves[r["query"]][r["run"]].append(r["curve"])
     figures = {"seeds": seeds, "speed_mps": SKETCH_SPEED_MPS, "queries": {
         name: {"env": QUERIES[name].model_dump(), "inferred": ranked_dicts(results[name]),
                "mode": results[name].mode, "top_score": results[name].ranked[0].score,

@@ -38,17 +38,17 @@ def evaluate_choice(ranker: Ranker, contexts: GraphContexts, library_root: Path,
     """Per class, the first skill's figures against the best candidate's (module
     docstring); ``contexts`` are the ranker's skills' (in its order); the skills run on
     ``workers`` processes or the Ray cluster at ``ray_address``."""
-    group = task_group(get_task(task).name)
+    spec = get_task(task)
+    group = task_group(spec.name)
     group_tasks = {t for t in TASKS if task_group(t) == group}
     classes = sorted({s.env_class for s in ranker.skills if s.task in group_tasks})
     plan: dict[str, tuple[str, list[str]]] = {}
     for env_class in classes:
         env = EnvQuery(**get_env_class(env_class).midpoint().model_dump())
         profile = named_task_query(ranker, contexts, task, env)
-        kind = get_task(task).kind
-        ranked = [r.skill for r in infer(ranker, env, profile, k, kind=kind,
-                                         named=get_task(task).name).ranked]
-        of_kind = [r.skill for r in infer(ranker, env, profile, k, kind=kind).ranked]
+        ranked = [r.skill for r in infer(ranker, env, profile, k, kind=spec.kind,
+                                         named=spec.name).ranked]
+        of_kind = [r.skill for r in infer(ranker, env, profile, k, kind=spec.kind).ranked]
         own = [s.id for s in ranker.skills
                if s.env_class == env_class and s.task in group_tasks]
         plan[env_class] = ranked[0], list(dict.fromkeys([*ranked, *of_kind, *own]))
