@@ -118,11 +118,15 @@ def test_budget_per_family_and_class():
     # stand-up: the motion budget on the time stood, no reward terms
     rise = budget("Standup", "UpStairs", True, config)
     assert (rise.tune.fitness, rise.tune.terms) == ("standing_s", None)
-    # the directional jumps: the jump budget (5 s episodes) on their travel; Jump in Place
-    # on its return
-    left = budget("Jump Left", "Grassland", True, config)
-    assert (left.tune.fitness, left.tune.generations, left.tune.episode_s) == (
+    # the directional jumps on their travel: forward and back the jump budget (5 s
+    # episodes), sideways its own on the report's 10 s; Jump in Place on its return
+    ahead = budget("Jump Forward", "Grassland", True, config)
+    assert (ahead.tune.fitness, ahead.tune.generations, ahead.tune.episode_s) == (
         "jump_travel", config.jump.generations, 5.0)
+    for task in ("Jump Left", "Jump Right"):
+        side = budget(task, "Grassland", True, config)
+        assert (side.tune.fitness, side.tune.generations, side.tune.episode_s) == (
+            "jump_travel", config.sideways_jump.generations, 10.0)
     assert budget("Jump in Place", "Grassland", True, config).tune.generations == (
         config.transfer.generations)
     assert budget("Jump Forward", "Indoor Floor", False, config).tune.fitness == "jump_travel"

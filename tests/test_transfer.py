@@ -21,6 +21,7 @@ from rsg.skills.transfer import (
     is_stale,
     transfer,
 )
+from rsg.skills.tune import TuneConfig
 from sim.terrain import get_env_class
 
 
@@ -139,9 +140,24 @@ def test_a_skill_adopts_a_clearly_better_policy_and_keeps_its_identity(tmp_path)
 
 
 def test_the_hard_classes_are_judged_on_more_instances():
-    config = TransferConfig()
-    assert [config.instances_on(c) for c in ("DownStairs", "Grass and Pebble", "Indoor Floor",
-                                             "Marble Slope Uphill")] == [20, 20, 5, 5]
+    config, gait = TransferConfig(), TuneConfig()
+    assert [config.instances_on(c, gait) for c in ("DownStairs", "Grass and Pebble",
+                                                   "Indoor Floor", "Marble Slope Uphill")
+            ] == [20, 20, 5, 5]
+    # a directional jump everywhere
+    assert config.instances_on("Indoor Floor", TuneConfig(fitness="jump_travel")) == 20
+
+
+def test_a_sideways_jump_is_judged_on_its_whole_tuning_episode():
+    from rsg.skills.budgets import BuildConfig, budget
+
+    config, build = TransferConfig(), BuildConfig()
+    episode = {name: config.episode_on(budget(name, "Grassland", True, build).tune)
+               for name in ("Forward Walking", "Jump Forward", "Jump Left", "Jump Right",
+                            "Standup")}
+    # 6 s for a 10 s gait, a forward jump's 5 s, the sideways jumps' 10 s, a stand-up's 5 s
+    assert episode == {"Forward Walking": 6.0, "Jump Forward": 5.0, "Jump Left": 10.0,
+                       "Jump Right": 10.0, "Standup": 5.0}
 
 
 def test_a_motion_with_fewer_falls_must_keep_its_objective():

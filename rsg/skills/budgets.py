@@ -90,6 +90,10 @@ PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS,
                 ("Jump Forward", "Marble Slope Downhill"): FOCUS,
                 ("Jump Forward", "Marble Slope Uphill"): FOCUS,
+                **{pair: FOCUS for pair in (("Jump Left", "Marble Slope Downhill"),
+                                            ("Jump Left", "Marble Slope Uphill"),
+                                            ("Jump Right", "Grassland Slope Downhill"),
+                                            ("Jump Right", "Grassland Slope Uphill"))},
                 **{pair: KEEP for pair in PAIR_STARTS}}
 
 
@@ -116,6 +120,13 @@ class BuildConfig:
     jump: TuneConfig = field(
         default_factory=lambda: TuneConfig(generations=14, popsize=10, sigma0=0.25,
                                            episode_s=5.0, pushes=True))
+    # Sideways jumps off the anchor: a push across the trunk turns it by about 20 degrees a
+    # jump, which 5 s episodes (three jumps) do not see and the report's 10 s (six or seven)
+    # do: tuned on 5 s, Jump Left on Marble Slope Uphill held a heading gain of the wrong
+    # sign (-0.26) and had turned 150 degrees by its sixth jump (travelled in 9 of 20).
+    sideways_jump: TuneConfig = field(
+        default_factory=lambda: TuneConfig(generations=14, popsize=10, sigma0=0.25,
+                                           episode_s=10.0, pushes=True))
     hard_classes: tuple[str, ...] = ("Grass and Pebble", "UpStairs", "DownStairs",
                                      "Grassland Slope Downhill", "Marble Slope Downhill",
                                      "Grass and Sand")
@@ -146,7 +157,8 @@ class BuildConfig:
     def quick(cls) -> BuildConfig:
         small = TuneConfig(generations=2, popsize=4, episode_s=2.0)
         pairs = {pair: Budget(small, 1, 1) for pair in PAIR_BUDGETS}
-        return cls(anchor=small, transfer=small, hard=small, jump=small, motion=small,
+        return cls(anchor=small, transfer=small, hard=small, jump=small,
+                   sideways_jump=small, motion=small,
                    pair_budgets=pairs,
                    held_out=1, finalists=2, motion_instances=1, contexts=8, workers=1)
 
@@ -185,7 +197,9 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
     # A directional jump's travel does not carry over from its anchor as a gait's tracking
     # does (Jump Forward on Marble Slope Uphill travelled -0.27 m a jump after the transfer
     # budget), so every class gets the jump budget.
+    sideways = directional_jump and task.command[0] == 0
     tune_config = (config.anchor if not warm_started
+                   else config.sideways_jump if sideways
                    else config.jump if directional_jump
                    else config.hard if env_class in config.hard_classes else config.transfer)
     return Budget(replace(tune_config, terms=objective(task), seed=seed, fitness=fitness),

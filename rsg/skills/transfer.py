@@ -16,8 +16,8 @@ tasks), which differ from it in disturbances or style, not in motion: on the dec
 benchmark's Grass and Pebble instances Forward Walking Slow tracked 0.91 of the slow
 command where the class's Crawl, Pace and Small Steps each fell in 1 of 5, and Forward
 Walking walked under Forward Mass's payloads where Forward Mass fell in 3 of 5. Each runs
-one seeded episode of ``TransferConfig.episode_s`` (at most the skill's tuning episode) on
-each of
+one seeded episode (``TransferConfig.episode_on``: 6 s, at most the skill's tuning episode,
+a directional jump's whole tuning episode) on each of
 ``TransferConfig.instances`` instances of the skill's class, seeds ``TRANSFER_SEED + k`` (apart
 from the build's, the reports' and the decision benchmark's), pushes as in its tuning, and is
 judged as the build's held-out choice judges (``collect.held_out_choice``): falls, tracking
@@ -63,7 +63,7 @@ from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choic
 from rsg.skills.library import SkillLibrary
 from rsg.skills.meta import SkillMeta
 from rsg.skills.rollout import tracking_error
-from rsg.skills.tune import episode_stats, task_measure
+from rsg.skills.tune import TuneConfig, episode_stats, task_measure
 from sim.files import write_json
 from sim.tasks import TASKS, get_task, task_group
 from sim.terrain import get_env_class
@@ -87,10 +87,21 @@ class TransferConfig:
     episode_s: float = 6.0
     workers: int = 2
 
-    def instances_on(self, env_class: str) -> int:
-        """The instances a skill of ``env_class`` is judged on."""
-        return (self.hard_instances if env_class in BuildConfig().hard_classes
-                else self.instances)
+    def episode_on(self, tune: TuneConfig) -> float:
+        """The episode (s) a skill tuned under ``tune`` is judged on: ``episode_s``, or its
+        whole tuning episode when shorter or when its objective is a jump's travel, which
+        a turn of 20 degrees a jump spoils only after several jumps (judged on 6 s, Jump Left
+        on Grassland took a policy that travelled in 10 of 20 report episodes, its own in 20)."""
+        return (tune.episode_s if tune.fitness == "jump_travel"
+                else min(self.episode_s, tune.episode_s))
+
+    def instances_on(self, env_class: str, tune: TuneConfig) -> int:
+        """The instances a skill of ``env_class`` tuned under ``tune`` is judged on:
+        ``hard_instances`` on the hard classes and for a jump's travel, whose drift off its
+        line of a few cm a jump sits near the criterion's 0.10 m (judged on 5, Jump Right on
+        Grassland took a policy that travelled in 7 of 20 report episodes, its own in 20)."""
+        hard = env_class in BuildConfig().hard_classes or tune.fitness == "jump_travel"
+        return self.hard_instances if hard else self.instances
 
 
 class Judged(BaseModel):
@@ -183,7 +194,7 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     tune = budget(meta.task, meta.env_class, True, BuildConfig()).tune
     rng = np.random.default_rng([TRANSFER_SEED, zlib.crc32(skill_id.encode())])
     cls = get_env_class(meta.env_class)
-    instances = [cls.sample(rng) for _ in range(config.instances_on(meta.env_class))]
+    instances = [cls.sample(rng) for _ in range(config.instances_on(meta.env_class, tune))]
     ids = candidate_ids(library, skill_id)
     records = {sid: library.record(sid) for sid in ids}
     skills = {sid: library.load(sid) for sid in ids}
@@ -200,7 +211,7 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
         skill = skills[same[0][0]]
         assert isinstance(skill, Skill), f"{same[0][0]} is not a structured skill"
         params = np.stack([skills[sids[0]].params01.numpy() for sids in same])
-        stats = episode_stats(skill, params, instances, min(config.episode_s, tune.episode_s),
+        stats = episode_stats(skill, params, instances, config.episode_on(tune),
                               TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes,
                               task=task)
         error = (tracking_error(stats.velocity, command) if meta.family == "locomotion"
