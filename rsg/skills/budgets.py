@@ -90,6 +90,12 @@ PAIR_BUDGETS = {("Forward Walking", "Grass and Pebble"): FOCUS,
                 ("Jump Backward", "Marble Slope Uphill"): FOCUS,
                 ("Jump Forward", "Marble Slope Downhill"): FOCUS,
                 ("Jump Forward", "Marble Slope Uphill"): FOCUS,
+                # sideways jumps on slopes (travelled in 20 report episodes, on the sideways
+                # budget -> on this one): Jump Left on Marble Slope Downhill 3 -> 7 (then
+                # 17 with Grassland Slope Downhill's policy), on Marble Slope Uphill 14 -> 17
+                # (upright 13 -> 20), Jump Right on Grassland Slope Downhill 7 -> 11 (upright
+                # 9 -> 20), on Grassland Slope Uphill 14 -> 18; Jump Right on Marble Slope
+                # Downhill 15 -> 5 keeps the sideways budget
                 **{pair: FOCUS for pair in (("Jump Left", "Marble Slope Downhill"),
                                             ("Jump Left", "Marble Slope Uphill"),
                                             ("Jump Right", "Grassland Slope Downhill"),
