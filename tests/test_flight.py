@@ -107,3 +107,50 @@ def test_a_jump_turns_its_twist_with_the_heading_it_has_turned():
         action = jump.structured(obs)
     hips = action.reshape(4, 3)[:, 0].numpy()
     assert hips[0] > 0.05 and hips[1] > 0.05 and hips[2] < -0.05 and hips[3] < -0.05
+
+
+def test_a_mirrored_jump_negates_its_lean_and_twist_and_keeps_its_gains():
+    from rsg.skills.base import decode_params
+    from rsg.skills.motion import JUMP_DEFAULT_PARAMS, JUMP_RANGES, mirrored_jump
+
+    names = list(JUMP_RANGES)
+    params = list(JUMP_DEFAULT_PARAMS)
+    params[names.index("push_hip")] = 0.75  # +0.4 rad (range +-0.8)
+    params[names.index("twist")] = 0.6  # +0.06 rad (range +-0.3)
+    params[names.index("roll_gain")] = 0.8  # +1.8 per rad (range +-3)
+    mirrored = decode_params(JUMP_RANGES, np.array(mirrored_jump(params)))
+    original = decode_params(JUMP_RANGES, np.array(params))
+    np.testing.assert_allclose([mirrored["push_hip"], mirrored["twist"]], [-0.4, -0.06])
+    for name in names:
+        if name not in ("push_hip", "twist"):
+            np.testing.assert_allclose(mirrored[name], original[name])
+    assert mirrored_jump(mirrored_jump(params)) == params
+
+
+def test_a_mirrored_jump_acts_as_the_jump_seen_in_a_mirror():
+    """Left and right legs swap, every hip angle changes sign, thighs and calves are kept,
+    when the mirrored jump sees the mirrored roll and heading."""
+    import torch
+
+    from rsg.skills.collect import make_skill
+    from rsg.skills.motion import JUMP_STARTS, YAW_RATE_OBS, mirrored_jump
+    from sim import constants as c
+
+    left = make_skill("Jump Left", "Indoor Floor", list(JUMP_STARTS["Jump Left"]))
+    right = make_skill("Jump Right", "Indoor Floor", mirrored_jump(list(JUMP_STARTS["Jump Left"])))
+    obs = torch.zeros(1, 44)
+    obs[0, :3] = torch.tensor([0.05, 0.1, -0.99])  # pitched and rolled a little
+    obs[0, YAW_RATE_OBS] = 0.4
+    seen = obs.clone()
+    seen[0, 1], seen[0, YAW_RATE_OBS] = -obs[0, 1], -obs[0, YAW_RATE_OBS]
+    left.reset(1)
+    right.reset(1)
+    default = torch.as_tensor(c.DEFAULT_JOINT_POS)
+    for _ in range(30):  # through the stand and into the crouch and push
+        a = left.structured(obs).double() * c.ACTION_SCALE + default
+        b = right.structured(seen).double() * c.ACTION_SCALE + default
+    a, b = a.reshape(4, 3), b.reshape(4, 3)
+    swap = [1, 0, 3, 2]  # FL <-> FR, RL <-> RR
+    np.testing.assert_allclose(b[:, 0], -a[swap, 0], atol=1e-6)
+    np.testing.assert_allclose(b[:, 1:], a[swap, 1:], atol=1e-6)
+    assert a[:, 0].abs().max() > 0.1  # the jump leans: the check is not of zeros

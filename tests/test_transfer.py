@@ -191,3 +191,38 @@ def test_a_policy_is_adopted_as_judged_and_not_from_a_candidate_adopting_another
     assert is_stale(legacy, library) and not is_stale(fresh(grass, floor), library)
     assert adoptions_due({grass: legacy, ice: fresh(ice, None)}, library) == []
     assert adoptions_due({grass: fresh(grass, grass)}, library) == []
+
+
+def test_a_sideways_jump_may_adopt_the_other_ways_policy_mirrored(tmp_path):
+    from rsg.skills.motion import JUMP_STARTS, mirrored_jump
+    from rsg.skills.transfer import MIRROR, adopted, candidate_record
+
+    library = SkillLibrary(tmp_path)
+    left = list(JUMP_STARTS["Jump Left"])
+    _skill_with_contexts(library, "Indoor Floor", left, task="Jump Left")
+    _skill_with_contexts(library, "Grassland", list(JUMP_STARTS["Jump Right"]), task="Jump Right")
+    _skill_with_contexts(library, "Indoor Floor", list(JUMP_STARTS["Jump Right"]),
+                         task="Jump Right")
+    assert candidate_ids(library, "jump_right--grassland") == [
+        "jump_right--grassland", "jump_right--indoor_floor", MIRROR + "jump_left--indoor_floor"]
+    assert candidate_ids(library, "jump_left--indoor_floor") == [
+        "jump_left--indoor_floor", MIRROR + "jump_right--grassland",
+        MIRROR + "jump_right--indoor_floor"]
+    mirror = candidate_record(library, MIRROR + "jump_left--indoor_floor")
+    assert mirror.meta.task == "Jump Right" and mirror.meta.params == mirrored_jump(left)
+    assert mirror.policy_fingerprint() != library.record("jump_left--indoor_floor"
+                                                         ).policy_fingerprint()
+
+    skill, extra = adopted(str(tmp_path), "jump_right--grassland",
+                           MIRROR + "jump_left--indoor_floor")
+    library.add(skill, extra)
+    meta = library.record("jump_right--grassland").meta
+    assert (meta.id, meta.task, meta.env_class) == ("jump_right--grassland", "Jump Right",
+                                                    "Grassland")
+    assert meta.adopted_from == MIRROR + "jump_left--indoor_floor"
+    loaded = library.load("jump_right--grassland")
+    np.testing.assert_allclose(loaded.params01.numpy(), mirrored_jump(left))
+    assert meta.params == mirrored_jump(left)
+    # it now holds the mirror's policy: a verdict that judged the mirror is not stale for it
+    assert (library.record("jump_right--grassland").policy_fingerprint()
+            == mirror.policy_fingerprint())

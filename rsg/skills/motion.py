@@ -69,6 +69,20 @@ JUMP_IN_PLACE_UPHILL_PARAMS = (0.074617, 0.712785, 0.257364, 0.161508, 0.003009,
                                0.825684, 0.377145, 0.154304, 0.909636, 0.017342, 0.010001,
                                0.5, 0.5, 0.5, 0.5)
 
+# The trunk and legs are left-right symmetric, so a sideways jump mirrored is the jump the
+# other way: every hip angle changes sign (the lean, the twist), and so do the measured
+# roll and heading, so the gains keep theirs (d_lean = k_roll roll, twist = k_yaw yaw)
+MIRRORED_JUMPS = {"Jump Left": "Jump Right", "Jump Right": "Jump Left"}
+MIRRORED_PARAMS = ("push_hip", "twist")
+
+
+def mirrored_jump(params01: list[float]) -> list[float]:
+    """A jump's parameters [P] in [0, 1] (``JUMP_RANGES`` order) mirrored left-right:
+    ``MIRRORED_PARAMS`` negated, x -> 1 - x on their ranges symmetric about 0."""
+    names = list(JUMP_RANGES)
+    flip = {names.index(k) for k in MIRRORED_PARAMS}
+    return [1.0 - x if i in flip else x for i, x in enumerate(params01)]
+
 
 def leg_pose(lean: torch.Tensor, front: tuple[torch.Tensor, torch.Tensor],
              rear: tuple[torch.Tensor, torch.Tensor], twist: torch.Tensor | None = None

@@ -60,8 +60,9 @@ from rsg.cluster import worker_pool
 from rsg.skills.base import Skill
 from rsg.skills.budgets import PAIR_STARTS, BuildConfig, budget
 from rsg.skills.collect import TRACKING_TOLERANCE, contexts_anew, held_out_choice
-from rsg.skills.library import SkillLibrary
+from rsg.skills.library import SkillLibrary, SkillRecord
 from rsg.skills.meta import SkillMeta
+from rsg.skills.motion import MIRRORED_JUMPS, mirrored_jump
 from rsg.skills.rollout import tracking_error
 from rsg.skills.tune import TuneConfig, episode_stats, task_measure
 from sim.files import write_json
@@ -70,6 +71,7 @@ from sim.terrain import get_env_class
 
 TRANSFER_SEED = 30_000
 TRANSFER_FILE = "transfer.json"
+MIRROR = "mirror:"  # a candidate id: the skill after it, mirrored left-right
 FALLS_MARGIN = 1  # fewer falls, summed over the instances, that make a candidate better
 ERROR_MARGIN = 0.05  # lower relative tracking error that makes a gait better
 FITNESS_MARGIN = 0.10  # higher objective, a share of the skill's, that makes a motion better
@@ -160,7 +162,7 @@ def is_stale(verdict: Verdict, library: SkillLibrary) -> bool:
     (``candidate_ids`` and their ``SkillRecord.policy_fingerprint``)."""
     now = candidate_ids(library, verdict.skill)
     return ([c.source for c in verdict.candidates] != now
-            or any(c.policy != library.record(c.source).policy_fingerprint()
+            or any(c.policy != candidate_record(library, c.source).policy_fingerprint()
                    for c in verdict.candidates))
 
 
@@ -172,7 +174,8 @@ def keeps_its_start(meta: SkillMeta) -> bool:
 def candidate_ids(library: SkillLibrary, skill_id: str) -> list[str]:
     """The skill itself, then every other class's skill of its task and its class's skills
     of the other tasks of its ``task_group`` (composites and learned skills have no
-    candidates but themselves)."""
+    candidates but themselves), then for a sideways jump every skill of the other way,
+    mirrored (``MIRROR`` + its id, ``motion.mirrored_jump``)."""
     meta = library.record(skill_id).meta
     group = task_group(meta.task) if meta.task in TASKS else None
 
@@ -182,7 +185,29 @@ def candidate_ids(library: SkillLibrary, skill_id: str) -> list[str]:
                                         and other.task in TASKS
                                         and task_group(other.task) == group))
 
-    return [skill_id, *sorted(r.meta.id for r in library.manifest.skills if candidate(r.meta))]
+    metas = [r.meta for r in library.manifest.skills]
+    mirrors = [MIRROR + m.id for m in metas if m.task == MIRRORED_JUMPS.get(meta.task)]
+    return [skill_id, *sorted(m.id for m in metas if candidate(m)), *sorted(mirrors)]
+
+
+def candidate_record(library: SkillLibrary, candidate: str) -> SkillRecord:
+    """A candidate's record: a library skill's, or for ``MIRROR`` + id that skill's with its
+    parameters mirrored and the task of the other way (its fingerprint is the mirror's)."""
+    record = library.record(candidate.removeprefix(MIRROR))
+    if not candidate.startswith(MIRROR):
+        return record
+    meta = record.meta.model_copy(update={"task": MIRRORED_JUMPS[record.meta.task],
+                                          "params": mirrored_jump(record.meta.params)})
+    return record.model_copy(update={"meta": meta})
+
+
+def candidate_skill(library: SkillLibrary, candidate: str) -> Skill:
+    """A candidate's structured policy, its meta and parameters ``candidate_record``'s."""
+    skill = library.load(candidate.removeprefix(MIRROR))
+    assert isinstance(skill, Skill), f"{candidate} is not a structured skill"
+    skill.meta = candidate_record(library, candidate).meta
+    skill.set_params(torch.tensor(skill.meta.params, dtype=torch.float64))
+    return skill
 
 
 def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
@@ -196,8 +221,8 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     cls = get_env_class(meta.env_class)
     instances = [cls.sample(rng) for _ in range(config.instances_on(meta.env_class, tune))]
     ids = candidate_ids(library, skill_id)
-    records = {sid: library.record(sid) for sid in ids}
-    skills = {sid: library.load(sid) for sid in ids}
+    records = {sid: candidate_record(library, sid) for sid in ids}
+    skills = {sid: candidate_skill(library, sid) for sid in ids}
     # candidates that step as one batch; one robot per distinct policy (adopted ones repeat)
     fingerprints = {sid: record.policy_fingerprint() for sid, record in records.items()}
     by_policy: dict[tuple, dict[str, list[str]]] = {}
@@ -209,7 +234,6 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
     for group in by_policy.values():
         same = list(group.values())  # [robot] -> the candidates it stands for
         skill = skills[same[0][0]]
-        assert isinstance(skill, Skill), f"{same[0][0]} is not a structured skill"
         params = np.stack([skills[sids[0]].params01.numpy() for sids in same])
         stats = episode_stats(skill, params, instances, config.episode_on(tune),
                               TRANSFER_SEED, tune.terms, tune.clip_negative, tune.pushes,
@@ -239,8 +263,7 @@ def adopted(root: str, skill_id: str, source_id: str) -> tuple[Skill, dict[str, 
     torch.set_num_threads(1)
     library = SkillLibrary(root)
     own = library.record(skill_id).meta
-    skill = library.load(source_id)
-    assert isinstance(skill, Skill), f"{source_id} is not a structured skill"
+    skill = candidate_skill(library, source_id)
     skill.meta = skill.meta.model_copy(update={
         "id": own.id, "task": own.task, "env_class": own.env_class, "train_return": None,
         "adopted_from": source_id})
@@ -302,9 +325,10 @@ def adoptions_due(verdicts: dict[str, Verdict], library: SkillLibrary) -> list[t
     """(skill, source) for each fresh verdict (not ``is_stale``) that adopts a policy the
     skill does not hold, unless the source itself adopts another in the same run."""
     def policy(sid: str) -> str:
-        return library.record(sid).policy_fingerprint()
+        return candidate_record(library, sid).policy_fingerprint()
 
     due = {v.skill: v.adopt for v in verdicts.values()
            if v.adopt is not None and _judged_skill(library.record(v.skill).meta)
            and policy(v.skill) != policy(v.adopt) and not is_stale(v, library)}
-    return sorted((sid, source) for sid, source in due.items() if source not in due)
+    return sorted((sid, source) for sid, source in due.items()
+                  if source.removeprefix(MIRROR) not in due)
