@@ -194,6 +194,7 @@ def test_a_policy_is_adopted_as_judged_and_not_from_a_candidate_adopting_another
 
 
 def test_a_sideways_jump_may_adopt_the_other_ways_policy_mirrored(tmp_path):
+    from rsg.adapt.composite import CompositePolicy
     from rsg.skills.motion import JUMP_STARTS, mirrored_jump
     from rsg.skills.transfer import MIRROR, adopted, candidate_record
 
@@ -205,6 +206,10 @@ def test_a_sideways_jump_may_adopt_the_other_ways_policy_mirrored(tmp_path):
                          task="Jump Right")
     assert candidate_ids(library, "jump_right--grassland") == [
         "jump_right--grassland", "jump_right--indoor_floor", MIRROR + "jump_left--indoor_floor"]
+    # a grown composite of the other way is no mirror candidate: only structured jumps are
+    grown = CompositePolicy([library.load("jump_right--indoor_floor")], [1.0])
+    grown.named("jump_right--grown", "Jump Right", "Indoor Floor", train_return=1.0)
+    library.add(grown)
     assert candidate_ids(library, "jump_left--indoor_floor") == [
         "jump_left--indoor_floor", MIRROR + "jump_right--grassland",
         MIRROR + "jump_right--indoor_floor"]
@@ -223,6 +228,6 @@ def test_a_sideways_jump_may_adopt_the_other_ways_policy_mirrored(tmp_path):
     loaded = library.load("jump_right--grassland")
     np.testing.assert_allclose(loaded.params01.numpy(), mirrored_jump(left))
     assert meta.params == mirrored_jump(left)
-    # it now holds the mirror's policy: a verdict that judged the mirror is not stale for it
+    # it now holds the policy judged as the mirror's
     assert (library.record("jump_right--grassland").policy_fingerprint()
             == mirror.policy_fingerprint())

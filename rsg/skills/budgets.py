@@ -202,7 +202,7 @@ def budget(task_name: str, env_class: str, warm_started: bool, config: BuildConf
                                          fitness=fitness))
     # A directional jump's travel does not carry over from its anchor as a gait's tracking
     # does (Jump Forward on Marble Slope Uphill travelled -0.27 m a jump after the transfer
-    # budget), so every class gets the jump budget.
+    # budget), so every class gets the jump budget (the sideways jumps their own).
     sideways = directional_jump and task.command[0] == 0
     tune_config = (config.anchor if not warm_started
                    else config.sideways_jump if sideways

@@ -24,5 +24,6 @@ class SkillMeta(BaseModel):
     train_return: float | None = None
     parts: list[str] = Field(default_factory=list, description="a composite's skill ids")
     adopted_from: str | None = Field(
-        None, description="the skill of another class whose gait and parameters this one "
-        "took (``rsg.skills.transfer``)")
+        None, description="the skill of another class (or task of its command) whose gait "
+        "and parameters this one took, 'mirror:' + the id for a sideways jump mirrored "
+        "(``rsg.skills.transfer``)")

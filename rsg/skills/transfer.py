@@ -186,7 +186,8 @@ def candidate_ids(library: SkillLibrary, skill_id: str) -> list[str]:
                                         and task_group(other.task) == group))
 
     metas = [r.meta for r in library.manifest.skills]
-    mirrors = [MIRROR + m.id for m in metas if m.task == MIRRORED_JUMPS.get(meta.task)]
+    mirrors = [MIRROR + m.id for m in metas
+               if m.task == MIRRORED_JUMPS.get(meta.task) and m.family == meta.family]
     return [skill_id, *sorted(m.id for m in metas if candidate(m)), *sorted(mirrors)]
 
 
