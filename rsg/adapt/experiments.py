@@ -48,11 +48,18 @@ def inferred_composite(graph: TrainedGraph, library: SkillLibrary, env: EnvQuery
     with ``standing``, the standing skill (``HoldPose``, the default pose) its last part,
     weighted as the top skill."""
     result = graph.infer(env, task, k=n)
-    skills: list[Skill | CompositePolicy] = [library.load(r.skill) for r in result.ranked]
-    scores = [r.score for r in result.ranked]
-    if standing:
-        skills, scores = [*skills, cast("Skill", HoldPose())], [*scores, scores[0]]
-    return CompositePolicy(skills, scores), result
+    ids, scores = [r.skill for r in result.ranked], [r.score for r in result.ranked]
+    if not standing:
+        return scored_composite(library, ids, scores), result
+    skills: list[Skill | CompositePolicy] = [*map(library.load, ids), cast("Skill", HoldPose())]
+    return CompositePolicy(skills, [*scores, scores[0]]), result
+
+
+def scored_composite(library: SkillLibrary, skills: list[str], scores: list[float]
+                     ) -> CompositePolicy:
+    """The composite of the library's ``skills`` weighted by their inference ``scores``
+    (what a bench's worker rebuilds from the ids and scores it is sent)."""
+    return CompositePolicy([library.load(s) for s in skills], scores)
 
 
 def ranked_dicts(result: Inference) -> list[dict]:

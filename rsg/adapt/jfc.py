@@ -21,8 +21,14 @@ from rich.progress import track
 from scipy.stats import wilcoxon
 
 from rsg.adapt.compose import ComposeConfig
-from rsg.adapt.composite import CompositePolicy, score_x, uniform_x
-from rsg.adapt.experiments import COMPOSE_TOP_N, SCRATCH_LABEL, ranked_dicts, runs_folder
+from rsg.adapt.composite import score_x, uniform_x
+from rsg.adapt.experiments import (
+    COMPOSE_TOP_N,
+    SCRATCH_LABEL,
+    ranked_dicts,
+    runs_folder,
+    scored_composite,
+)
 from rsg.adapt.ppo import SCRATCH_OBS_GROUPS, PPOConfig, train_ppo
 from rsg.adapt.realize import tune_composite
 from rsg.adapt.target import target_objective
@@ -95,8 +101,7 @@ def tuned_curve(root: str, skills: list[str], scores: list[float], env: dict,
     import torch
 
     torch.set_num_threads(1)
-    library = SkillLibrary(root)
-    policy = CompositePolicy([library.load(s) for s in skills], scores)
+    policy = scored_composite(SkillLibrary(root), skills, scores)
     x0 = score_x(scores) if init == "score_init" else uniform_x(len(skills))
     tuned = tune_composite(policy, EnvQuery(**env), profile, x0,
                            ComposeConfig(evaluations=evaluations, seed=seed), episode_s)

@@ -20,8 +20,13 @@ from pathlib import Path
 import numpy as np
 from rich.progress import track
 
-from rsg.adapt.composite import CompositePolicy
-from rsg.adapt.experiments import COMPOSE_TOP_N, SCRATCH_LABEL, ranked_dicts, runs_folder
+from rsg.adapt.experiments import (
+    COMPOSE_TOP_N,
+    SCRATCH_LABEL,
+    ranked_dicts,
+    runs_folder,
+    scored_composite,
+)
 from rsg.adapt.ppo import SCRATCH_OBS_GROUPS, PPOConfig, train_ppo
 from rsg.cluster import worker_pool
 from rsg.contexts import EnvQuery
@@ -50,8 +55,7 @@ def ppo_curve(root: str, skills: list[str], scores: list[float], env: dict,
     import torch
 
     torch.set_num_threads(1)
-    library = SkillLibrary(root)
-    composite = (CompositePolicy([library.load(s) for s in skills], scores)
+    composite = (scored_composite(SkillLibrary(root), skills, scores)
                  if run == "finetune" else None)
     curve = train_ppo(EnvQuery(**env).instance(), profile,
                       replace(config, seed=seed,
