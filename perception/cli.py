@@ -120,5 +120,7 @@ def evaluate(args: argparse.Namespace) -> int:
         print(f"class accuracy {result['class_accuracy']:.1%}, slope within 0.05 rad "
               f"{result['slope_within_0_05']:.1%} (raw depth fit "
               f"{result['raw_depth_slope_within_0_05']:.1%}) over {result['frames']} held-out "
-              f"frames; figures in {out}")
+              f"frames; flatness read over the truth (median) "
+              + ", ".join(f"{k} {v:.2f}" for k, v in result["flatness_ratio_median"].items())
+              + f"; figures in {out}")
     return 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import zlib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.progress import track
@@ -31,6 +31,7 @@ TRAIN_SEED = 0
 HELD_OUT_SEED = 10_000
 FRAME_SIZE = (160, 120)
 SLOPE_TOLERANCE_RAD = 0.05
+MIN_JUDGED_FLATNESS = 0.5  # instances this flat or flatter are not judged by the ratio
 COURSE_STEP_M = 0.25  # one frame every this along a course
 AHEAD_M = 0.5  # an answer is right when it names a class of the ground this far ahead
 GOAL_MARGIN_M = 0.5  # the agent stops this short of a course's end (agent.loop)
@@ -51,25 +52,27 @@ def render_frames(per_class: int, seed: int, progress: bool = True
 
 
 def train(per_class: int = 30, path: Path | None = None, progress: bool = True) -> float:
-    """Render training frames and fit the class model, written to ``path`` (default: the
-    user's, ``rsg.paths.user_classifier``; the shipped one is only read); returns the
-    training accuracy."""
+    """Render training frames and fit the class model and roughness gains, written to
+    ``path`` (default: the user's, ``rsg.paths.user_classifier``; the shipped one is only
+    read); returns the training accuracy."""
     from rsg.paths import user_classifier
 
     path = path or user_classifier()
     data = render_frames(per_class, TRAIN_SEED, progress)
-    labels = cast("list[str]", [p.env_class for p, _ in data])  # sampled from a class
-    return train_classifier([f for _, f in data], labels, path)
+    return train_classifier([f for _, f in data], [p for p, _ in data], path)
 
 
 def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_OUT_SEED,
              progress: bool = True) -> dict:
     """Class accuracy, slope within 0.05 rad (the query, and the raw depth fit
-    ``perception.ground.ground_ahead`` before it is clamped into the class) and the confusion
-    matrix (rows true, columns predicted) on held-out frames."""
+    ``perception.ground.ground_ahead`` before it is clamped into the class), per rough
+    surface kind the median of the query's flatness over the instance's (frames of
+    flatness above ``MIN_JUDGED_FLATNESS``) and the confusion matrix (rows true, columns
+    predicted) on held-out frames."""
     classes = list(ENV_CLASSES)
     confusion = np.zeros((len(classes), len(classes)), dtype=int)
     slope_ok, raw_ok = [], []
+    flatness_ratios: dict[str, list[float]] = {}
     for params, frame in render_frames(per_class, seed, progress):
         query = model.perceive([frame])
         # sampled from a class, and the offline model always names one
@@ -79,10 +82,15 @@ def evaluate(model: OfflineTerrainModel, per_class: int = 20, seed: int = HELD_O
         fit = ground_ahead(level_points(frame))
         raw_ok.append(fit is not None
                       and abs(fit.slope_rad - params.slope_rad) <= SLOPE_TOLERANCE_RAD)
+        if params.resolved_class.surface != "flat" and params.flatness > MIN_JUDGED_FLATNESS:
+            flatness_ratios.setdefault(params.resolved_class.surface, []).append(
+                query.flatness / params.flatness)
     return {"frames": int(confusion.sum()),
             "class_accuracy": float(np.trace(confusion) / confusion.sum()),
             "slope_within_0_05": float(np.mean(slope_ok)),
             "raw_depth_slope_within_0_05": float(np.mean(raw_ok)),
+            "flatness_ratio_median": {k: float(np.median(v))
+                                      for k, v in sorted(flatness_ratios.items())},
             "classes": classes, "confusion": confusion.tolist()}
 
 

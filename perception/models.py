@@ -4,7 +4,7 @@ class well and a slope badly)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import Literal, Protocol
 
@@ -43,12 +43,17 @@ class FallbackTerrainModel:
 
 
 class FusedTerrainModel:
-    """The LLM's class and friction with the slope and flatness measured in the depth frames,
-    made consistent (a measured slope that contradicts the LLM's class changes it, see
-    ``perception.consistency``); the LLM's values when no depth can be fitted."""
+    """The LLM's class and friction with the slope and flatness measured in the depth frames
+    (the roughness read with the surface kinds' ``flatness_gains``, those of the offline
+    model: ``perception.offline.roughness_gains``), made consistent (a measured slope that
+    contradicts the LLM's class changes it, see ``perception.consistency``); the LLM's values
+    when no depth can be fitted."""
 
-    def __init__(self, llm: TerrainModel, clamp: bool = True) -> None:
+    def __init__(self, llm: TerrainModel, clamp: bool = True,
+                 flatness_gains: Mapping[str, float] | None = None) -> None:
         self.llm, self.clamp = llm, clamp
+        self.flatness_gains = (OfflineTerrainModel().flatness_gains if flatness_gains is None
+                               else dict(flatness_gains))
 
     def perceive(self, frames: Sequence[CameraFrame]) -> EnvQuery:
         answer = self.llm.perceive(frames)
@@ -56,7 +61,8 @@ class FusedTerrainModel:
         if ground is None or answer.env_class is None:
             return answer
         return query_from_ground(ENV_CLASSES[answer.env_class], ground, "fused", self.clamp,
-                                 friction=answer.friction, corrections=answer.corrections)
+                                 friction=answer.friction, corrections=answer.corrections,
+                                 flatness_gains=self.flatness_gains)
 
 
 def make_terrain_model(kind: ModelKind = "auto", config: LLMConfig = LLMConfig()
@@ -79,4 +85,5 @@ def make_terrain_model(kind: ModelKind = "auto", config: LLMConfig = LLMConfig()
     from perception.llm_terrain import LLMTerrainModel
 
     llm: TerrainModel = LLMTerrainModel(make_client(config))
-    return FallbackTerrainModel(FusedTerrainModel(llm) if kind == "fused" else llm, offline)
+    fused = FusedTerrainModel(llm, flatness_gains=offline.flatness_gains)
+    return FallbackTerrainModel(fused if kind == "fused" else llm, offline)

@@ -5,7 +5,10 @@
   shipped as plain arrays (``perception/data/terrain_classifier.npz``, no pickle);
 * slope and roughness: the plane fit of the depth frame's ground the feet are about to reach
   (``perception.ground.ground_ahead``, the near band), the roughness read as flatness with
-  the class's rule (``sim.terrain.FLATNESS_M_PER_UNIT``);
+  the class's rule (``sim.terrain.FLATNESS_M_PER_UNIT``) times the surface kind's gain
+  (``roughness_gains``, fitted on the training frames with the classifier): a terrain's
+  flatness is the peak-to-peak height of its whole roughness field, of which the near band of
+  smooth noise shows about a third;
 * friction: a camera cannot see it, so the middle of the class's range.
 
 The measured values meet the class in ``perception.consistency.consistent`` before anything
@@ -24,14 +27,14 @@ import cv2
 import numpy as np
 
 from perception.consistency import consistent
-from perception.ground import GroundFit, measure_ground
+from perception.ground import GroundFit, ground_ahead, level_points, measure_ground
 from rsg.contexts import EnvQuery, QuerySource
 from rsg.paths import classifier_to_read
 from sim.cameras import CameraFrame
 from sim.files import atomic_path
-from sim.terrain import ENV_CLASSES, FLATNESS_M_PER_UNIT, EnvClass
+from sim.terrain import ENV_CLASSES, FLATNESS_M_PER_UNIT, EnvClass, EnvParams
 
-FEATURE_VERSION = 1  # bump when ``rgb_features`` changes: a stale file is refused
+FEATURE_VERSION = 2  # bump when the model's arrays change: a stale file is refused
 FEATURE_SIZE = (160, 120)  # frames are resized to this (width, height) first
 GROUND_ROWS = 0.25  # the rows below this fraction of the height see the ground
 HSV_BINS = (8, 4, 4)
@@ -61,16 +64,37 @@ def class_probabilities(features: np.ndarray, weights: dict[str, np.ndarray]) ->
     return p / p.sum(axis=1, keepdims=True)
 
 
-def flatness_from_roughness(cls: EnvClass, roughness_m: float) -> float:
-    """The flatness figure of a measured peak-to-peak height (the class's rule)."""
+def flatness_from_roughness(cls: EnvClass, roughness_m: float, gain: float = 1.0) -> float:
+    """The flatness figure of a measured peak-to-peak height: ``gain`` times the class's rule."""
     unit = FLATNESS_M_PER_UNIT["stairs" if cls.surface == "stairs" else "rough"]
-    return roughness_m / unit
+    return gain * roughness_m / unit
 
 
-def train_classifier(frames: Sequence[CameraFrame], labels: Sequence[str], path: Path,
+def roughness_gains(frames: Sequence[CameraFrame], params: Sequence[EnvParams]
+                    ) -> dict[str, float]:
+    """Per surface kind (flat ground has none), the least-squares gain through the origin
+    from the depth fit's reading ``m`` (``flatness_from_roughness``, gain 1) to the instances'
+    flatness ``t``: ``g = sum(t m) / sum(m^2)`` over its frames with a fit."""
+    pairs: dict[str, list[tuple[float, float]]] = {}
+    for frame, p in zip(frames, params, strict=True):
+        cls = p.resolved_class
+        fit = ground_ahead(level_points(frame), cls) if frame.depth_m is not None else None
+        if cls.surface != "flat" and fit is not None:
+            reading = flatness_from_roughness(cls, fit.roughness_m)
+            pairs.setdefault(cls.surface, []).append((p.flatness, reading))
+    gains = {}
+    for surface, rows in pairs.items():
+        truth, reading = np.array(rows).T
+        if reading @ reading > 0:
+            gains[surface] = float(truth @ reading / (reading @ reading))
+    return gains
+
+
+def train_classifier(frames: Sequence[CameraFrame], params: Sequence[EnvParams], path: Path,
                      c: float = 1.0) -> float:
-    """Fit the class model on labelled frames and write it to ``path`` atomically; returns
-    the training accuracy."""
+    """Fit the class model and the roughness gains on frames of class instances ``params``
+    and write them to ``path`` atomically; returns the class model's training accuracy."""
+    labels = [p.resolved_class.name for p in params]
     from sklearn.linear_model import LogisticRegression
     from sklearn.preprocessing import StandardScaler
 
@@ -81,6 +105,9 @@ def train_classifier(frames: Sequence[CameraFrame], labels: Sequence[str], path:
     weights = {"mean": scaler.mean_, "scale": scale, "coef": model.coef_,
                "intercept": model.intercept_, "classes": np.array(model.classes_, dtype=str),
                "feature_version": np.array(FEATURE_VERSION)}
+    gains = roughness_gains(frames, params)
+    weights |= {"gain_surfaces": np.array(list(gains), dtype=str),
+                "gain_values": np.array(list(gains.values()))}
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **weights)
@@ -97,7 +124,7 @@ def load_classifier(path: Path | None = None) -> dict[str, np.ndarray]:
     with np.load(path, allow_pickle=False) as data:
         weights = {k: data[k] for k in data.files}
     if int(weights.get("feature_version", -1)) != FEATURE_VERSION:
-        raise ValueError(f"{path} was trained on other features; rebuild it with "
+        raise ValueError(f"{path} was made by another version of the model; rebuild it with "
                          "`rsg train perception`")
     unknown = set(weights["classes"].tolist()) - set(ENV_CLASSES)
     if unknown:
@@ -111,6 +138,8 @@ class OfflineTerrainModel:
     def __init__(self, path: Path | None = None, clamp: bool = True) -> None:
         self.weights = load_classifier(path)
         self.classes = self.weights["classes"].tolist()
+        self.flatness_gains = dict(zip(self.weights["gain_surfaces"].tolist(),
+                                       self.weights["gain_values"].tolist(), strict=True))
         self.clamp = clamp
 
     def classify(self, frames: Sequence[CameraFrame]) -> tuple[str, np.ndarray]:
@@ -132,15 +161,19 @@ class OfflineTerrainModel:
         cls = ENV_CLASSES[name]
         return query_from_ground(cls, measure_ground(list(frames), cls), "offline", self.clamp,
                                  probabilities=dict(zip(self.classes, probs.tolist(),
-                                                        strict=True)))
+                                                        strict=True)),
+                                 flatness_gains=self.flatness_gains)
 
 
 def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySource,
                       clamp: bool = True, friction: float | None = None,
                       corrections: Sequence[str] = (),
-                      probabilities: Mapping[str, float] | None = None) -> EnvQuery:
+                      probabilities: Mapping[str, float] | None = None,
+                      flatness_gains: Mapping[str, float] | None = None) -> EnvQuery:
     """The query of a class with the measured slope and flatness (the class's midpoints when
-    nothing was measured), friction given or the middle of the class's range; with ``clamp``
+    nothing was measured; the roughness read with the class's surface's gain of
+    ``flatness_gains``, 1 when it has none), friction given or the middle of the class's
+    range; with ``clamp``
     made consistent (``perception.consistency.consistent``, given the classifier's
     ``probabilities`` when there are some) while the measured values are still unclamped,
     so a contradiction between them and the class can be seen."""
@@ -150,7 +183,8 @@ def query_from_ground(cls: EnvClass, ground: GroundFit | None, source: QuerySour
         slope, flatness = sum(cls.slope_rad) / 2, sum(cls.flatness) / 2
     else:
         slope = ground.slope_rad
-        flatness = flatness_from_roughness(cls, ground.roughness_m)
+        gain = (flatness_gains or {}).get(cls.surface, 1.0)
+        flatness = flatness_from_roughness(cls, ground.roughness_m, gain)
     friction = sum(cls.friction) / 2 if friction is None else friction
     bounded = min(max(slope, -0.6), 0.6), min(max(flatness, 0.0), 30.0)  # an instance's bounds
     for field, value, kept in zip(("slope_rad", "flatness"), (slope, flatness), bounded,

@@ -29,6 +29,7 @@ from perception.offline import (
     class_probabilities,
     load_classifier,
     rgb_features,
+    roughness_gains,
     train_classifier,
 )
 from rsg.cli import main
@@ -152,19 +153,39 @@ def test_the_shipped_estimator_reads_held_out_frames(held_out):
     assert max(raw) < 0.05  # the depth fit alone, before clamping into the class
 
 
+def test_the_shipped_estimator_reads_roughness_without_bias(held_out):
+    # the near band of smooth noise shows about a third of the field's peak-to-peak height:
+    # read with gain 1, Grassland's 0.25-9 reads 0.1-2.7; with the fitted gain the reading's
+    # median ratio to the truth is near 1 on every rough surface
+    model = OfflineTerrainModel(clamp=False)
+    assert 2.5 < model.flatness_gains["noise"] < 4.0
+    ratios: dict[str, list[float]] = {}
+    for p, f in held_out:
+        if p.resolved_class.surface not in ("flat", "stairs") and p.flatness > 0.5:
+            ratios.setdefault(p.resolved_class.surface, []).append(
+                model.perceive([f]).flatness / p.flatness)
+    assert set(ratios) == {"noise", "pebbles", "blocks"}
+    for surface, r in ratios.items():
+        assert 0.7 < np.median(r) < 1.4, (surface, r)
+
+
 def test_evaluate_counts_every_frame_in_the_confusion_matrix():
     result = evaluate(OfflineTerrainModel(), per_class=1, seed=HELD_OUT_SEED + 900,
                       progress=False)
     assert result["frames"] == 12 == np.sum(result["confusion"])
     assert result["class_accuracy"] == np.trace(result["confusion"]) / 12
+    assert set(result["flatness_ratio_median"]) <= {"stairs", "noise", "pebbles", "blocks"}
 
 
 def test_a_trained_classifier_is_plain_arrays_and_a_stale_one_is_refused(held_out, tmp_path):
     path = tmp_path / "clf.npz"
-    frames, labels = [f for _, f in held_out], [p.env_class for p, _ in held_out]
-    assert train_classifier(frames, labels, path) == 1.0  # it can fit its own training set
+    frames, params = [f for _, f in held_out], [p for p, _ in held_out]
+    assert train_classifier(frames, params, path) == 1.0  # it can fit its own training set
     weights = load_classifier(path)
     assert weights["coef"].shape == (12, rgb_features(frames[0].rgb).size)
+    gains = dict(zip(weights["gain_surfaces"].tolist(), weights["gain_values"], strict=True))
+    assert gains == roughness_gains(frames, params)
+    assert set(gains) == {"stairs", "noise", "pebbles", "blocks"}  # flat ground has none
     np.savez(path, **{**weights, "feature_version": np.array(-1)})
     with pytest.raises(ValueError, match="rebuild"):
         load_classifier(path)

@@ -186,6 +186,18 @@ def test_a_measured_slope_is_judged_before_it_is_clamped():
     assert values(kept) == ("Marble Slope Uphill", 0.9, pytest.approx(4.525), 0.003)
 
 
+def test_the_roughness_is_read_with_the_surfaces_gain():
+    # Grassland (smooth noise) with 0.6 cm of roughness in the near band: 1.5 units read with
+    # gain 1, 4.5 with the noise gain 3; a stair class's gain does not apply to it
+    grass = ENV_CLASSES["Grassland"]
+    level = GroundFit(0.0, 0.006, 500)
+    assert query_from_ground(grass, level, "offline").flatness == pytest.approx(1.5)
+    read = query_from_ground(grass, level, "offline", flatness_gains={"noise": 3.0})
+    assert read.flatness == pytest.approx(4.5)
+    other = query_from_ground(grass, level, "offline", flatness_gains={"stairs": 3.0})
+    assert other.flatness == pytest.approx(1.5)
+
+
 def test_fusion_of_an_llm_class_with_level_depth_follows_the_depth():
     llm = ScriptedTerrainModel(["[UpStairs, 1.3, 8, 0.3]"])
     q = FusedTerrainModel(llm).perceive([plane_frame(0.3, 0.0)])  # level ground, 30 cm below
