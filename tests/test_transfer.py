@@ -56,6 +56,22 @@ def test_choose_keeps_its_own_unless_one_is_clearly_better():
     assert pick == "b"
 
 
+def test_a_jump_is_judged_by_its_travel_score_which_charges_its_falls():
+    """Jump Right on Grassland Slope Downhill: its own policy 0.560 with no fall in 20, Jump
+    Left's mirrored 0.697 with one (the score charges it -2 / 20 = -0.1 already)."""
+    own = judged("own", falls=0, fitness=0.560)
+    mirror = judged("mirror:left", falls=1, fitness=0.697)
+    assert not clearly_better(own, mirror, locomotion=False)  # falls first
+    assert clearly_better(own, mirror, locomotion=False, falls_charged=True)
+    # 10 % more is 0.616: not enough at 0.61; two falls more never
+    assert not clearly_better(own, judged("a", 0, fitness=0.61), False, falls_charged=True)
+    assert not clearly_better(own, judged("b", 2, fitness=1.5), False, falls_charged=True)
+    # fewer falls alone do not make it better: its score must be higher too
+    assert not clearly_better(judged("own", 3, fitness=0.5), judged("c", 0, fitness=0.5),
+                              False, falls_charged=True)
+    assert choose([own, mirror], locomotion=False, falls_charged=True) == "mirror:left"
+
+
 def test_a_policy_of_another_task_must_keep_the_skills_style():
     """Crawl's objective pays for its low trunk: a Forward Walking Slow policy that falls
     less but scores below it does not replace it; one that scores as much does."""

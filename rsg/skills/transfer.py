@@ -125,15 +125,24 @@ class Verdict(BaseModel):
     adopt: str | None
 
 
-def clearly_better(own: Judged, other: Judged, locomotion: bool) -> bool:
+def clearly_better(own: Judged, other: Judged, locomotion: bool,
+                   falls_charged: bool = False) -> bool:
     """Whether ``other`` beats ``own`` by more than the noise of a few episodes: at least
     ``FALLS_MARGIN`` fewer falls with a tracking error no worse than ``own``'s (or within
     ``TRACKING_TOLERANCE``; a motion: an objective no lower); else as many falls and, for a
     gait, a tracking error lower by ``ERROR_MARGIN``, for a motion an objective higher by
-    ``FITNESS_MARGIN`` of ``own``'s. A candidate of another task (``Judged.task``) must also
-    score at least ``own``'s objective, its task's reward with its style terms."""
+    ``FITNESS_MARGIN`` of ``own``'s. A motion whose objective charges a fall itself
+    (``falls_charged``: a jump's ``flight.travel_score``, -2 an episode) is judged by its
+    objective, higher by ``FITNESS_MARGIN``, with falls only within ``FALLS_MARGIN`` of
+    ``own``'s: falls first would keep a jump that never falls and travels in half its
+    episodes against one that falls once in 20 and travels in all. A candidate of another
+    task (``Judged.task``) must also score at least ``own``'s objective, its task's reward
+    with its style terms."""
     if other.task and other.task != own.task and other.fitness < own.fitness:
         return False
+    if falls_charged and not locomotion:
+        return (other.falls <= own.falls + FALLS_MARGIN
+                and other.fitness > own.fitness + FITNESS_MARGIN * abs(own.fitness))
     if own.falls - other.falls >= FALLS_MARGIN:
         return (other.error <= max(own.error, TRACKING_TOLERANCE) if locomotion
                 else other.fitness >= own.fitness)
@@ -144,11 +153,12 @@ def clearly_better(own: Judged, other: Judged, locomotion: bool) -> bool:
     return other.fitness > own.fitness + FITNESS_MARGIN * abs(own.fitness)
 
 
-def choose(candidates: list[Judged], locomotion: bool) -> str | None:
+def choose(candidates: list[Judged], locomotion: bool, falls_charged: bool = False
+           ) -> str | None:
     """The candidate a skill adopts: of those ``clearly_better`` than its own (the first),
     the ``held_out_choice``; None when none is."""
     own, better = candidates[0], [c for c in candidates[1:]
-                                  if clearly_better(candidates[0], c, locomotion)]
+                                  if clearly_better(candidates[0], c, locomotion, falls_charged)]
     if not better:
         return None
     best = held_out_choice(np.array([c.falls for c in better]),
@@ -253,9 +263,10 @@ def judge(root: str, skill_id: str, config: TransferConfig) -> Verdict:
 def verdict(meta: SkillMeta, candidates: list[Judged]) -> Verdict:
     """The ``Verdict`` on a skill's ``candidates`` (its own first): ``choose``, unless it
     keeps its start."""
+    charged = meta.task in TASKS and task_measure(get_task(meta.task)) == "jump_travel"
     return Verdict(skill=meta.id, candidates=candidates,
                    adopt=None if keeps_its_start(meta)
-                   else choose(candidates, meta.family == "locomotion"))
+                   else choose(candidates, meta.family == "locomotion", charged))
 
 
 def adopted(root: str, skill_id: str, source_id: str) -> tuple[Skill, dict[str, np.ndarray]]:
