@@ -70,11 +70,17 @@ def flatness_from_roughness(cls: EnvClass, roughness_m: float, gain: float = 1.0
     return gain * roughness_m / unit
 
 
+def gain_through_origin(truth: np.ndarray, reading: np.ndarray) -> float:
+    """The least-squares gain g of ``truth ~ g reading`` through the origin ([K] each):
+    ``g = sum(t m) / sum(m^2)``."""
+    return float(truth @ reading / (reading @ reading))
+
+
 def roughness_gains(frames: Sequence[CameraFrame], params: Sequence[EnvParams]
                     ) -> dict[str, float]:
-    """Per surface kind (flat ground has none), the least-squares gain through the origin
-    from the depth fit's reading ``m`` (``flatness_from_roughness``, gain 1) to the instances'
-    flatness ``t``: ``g = sum(t m) / sum(m^2)`` over its frames with a fit."""
+    """Per surface kind (flat ground has none), the ``gain_through_origin`` from the depth
+    fit's reading (``flatness_from_roughness``, gain 1) to the instances' flatness, over its
+    frames with a fit and a reading above zero."""
     pairs: dict[str, list[tuple[float, float]]] = {}
     for frame, p in zip(frames, params, strict=True):
         cls = p.resolved_class
@@ -85,8 +91,8 @@ def roughness_gains(frames: Sequence[CameraFrame], params: Sequence[EnvParams]
     gains = {}
     for surface, rows in pairs.items():
         truth, reading = np.array(rows).T
-        if reading @ reading > 0:
-            gains[surface] = float(truth @ reading / (reading @ reading))
+        if reading.any():
+            gains[surface] = gain_through_origin(truth, reading)
     return gains
 
 
@@ -94,10 +100,10 @@ def train_classifier(frames: Sequence[CameraFrame], params: Sequence[EnvParams],
                      c: float = 1.0) -> float:
     """Fit the class model and the roughness gains on frames of class instances ``params``
     and write them to ``path`` atomically; returns the class model's training accuracy."""
-    labels = [p.resolved_class.name for p in params]
     from sklearn.linear_model import LogisticRegression
     from sklearn.preprocessing import StandardScaler
 
+    labels = [p.resolved_class.name for p in params]
     x = np.stack([rgb_features(f.rgb) for f in frames])
     scaler = StandardScaler().fit(x)
     model = LogisticRegression(C=c, max_iter=5000).fit(scaler.transform(x), list(labels))

@@ -27,6 +27,7 @@ from perception.models import FusedTerrainModel
 from perception.offline import (
     OfflineTerrainModel,
     class_probabilities,
+    gain_through_origin,
     load_classifier,
     rgb_features,
     roughness_gains,
@@ -151,6 +152,12 @@ def test_the_shipped_estimator_reads_held_out_frames(held_out):
     assert np.mean(right) >= 0.9 and np.mean(slope) >= 0.9
     raw = [abs(measure_ground([f]).slope_rad - p.slope_rad) for p, f in held_out]
     assert max(raw) < 0.05  # the depth fit alone, before clamping into the class
+
+
+def test_the_roughness_gain_is_least_squares_through_the_origin():
+    # t = (3, 6, 10), m = (1, 2, 3): g = (3 + 12 + 30) / (1 + 4 + 9) = 45 / 14
+    assert gain_through_origin(np.array([3.0, 6.0, 10.0]), np.array([1.0, 2.0, 3.0])) == \
+        pytest.approx(45 / 14)
 
 
 def test_the_shipped_estimator_reads_roughness_without_bias(held_out):
