@@ -68,7 +68,9 @@ PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
 # uphill and downhill slopes' did no better (Jump Right on Marble Slope Uphill 0 of 20
 # travelled, 12 before; Jump Backward on Marble Slope Downhill 12, 15 before), nor on 5 s
 # episodes with 20 generations of 12 (Jump Right on Marble Slope Downhill travelled in 18
-# and ended upright in none, tipping after its fifth jump).
+# and ended upright in none, tipping after its fifth jump); Jump Backward on Marble Slope
+# Downhill on this one travelled in 12 of 20 (10 on the jump budget) and landed upright in
+# 15 (17).
 # Pairs whose skill fell in a quarter or more of its selection episodes, on their old budget
 # against this one (20 report episodes each): Forward Walking Fast on DownStairs fell in 13
 # and took five 10 cm steps down in 1 (every class's policy of the task fell in 8 or more of
