@@ -161,7 +161,7 @@ def test_the_hard_classes_are_judged_on_more_instances():
                                                    "Indoor Floor", "Marble Slope Uphill")
             ] == [20, 20, 5, 5]
     # a directional jump everywhere
-    assert config.instances_on("Indoor Floor", TuneConfig(fitness="jump_travel")) == 20
+    assert config.instances_on("Indoor Floor", TuneConfig(fitness="jump_travel")) == 40
 
 
 def test_a_sideways_jump_is_judged_on_its_whole_tuning_episode():

@@ -86,6 +86,10 @@ class TransferConfig:
     # pass: on Marble Slope Downhill's 0.27-0.29 rad slopes a spin falls in 0 to 4 of 5
     # episodes with the seed alone
     hard_instances: int = 20
+    # A directional jump passes the report on 16 of 20 episodes, so 20 transfer instances
+    # choose as noisily as the report judges: on 20, Jump Right on Marble Slope Downhill's
+    # own policy fell in none and scored 0.756, on 40 in 3 and 0.511
+    jump_instances: int = 40
     episode_s: float = 6.0
     workers: int = 2
 
@@ -99,11 +103,13 @@ class TransferConfig:
 
     def instances_on(self, env_class: str, tune: TuneConfig) -> int:
         """The instances a skill of ``env_class`` tuned under ``tune`` is judged on:
-        ``hard_instances`` on the hard classes and for a jump's travel, whose drift off its
-        line of a few cm a jump sits near the criterion's 0.10 m (judged on 5, Jump Right on
-        Grassland took a policy that travelled in 7 of 20 report episodes, its own in 20)."""
-        hard = env_class in BuildConfig().hard_classes or tune.fitness == "jump_travel"
-        return self.hard_instances if hard else self.instances
+        ``jump_instances`` for a jump's travel, whose drift off its line of a few cm a jump
+        sits near the criterion's 0.10 m (judged on 5, Jump Right on Grassland took a policy
+        that travelled in 7 of 20 report episodes, its own in 20), ``hard_instances`` on the
+        hard classes, else ``instances``."""
+        if tune.fitness == "jump_travel":
+            return self.jump_instances
+        return self.hard_instances if env_class in BuildConfig().hard_classes else self.instances
 
 
 class Judged(BaseModel):
