@@ -70,7 +70,8 @@ PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
 # episodes with 20 generations of 12 (Jump Right on Marble Slope Downhill travelled in 18
 # and ended upright in none, tipping after its fifth jump); Jump Backward on Marble Slope
 # Downhill on this one travelled in 12 of 20 (10 on the jump budget) and landed upright in
-# 15 (17).
+# 15 (17), tuned on 8 instances with the jump budget in 9 (upright in 12): it travels 0.35-0.55
+# m a jump on slopes of 0.18-0.24 rad and 0.16 m or less (or falls) on 0.25 rad and steeper.
 # Pairs whose skill fell in a quarter or more of its selection episodes, on their old budget
 # against this one (20 report episodes each): Forward Walking Fast on DownStairs fell in 13
 # and took five 10 cm steps down in 1 (every class's policy of the task fell in 8 or more of
