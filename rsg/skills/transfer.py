@@ -86,9 +86,8 @@ class TransferConfig:
     # pass: on Marble Slope Downhill's 0.27-0.29 rad slopes a spin falls in 0 to 4 of 5
     # episodes with the seed alone
     hard_instances: int = 20
-    # A directional jump passes the report on 16 of 20 episodes, so 20 transfer instances
-    # choose as noisily as the report judges: on 20, Jump Right on Marble Slope Downhill's
-    # own policy fell in none and scored 0.756, on 40 in 3 and 0.511
+    # A jump passes the report on 16 of 20 episodes: chosen on 20, Jump Right on Marble Slope
+    # Downhill kept its own policy (no fall, 0.756), which on 40 fell in 3 and scored 0.511
     jump_instances: int = 40
     episode_s: float = 6.0
     workers: int = 2
@@ -138,12 +137,11 @@ def clearly_better(own: Judged, other: Judged, locomotion: bool,
     ``TRACKING_TOLERANCE``; a motion: an objective no lower); else as many falls and, for a
     gait, a tracking error lower by ``ERROR_MARGIN``, for a motion an objective higher by
     ``FITNESS_MARGIN`` of ``own``'s. A motion whose objective charges a fall itself
-    (``falls_charged``: a jump's ``flight.travel_score``, -2 an episode) is judged by its
-    objective, higher by ``FITNESS_MARGIN``, with falls only within ``FALLS_MARGIN`` of
-    ``own``'s: falls first would keep a jump that never falls and travels in half its
-    episodes against one that falls once in 20 and travels in all. A candidate of another
-    task (``Judged.task``) must also score at least ``own``'s objective, its task's reward
-    with its style terms."""
+    (``falls_charged``: a jump's ``flight.travel_score``, -2 an episode) is judged by it,
+    higher by ``FITNESS_MARGIN``, with falls within ``FALLS_MARGIN`` of ``own``'s (falls
+    first kept a jump that travels in half its episodes against one that falls once in 20
+    and travels in all). A candidate of another task (``Judged.task``) must also score at
+    least ``own``'s objective, its task's reward with its style terms."""
     if other.task and other.task != own.task and other.fitness < own.fitness:
         return False
     if falls_charged and not locomotion:
