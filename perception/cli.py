@@ -55,12 +55,16 @@ def perceive(args: argparse.Namespace) -> int:
 
 def train(args: argparse.Namespace) -> int:
     from perception.evaluate import train
+    from perception.offline import OfflineTerrainModel
     from rsg.paths import user_classifier
 
     path = user_classifier()
     accuracy = train(per_class=args.per_class, path=path)
+    gains = OfflineTerrainModel(path).flatness_gains
     print(f"terrain classifier trained on {args.per_class} frames per class: "
-          f"training accuracy {accuracy:.1%}; saved to {path}")
+          f"training accuracy {accuracy:.1%}; roughness gains "
+          + ", ".join(f"{k} {v:.2f}" for k, v in sorted(gains.items()))
+          + f"; saved to {path}")
     return 0
 
 

@@ -66,7 +66,8 @@ def test_retraining_perception_writes_the_users_classifier_and_reads_it_back(cap
     shipped = SHIPPED_CLASSIFIER.read_bytes()
     assert main(["train", "perception", "--per-class", "1"]) == 0
     assert SHIPPED_CLASSIFIER.read_bytes() == shipped  # the probe: the shipped file untouched
-    assert f"saved to {user_classifier()}" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"saved to {user_classifier()}" in out and "roughness gains" in out
     assert classifier_to_read() == user_classifier()
     assert (set(OfflineTerrainModel().weights["classes"])
             == set(OfflineTerrainModel(SHIPPED_CLASSIFIER).weights["classes"]))
