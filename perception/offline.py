@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from perception.consistency import consistent
-from perception.ground import GroundFit, ground_ahead, level_points, measure_ground
+from perception.ground import GroundFit, measure_ground
 from rsg.contexts import EnvQuery, QuerySource
 from rsg.paths import classifier_to_read
 from sim.cameras import CameraFrame
@@ -84,7 +84,7 @@ def roughness_gains(frames: Sequence[CameraFrame], params: Sequence[EnvParams]
     pairs: dict[str, list[tuple[float, float]]] = {}
     for frame, p in zip(frames, params, strict=True):
         cls = p.resolved_class
-        fit = ground_ahead(level_points(frame), cls) if frame.depth_m is not None else None
+        fit = measure_ground([frame], cls)
         if cls.surface != "flat" and fit is not None:
             reading = flatness_from_roughness(cls, fit.roughness_m)
             pairs.setdefault(cls.surface, []).append((p.flatness, reading))

@@ -144,7 +144,7 @@ def clearly_better(own: Judged, other: Judged, locomotion: bool,
     least ``own``'s objective, its task's reward with its style terms."""
     if other.task and other.task != own.task and other.fitness < own.fitness:
         return False
-    if falls_charged and not locomotion:
+    if falls_charged:
         return (other.falls <= own.falls + FALLS_MARGIN
                 and other.fitness > own.fitness + FITNESS_MARGIN * abs(own.fitness))
     if own.falls - other.falls >= FALLS_MARGIN:
