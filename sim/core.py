@@ -24,13 +24,13 @@ physics step, a one-physics-step sensor latency (the A1's encoders and IMU lag a
 from __future__ import annotations
 
 import copy
-import itertools
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from sim import constants as c
+from sim.noise_rows import UniformRows
 from sim.randomization import (
     HEIGHT_SCAN_NOISE_M,
     OBS_NOISE,
@@ -42,7 +42,7 @@ from sim.rewards import REWARD_TERMS
 from sim.robot import sensor_slices
 from sim.state import SimState
 from sim.tasks import Task
-from sim.threads import pool, sim_threads
+from sim.threads import robot_blocks, sim_threads, step_robots
 from sim.world import World
 
 SCAN_X_M = np.linspace(-0.4, 0.8, 13)
@@ -109,9 +109,7 @@ class QuadrupedSim:
         robots = [(mdl, d, d.ctrl, d.sensordata, self._targets[i], self.sensors[i])
                   for i, (mdl, d) in enumerate(zip(self.models, self.datas, strict=True))]
         self.threads = max(1, min(n, sim_threads() if threads is None else threads))
-        bounds = np.linspace(0, n, self.threads + 1).round().astype(int)
-        self._blocks = [robots[a:b] for a, b in itertools.pairwise(bounds)]
-        self._pool = pool(self.threads - 1)  # the caller's thread steps a block too
+        self._blocks = robot_blocks(robots, self.threads)
 
         sl = sensor_slices()
         assert sl["joint_pos"].stop == sl["joint_vel"].start, "joint blocks must be adjacent"
@@ -135,7 +133,8 @@ class QuadrupedSim:
         # robot's episode depends on its seed only: not on its slot, the batch size, the other
         # robots' resets, or whether the privileged observation is read.
         self.rngs = [np.random.default_rng(0) for _ in range(n)]
-        self._scan_rngs = [np.random.default_rng(0) for _ in range(n)]
+        self._scan_noise = UniformRows(n, len(self._scan), -HEIGHT_SCAN_NOISE_M,
+                                       HEIGHT_SCAN_NOISE_M)
         self._map_center, self._map_half = world.terrain.bounds(margin_m=0.3)
         self._obs_noise_width = 2.0 * _ACTOR_NOISE * task.noise_scale
         self._scales_dt = {k: v * c.POLICY_DT_S for k, v in task.reward_scales.items()}
@@ -178,7 +177,7 @@ class QuadrupedSim:
         seeds = rng.integers(2**63, size=ids.size) if seeds is None else np.atleast_1d(seeds)
         for i, seed in zip(ids, seeds, strict=True):
             robot_rng = self.rngs[i] = np.random.default_rng(seed)
-            self._scan_rngs[i] = np.random.default_rng(robot_rng.integers(2**63))
+            self._scan_noise.reseed(i, robot_rng.integers(2**63))
             rand = (Randomization.sample(robot_rng, self.task.mass_randomization_kg)
                     if self.config.domain_randomization else Randomization.nominal())
             self._apply_randomization(i, rand)
@@ -245,10 +244,7 @@ class QuadrupedSim:
         self._targets += c.DEFAULT_JOINT_POS
         st.prev_joint_vel[:] = st.joint_vel
         self.prev_contact[:] = st.foot_contact
-        others = [self._pool.submit(_step_robots, block) for block in self._blocks[1:]]
-        _step_robots(self._blocks[0])  # the first block on the caller's own thread
-        for future in others:
-            future.result()
+        step_robots(self._blocks, self.threads)
         self.steps += 1
         self._track_contacts()
         self._derive()
@@ -311,8 +307,7 @@ class QuadrupedSim:
         pts = (self._scan @ rot).transpose(2, 0, 1) + st.base_pos[:, :2].T[:, :, None]
         np.subtract(st.base_pos[:, 2:3], self.world.terrain.height_at(pts), out=p[:, k:k2])
         if self.config.observation_noise:
-            for i, g in enumerate(self._scan_rngs):
-                p[i, k:k2] += g.uniform(-HEIGHT_SCAN_NOISE_M, HEIGHT_SCAN_NOISE_M, size=k2 - k)
+            p[:, k:k2] += self._scan_noise.draw()
         p[:, k2 : k2 + 4] = self._touch[:, :4]
         p[:, k2 + 4 : k2 + 8] = st.foot_contact
         p[:, k2 + 8] = self.friction[self.world.terrain.segment_index(st.base_pos[:, 0])]
@@ -337,12 +332,3 @@ class QuadrupedSim:
         """Whether each robot is down now (trunk touching or flipped), whatever the task."""
         return (self._touch[:, 4] > CONTACT_FORCE_N) | (self.state.projected_gravity[:, 2] > 0.0)
 
-
-def _step_robots(robots: list[tuple]) -> None:
-    """One policy step of the physics of a block of robots, one after another: the target
-    into ``ctrl``, ``SUBSTEPS`` calls of ``mj_step`` (which releases the GIL), the sensors
-    out into the robot's row of the batch's buffer."""
-    for mdl, d, ctrl, sensordata, target, row in robots:
-        ctrl[:] = target
-        mujoco.mj_step(mdl, d, nstep=c.SUBSTEPS)
-        row[:] = sensordata

@@ -147,8 +147,9 @@ def test_batched_env_shapes_and_auto_reset():
 
 
 def test_threaded_physics_steps_the_same_trajectories_bit_for_bit():
-    """Robots stepped on 3 threads (blocks of 2, 2, 3) or one after another: the same
-    trajectories to the last bit, through resets, pushes, randomisation and noise."""
+    """Robots stepped on 3 threads (7 blocks of one, each taken by the first thread free) or
+    one after another: the same trajectories to the last bit, through resets, pushes,
+    randomisation and noise."""
     config = SimConfig(episode_length_s=0.6, push_interval_s=0.2)  # resets and pushes
     actions = torch.from_numpy(np.random.default_rng(5).uniform(-1.5, 1.5, (70, 7, 12)))
 
@@ -322,6 +323,39 @@ def test_thread_counts_follow_the_cores_and_the_worker_processes(monkeypatch):
     monkeypatch.setenv(threads.THREADS_ENV, "0")
     with pytest.raises(ValueError, match="RSG_SIM_THREADS"):
         threads.sim_threads()
+
+
+def test_a_batch_is_cut_into_blocks_per_thread():
+    from sim.threads import BLOCKS_PER_THREAD, robot_blocks
+
+    assert BLOCKS_PER_THREAD == 4
+    sizes = [len(b) for b in robot_blocks(list(range(64)), 2)]
+    assert sizes == [8] * 8
+    # bounds 10 k / 8 rounded half to even: 0, 1, 2, 4, 5, 6, 8, 9, 10
+    assert [len(b) for b in robot_blocks(list(range(10)), 2)] == [1, 1, 2, 1, 1, 2, 1, 1]
+    assert robot_blocks(list(range(5)), 1) == [list(range(5))]  # one thread: one block
+    assert [len(b) for b in robot_blocks(list(range(3)), 2)] == [1, 1, 1]
+
+
+def test_noise_rows_are_the_per_step_draws_of_each_robots_generator():
+    """Drawn three steps at a time, each stream gives the numbers its generator gives drawn
+    one row a step; a reseeded stream starts again from its new seed."""
+    from sim.noise_rows import UniformRows
+
+    rows = UniformRows(2, 4, -0.1, 0.1, rows=3)
+    rows.reseed(0, 11)
+    rows.reseed(1, 12)
+    drawn = np.stack([rows.draw() for _ in range(7)])  # [7, 2, 4], across two refills
+    for robot, seed in ((0, 11), (1, 12)):
+        g = np.random.default_rng(seed)
+        np.testing.assert_array_equal(drawn[:, robot],
+                                      np.stack([g.uniform(-0.1, 0.1, 4) for _ in range(7)]))
+    assert (np.abs(drawn) < 0.1).all()
+    rows.reseed(1, 12)  # mid-block: robot 0 goes on, robot 1 starts again
+    again = rows.draw()
+    np.testing.assert_array_equal(again[1], drawn[0, 1])
+    g = np.random.default_rng(11)
+    np.testing.assert_array_equal(again[0], [g.uniform(-0.1, 0.1, 4) for _ in range(8)][7])
 
 
 def test_a_forked_worker_steps_a_threaded_batch_after_its_parent_did():
