@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from rsg.skills.gait import CLIMB_PARAMS
-from rsg.skills.motion import JUMP_IN_PLACE_UPHILL_PARAMS
+from rsg.skills.motion import JUMP_BACKWARD_DOWNHILL_PARAMS, JUMP_IN_PLACE_UPHILL_PARAMS
 from rsg.skills.tune import Fitness, TuneConfig, task_measure
 from sim.tasks import Task, get_task
 
@@ -62,7 +62,8 @@ KEEP = Budget(TuneConfig(generations=0), 1, 4)
 # and 16.
 CLIMB_TASKS = ("Forward Walking", "Forward Noise", "Forward Mass")
 PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
-               ("Jump in Place", "Marble Slope Uphill"): JUMP_IN_PLACE_UPHILL_PARAMS}
+               ("Jump in Place", "Marble Slope Uphill"): JUMP_IN_PLACE_UPHILL_PARAMS,
+               ("Jump Backward", "Marble Slope Downhill"): JUMP_BACKWARD_DOWNHILL_PARAMS}
 # Jump Forward on Marble Slope Uphill travelled in 14 of 20 report episodes (16 upright) on
 # the jump budget, in 19 (20) on this one. Tried on the sideways jumps off the anchor, the
 # uphill and downhill slopes' did no better (Jump Right on Marble Slope Uphill 0 of 20
@@ -71,7 +72,8 @@ PAIR_STARTS = {**{(task, "UpStairs"): CLIMB_PARAMS for task in CLIMB_TASKS},
 # and ended upright in none, tipping after its fifth jump); Jump Backward on Marble Slope
 # Downhill on this one travelled in 12 of 20 (10 on the jump budget) and landed upright in
 # 15 (17), tuned on 8 instances with the jump budget in 9 (upright in 12): it travels 0.35-0.55
-# m a jump on slopes of 0.18-0.24 rad and 0.16 m or less (or falls) on 0.25 rad and steeper.
+# m a jump on slopes of 0.18-0.24 rad and 0.16 m or less (or falls) on 0.25 rad and steeper,
+# so it keeps a start searched offline (``motion.JUMP_BACKWARD_DOWNHILL_PARAMS``).
 # Pairs whose skill fell in a quarter or more of its selection episodes, on their old budget
 # against this one (20 report episodes each): Forward Walking Fast on DownStairs fell in 13
 # and took five 10 cm steps down in 1 (every class's policy of the task fell in 8 or more of
