@@ -3,9 +3,8 @@
 This is the machinery under both :class:`sim.env.QuadrupedEnv` (N = 1, gymnasium) and
 :class:`sim.vec_env.BatchedQuadrupedEnv` (N copies, torch). Each robot has its own
 ``MjModel`` copy (domain randomisation changes masses and gains) and ``MjData``, so the
-robots' physics steps run on threads (``sim.threads``), each over its own block of robots,
-with the same results as one after another; everything after the physics step is numpy
-over the batch.
+robots' physics steps run on threads (``sim.threads``), block by block, with the same
+results as one after another; everything after the physics step is numpy over the batch.
 
 Actor observation (44; the paper's actor terms), in SI units:
 ``[projected gravity (3), q - q_default (12), qd (12), previous action (12),
@@ -331,4 +330,3 @@ class QuadrupedSim:
     def fallen(self) -> np.ndarray:
         """Whether each robot is down now (trunk touching or flipped), whatever the task."""
         return (self._touch[:, 4] > CONTACT_FORCE_N) | (self.state.projected_gravity[:, 2] > 0.0)
-
