@@ -3,7 +3,7 @@ report`` (``make test-slow``; CI runs them after ``make test``).
 
 The jumps' criterion (a flight of 0.15 s, upright in 16 of 20 episodes, and for the
 directional ones 0.20 m a jump along their direction within 0.10 m of it in 16 of 20) is met
-by every jump's flight, by 37 of 40 landings and by 20 of 32 directional jumps' travel
+by every jump's flight, by all 40 landings and by all 32 directional jumps' travel
 (``docs/results.md``, "Skill report"); the floors below hold today's figures with a margin
 of two skills, so a change that loses them fails here."""
 
@@ -18,8 +18,8 @@ pytestmark = [pytest.mark.slow,
                                  reason="no shipped library")]
 EPISODES = 20
 PASS = 16  # episodes of EPISODES
-LANDING_FLOOR = 35  # of 40 jumps land upright in PASS episodes (37 today)
-TRAVEL_FLOOR = 18  # of 32 directional jumps travel in PASS episodes (20 today)
+LANDING_FLOOR = 38  # of 40 jumps land upright in PASS episodes (40 today)
+TRAVEL_FLOOR = 30  # of 32 directional jumps travel in PASS episodes (32 today)
 
 
 @pytest.fixture(scope="module")
