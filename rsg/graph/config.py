@@ -55,7 +55,9 @@ class TrainConfig:
     # task) weight: (1, 1) 0.871, (3, 3) 0.927, (1, 3) 0.895, (1, 5) 0.915, (2, 5) 0.917,
     # (3, 5) 0.938; the sharper the environment factor, the lower the true skill's score
     # and the more queries beyond the classes' ranges compose (docs/design.md, "The soft
-    # term weighted per relation").
+    # term weighted per relation"). On the decision benchmark (3, 5) made RSG's choices in
+    # range lookup's on all but one pair, a Grass and Pebble composite that fell in 2 of 5
+    # (median regret 0.0023 as lookup's, against 0.0026 with (2, 5) and 15 pairs better).
     soft_weight_env: float = 2.0
     soft_weight_task: float = 5.0
     seed: int = 0
