@@ -68,14 +68,13 @@ JUMP_STARTS: dict[str, tuple[float, ...]] = {
 JUMP_IN_PLACE_UPHILL_PARAMS = (0.074617, 0.712785, 0.257364, 0.161508, 0.003009, 0.278473,
                                0.825684, 0.377145, 0.154304, 0.909636, 0.017342, 0.010001,
                                0.5, 0.5, 0.5, 0.5)
-# Jump Backward on Marble Slope Downhill, kept as it is: it jumps back up the fall line, and
-# every policy of the build or of transfer landed there 0.35-0.55 m a jump on slopes of
-# 0.18-0.24 rad and 0.16 m or less on 0.25 rad and steeper, where the trunk slid down the
-# slope through each landing (10 of 20 report episodes travelled). CMA-ES generations of 10
-# without pushes, from that policy, on instances spread over the class's slopes (seeds apart
-# from the build's and the reports'): 30 on 12 on the travel score (20 more on 20 others
-# kept it), then 25 on 16 (10 of them 0.24-0.30 rad with friction 0.7-0.9) on the score
-# capped at 0.25 m a jump: travelled in 129 of 150 held-out episodes, upright in 147.
+# Jump Backward on Marble Slope Downhill, kept as it is (``budgets.PAIR_STARTS``; the
+# budgets it was tried on are recorded there): jumping back up the fall line, the trunk slid
+# down the slope through each landing (10 of 20 report episodes travelled). CMA-ES
+# generations of 10 without pushes, from that policy, on instances spread over the slopes
+# (seeds apart from the build's and the reports'): 30 on 12 on the travel score (20 more on
+# 20 others kept it), then 25 on 16 (10 of them 0.24-0.30 rad with friction 0.7-0.9) on the
+# score capped at 0.25 m a jump: travelled in 129 of 150 held-out episodes, upright in 147.
 JUMP_BACKWARD_DOWNHILL_PARAMS = (0.316211, 0.761309, 0.001421, 0.48366, 0.024736, 0.296212,
                                  0.136942, 0.537475, 0.586357, 0.588504, 0.044818, 0.595901,
                                  0.28422, 0.740991, 0.488525, 0.65311)
